@@ -1,0 +1,72 @@
+cmake_minimum_required(VERSION 3.20)
+project(grains VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+option(GRAINS_HEAVY_CHECKS "Heavy validation mode (cell list vs brute force, Newton's third law)" OFF)
+option(GRAINS_NATIVE "Tune for the build machine (-march=native)" ON)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenMP REQUIRED)
+find_package(fmt REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(GTest REQUIRED)
+find_package(benchmark REQUIRED)
+
+set(GRAINS_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wno-unknown-pragmas)
+set(GRAINS_OPT)
+if(GRAINS_NATIVE)
+  list(APPEND GRAINS_OPT -march=native)
+endif()
+# No -ffast-math: results must be bitwise reproducible and IEEE-exact in the tests.
+list(APPEND GRAINS_OPT -fno-math-errno)
+
+# Physics library: Eigen only (and OpenMP for the force loop).
+add_library(grains_core
+  src/grains/params.cpp
+  src/grains/neighbor.cpp
+  src/grains/system.cpp
+  src/grains/analysis.cpp
+  src/grains/sample.cpp
+  src/grains/protocols/preparation.cpp
+)
+target_include_directories(grains_core PUBLIC src)
+target_link_libraries(grains_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
+target_compile_options(grains_core PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
+target_compile_definitions(grains_core PUBLIC GRAINS_VERSION="${PROJECT_VERSION}")
+if(GRAINS_HEAVY_CHECKS)
+  target_compile_definitions(grains_core PUBLIC GRAINS_HEAVY_CHECKS=1)
+endif()
+
+# I/O layer: TOML, HDF5, CSV, JSON, text samples.
+add_library(grains_io
+  src/io/config.cpp
+  src/io/hdf5_sample.cpp
+  src/io/text_sample.cpp
+  src/io/output.cpp
+  src/io/records.cpp
+)
+target_include_directories(grains_io PUBLIC src ${HDF5_INCLUDE_DIRS})
+target_link_libraries(grains_io PUBLIC grains_core fmt::fmt PkgConfig::TOMLPP ${HDF5_C_LIBRARIES})
+target_compile_options(grains_io PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
+
+add_executable(grains apps/grains.cpp apps/commands.cpp)
+target_link_libraries(grains PRIVATE grains_io CLI11::CLI11)
+target_compile_options(grains PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
+
+add_executable(bench_step bench/bench_step.cpp)
+target_link_libraries(bench_step PRIVATE grains_io benchmark::benchmark)
+target_compile_definitions(bench_step PRIVATE GRAINS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_options(bench_step PRIVATE ${GRAINS_OPT})
+
+enable_testing()
+add_subdirectory(tests)

@@ -1,0 +1,30 @@
+# grains: the two commands of README.md are `make run` and `make test`.
+BUILD ?= build
+JOBS ?= $(shell nproc)
+GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo Ninja || echo "Unix Makefiles")
+
+.PHONY: deps build test run bench clean
+
+deps:
+	@scripts/deps.sh
+
+$(BUILD)/CMakeCache.txt:
+	cmake -S . -B $(BUILD) -G "$(GENERATOR)" -DCMAKE_BUILD_TYPE=Release
+
+build: deps $(BUILD)/CMakeCache.txt
+	cmake --build $(BUILD) -j $(JOBS)
+
+# The whole default test suite (unit, physics, regression); long validation
+# runs are labelled `validation` and excluded here (see docs/testing.md).
+test: build
+	cd $(BUILD) && ctest --output-on-failure -j $(JOBS) -LE validation
+
+# The built-in default job: prepare the default study (1400 disks) into runs/default.
+run: build
+	$(BUILD)/bin/grains prepare --out runs/default --force
+
+bench: build
+	$(BUILD)/bin/grains bench --sample ../shared/bench/dense_5600.txt --steps 20000 --threads 1
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,236 @@
+// Drivers of the subcommands: configuration -> library -> files.
+#include "commands.hpp"
+
+#include <fmt/core.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+#include "grains/analysis.hpp"
+#include "grains/core/error.hpp"
+#include "grains/protocols/preparation.hpp"
+#include "grains/system.hpp"
+#include "io/config.hpp"
+#include "io/hdf5_sample.hpp"
+#include "io/output.hpp"
+#include "io/records.hpp"
+#include "io/text_sample.hpp"
+
+namespace fs = std::filesystem;
+
+namespace grains::app {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// One updating line on a terminal (stderr); nothing when quiet or not a tty.
+class Progress {
+ public:
+  explicit Progress(bool quiet) : on_(!quiet && isatty(fileno(stderr))) {}
+  void update(const std::string& line) {
+    if (!on_) return;
+    std::fprintf(stderr, "\r%-100s", line.c_str());
+    std::fflush(stderr);
+    dirty_ = true;
+  }
+  void done() {
+    if (on_ && dirty_) std::fprintf(stderr, "\n");
+    dirty_ = false;
+  }
+
+ private:
+  bool on_;
+  bool dirty_ = false;
+};
+
+// Refuses to overwrite unless asked; creates the directory.
+void prepare_output_dir(const fs::path& out, bool force) {
+  if (fs::exists(out)) {
+    if (!fs::is_directory(out)) throw ParameterError("--out " + out.string() + ": exists and is not a directory");
+    if (!fs::is_empty(out)) {
+      if (!force) {
+        throw ParameterError("--out " + out.string() +
+                             ": directory exists and is not empty (use --force to replace it)");
+      }
+      fs::remove_all(out);
+    }
+  }
+  fs::create_directories(out);
+}
+
+SampleState load_sample(const std::string& from) {
+  const fs::path p(from);
+  if (!fs::exists(p)) throw ParameterError("sample.from = \"" + from + "\": file does not exist");
+  if (p.extension() == ".h5") return io::read_sample_h5(p).state;
+  return io::read_text_sample(p);
+}
+
+ContactParams contact_params(const io::Study& s, double mu) {
+  ContactParams c;
+  c.kn = s.contact.kappa * s.preparation.pressure;
+  c.kt = s.contact.kt_ratio * c.kn;
+  c.mu = mu;
+  c.zeta = s.contact.zeta;
+  c.lever_arm = lever_arm_from_string(s.contact.lever_arm);
+  return c;
+}
+
+IntegrationParams integration_params(const io::Study& s) {
+  IntegrationParams ip;
+  ip.dt_factor = s.integration.dt_factor;
+  ip.threads = static_cast<int>(s.integration.threads);
+  ip.skin = s.integration.skin;
+  ip.cell_mass_factor = s.cell.mass_factor;
+  return ip;
+}
+
+io::Attributes model_attributes(const io::Study& s, const System& sys) {
+  return {{"kappa", s.contact.kappa},
+          {"kt_ratio", s.contact.kt_ratio},
+          {"mu", s.contact.mu},
+          {"zeta", s.contact.zeta},
+          {"lever_arm", s.contact.lever_arm},
+          {"pressure", s.preparation.pressure},
+          {"mu_prep", s.preparation.mu},
+          {"dt", sys.dt()},
+          {"dt_factor", s.integration.dt_factor},
+          {"seed", static_cast<std::int64_t>(s.sample.seed)},
+          {"version", std::string(GRAINS_VERSION)}};
+}
+
+}  // namespace
+
+int prepare(const PrepareOptions& o) {
+  const io::Study study = o.study.empty() ? io::parse_study("", o.overrides, "default study")
+                                          : io::load_study(o.study, o.overrides);
+  const SampleState sample = study.sample.from.empty()
+                                 ? make_gas(static_cast<std::size_t>(study.sample.n),
+                                            study.preparation.phi_gas,
+                                            static_cast<std::uint64_t>(study.sample.seed))
+                                 : load_sample(study.sample.from);
+  PreparationParams pp;
+  pp.pressure = study.preparation.pressure;
+  pp.mu_prep = study.preparation.mu;
+  pp.mu_test = study.contact.mu;
+  pp.tol = {study.preparation.tol_force, study.preparation.tol_torque, study.preparation.tol_stress};
+  pp.max_steps = static_cast<std::uint64_t>(study.preparation.max_steps);
+  pp.check_every = static_cast<std::uint64_t>(study.preparation.check_every);
+  pp.record_every = static_cast<std::uint64_t>(study.preparation.record_every);
+  pp.validate();
+
+  const fs::path out(o.out);
+  prepare_output_dir(out, o.force);
+  io::write_file_atomic(out / "study.toml", io::to_toml(study, GRAINS_VERSION));
+
+  System sys(sample, contact_params(study, study.preparation.mu), integration_params(study));
+  io::CsvWriter series(out / "series.csv", io::measurement_columns());
+  Progress progress(o.quiet);
+  const auto t0 = Clock::now();
+  const std::size_t n = sys.grains().size();
+  if (!o.quiet) {
+    std::fprintf(stderr, "grains prepare: %zu disks, dt = %.4g, %d thread(s), output %s\n", n,
+                 sys.dt(), sys.threads(), out.string().c_str());
+  }
+  std::uint64_t steps0 = sys.steps();
+  PreparationResult res;
+  std::string failure;
+  try {
+    res = prepare_isotropic(sys, pp, [&](const Measurements& m, bool) {
+      series.row(io::measurement_row(m));
+      const double sec = seconds_since(t0);
+      const double rate = sec > 0 ? static_cast<double>(n * (m.step - steps0)) / sec : 0.0;
+      progress.update(fmt::format("prepare  step {:>9}  phi {:.4f}  p {:.4f}  fmax {:.2e}  {:.3g} p-steps/s",
+                                  m.step, m.phi, m.p, m.fmax, rate));
+    });
+  } catch (const SimulationError& e) {
+    failure = e.what();
+    res.final = measure(sys, pp.pressure);
+    res.steps = sys.steps() - steps0;
+  }
+  progress.done();
+  series.close();
+  const double wall = seconds_since(t0);
+
+  SampleState state = sys.export_state();
+  io::write_sample_h5(out / "sample.h5", state, model_attributes(study, sys));
+  io::JsonObject summary;
+  io::add_measurements(summary, res.final);
+  summary.set("steps", res.steps)
+      .set("wall_seconds", wall)
+      .set("n", static_cast<std::int64_t>(n))
+      .set("equilibrium", res.equilibrium)
+      .set("seed", static_cast<std::int64_t>(study.sample.seed))
+      .set("version", GRAINS_VERSION);
+  if (!failure.empty()) summary.set("error", failure);
+  io::write_file_atomic(out / "summary.json", summary.dump() + "\n");
+
+  if (!failure.empty()) {
+    std::fprintf(stderr, "grains prepare: %s\n", failure.c_str());
+    return 3;
+  }
+  if (!res.equilibrium) {
+    std::fprintf(stderr,
+                 "grains prepare: no equilibrium after %llu steps (fmax = %.3g aP, torque_max = %.3g "
+                 "a^2P, stress error %.3g; tolerances %.3g, %.3g, %.3g). Raise preparation.max_steps "
+                 "or the tolerances. The last state is in %s.\n",
+                 static_cast<unsigned long long>(res.steps), res.final.fmax, res.final.torque_max,
+                 res.final.stress_error, pp.tol.force, pp.tol.torque, pp.tol.stress,
+                 (out / "sample.h5").string().c_str());
+    return 3;
+  }
+  if (!o.quiet) {
+    std::fprintf(stderr,
+                 "grains prepare: equilibrium after %llu steps (%.1f s): phi = %.4f, z = %.3f, x0 = "
+                 "%.3f, p = %.5f\n",
+                 static_cast<unsigned long long>(res.steps), wall, res.final.phi, res.final.z,
+                 res.final.x0, res.final.p);
+  }
+  return 0;
+}
+
+int bench(const BenchOptions& o) {
+  // The workload of shared/bench/README.md: K_N = K_T = 1e4, mu = 0.5, critical
+  // damping, dt = 5e-4, axis 2 shortened at engineering rate 1e-4, axis 1 fixed.
+  if (o.steps < 1) throw ParameterError("--steps = 0: must be >= 1");
+  if (o.threads < 1) throw ParameterError("--threads = " + std::to_string(o.threads) + ": must be >= 1");
+  const SampleState sample = load_sample(o.sample);
+  ContactParams c;
+  c.kn = 1e4;
+  c.kt = 1e4;
+  c.mu = 0.5;
+  c.zeta = 1.0;
+  IntegrationParams ip;
+  ip.dt = 5e-4;
+  ip.threads = o.threads;
+  ip.skin = o.skin;
+  double best = 0.0;
+  for (int r = 0; r < o.repeat; ++r) {
+    System sys(sample, c, ip);
+    const double l2 = sys.cell().length[1];
+    sys.cell().velocity[1] = -1e-4 * l2;  // L_2 = L_2^0 (1 - 1e-4 t)
+    sys.compute_forces();
+    const auto t0 = Clock::now();
+    sys.run(o.steps);
+    const double sec = seconds_since(t0);
+    check_stable(sys);
+    const Measurements m = measure(sys);
+    const double rate = static_cast<double>(sample.size() * o.steps) / sec;
+    best = std::max(best, rate);
+    std::printf("run %d: %llu steps of %zu disks in %.3f s, %d thread(s), %llu rebuilds; "
+                "final p = %.5f, contacts = %zu, L2 = %.6f\n",
+                r + 1, static_cast<unsigned long long>(o.steps), sample.size(), sec, sys.threads(),
+                static_cast<unsigned long long>(sys.rebuilds()), m.p, m.contacts, sys.cell().length[1]);
+  }
+  std::printf("particle_steps_per_second: %.6g\n", best);
+  return 0;
+}
+
+}  // namespace grains::app

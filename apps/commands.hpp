@@ -1,0 +1,30 @@
+// The subcommands of the `grains` program. Each returns the process exit code:
+// 0 success, 2 bad input (config, arguments, unreadable input files),
+// 3 the simulation failed (unstable, or no equilibrium within max_steps),
+// 1 any other error (e.g. an output file could not be written).
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace grains::app {
+
+struct PrepareOptions {
+  std::string study;                  // empty: built-in default study
+  std::string out;
+  std::vector<std::string> overrides;  // --set key=value
+  bool force = false;                  // replace an existing output directory
+  bool quiet = false;
+};
+int prepare(const PrepareOptions& o);
+
+struct BenchOptions {
+  std::string sample;
+  std::uint64_t steps = 20000;
+  int threads = 1;
+  int repeat = 1;
+  double skin = 0.1;
+};
+int bench(const BenchOptions& o);
+
+}  // namespace grains::app

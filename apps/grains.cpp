@@ -1,0 +1,56 @@
+// The `grains` command line: parses arguments, dispatches to a subcommand and
+// turns exceptions into messages and exit codes (see commands.hpp).
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+
+#include "commands.hpp"
+#include "grains/core/error.hpp"
+#include "io/output.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"grains: discrete element simulation of dense granular materials"};
+  app.set_version_flag("--version", std::string("grains ") + GRAINS_VERSION);
+  app.require_subcommand(1);
+
+  grains::app::PrepareOptions prep;
+  auto* cmd_prep = app.add_subcommand(
+      "prepare", "isotropic compression of a granular gas to equilibrium (SPEC 7a)");
+  cmd_prep->add_option("study", prep.study, "study file (TOML); omitted: the built-in default study");
+  cmd_prep->add_option("--out,-o", prep.out, "output directory")->required();
+  cmd_prep->add_option("--set", prep.overrides, "override a study key: section.key=value (repeatable)");
+  cmd_prep->add_flag("--force", prep.force, "replace an existing, non-empty output directory");
+  cmd_prep->add_flag("--quiet,-q", prep.quiet, "no progress line");
+
+  grains::app::BenchOptions bench;
+  auto* cmd_bench = app.add_subcommand("bench", "throughput benchmark of shared/bench/README.md");
+  cmd_bench->add_option("--sample", bench.sample, "packing (.txt: 'Lx Ly' then 'x y d' lines, or .h5)")->required();
+  cmd_bench->add_option("--steps", bench.steps, "time steps")->default_val(20000);
+  cmd_bench->add_option("--threads", bench.threads, "OpenMP threads")->default_val(1);
+  cmd_bench->add_option("--repeat", bench.repeat, "runs; the best is reported")->default_val(1);
+  cmd_bench->add_option("--skin", bench.skin, "Verlet skin")->default_val(0.1);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
+  try {
+    if (*cmd_prep) return grains::app::prepare(prep);
+    if (*cmd_bench) return grains::app::bench(bench);
+  } catch (const grains::ParameterError& e) {
+    std::fprintf(stderr, "grains: error: %s\n", e.what());
+    return 2;
+  } catch (const grains::io::IoError& e) {
+    std::fprintf(stderr, "grains: error: %s\n", e.what());
+    return 2;
+  } catch (const grains::SimulationError& e) {
+    std::fprintf(stderr, "grains: simulation failed: %s\n", e.what());
+    return 3;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "grains: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,170 @@
+// Measurements of SPEC §6 and the equilibrium criterion of SPEC §7e.
+#include "grains/analysis.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include "grains/core/vec2.hpp"
+#include "grains/system.hpp"
+
+namespace grains {
+
+ContactData contact_data(const System& sys) {
+  const Grains& g = sys.grains();
+  const PairList& pl = sys.pairs();
+  const Cell& cell = sys.cell();
+  const double d0 = cell.velocity[0] / cell.length[0], d1 = cell.velocity[1] / cell.length[1];
+  ContactData cd;
+  for (std::uint32_t i = 0; i < g.size(); ++i) {
+    for (std::size_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+      const std::uint32_t j = pl.j[p];
+      const Vec2 r = sys.branch(i, p);
+      const double rs = g.radius[i] + g.radius[j];
+      const double d2 = dot(r, r);
+      if (d2 >= rs * rs) continue;
+      const double d = std::sqrt(d2);
+      const Vec2 n = (1.0 / d) * r;
+      const Vec2 dv{g.ux[j] - g.ux[i] + d0 * r.x, g.uy[j] - g.uy[i] + d1 * r.y};
+      cd.i.push_back(i);
+      cd.j.push_back(j);
+      cd.h.push_back(rs - d);
+      cd.nx.push_back(n.x);
+      cd.ny.push_back(n.y);
+      cd.fn_el.push_back(sys.contact().kn * (rs - d));
+      cd.fn_v.push_back(-pl.damp[p] * dot(dv, n));
+      cd.ft.push_back(pl.ft[p]);
+      cd.sliding.push_back(pl.sliding[p]);
+    }
+  }
+  return cd;
+}
+
+std::vector<std::uint8_t> find_rattlers(std::size_t n, const std::vector<std::uint32_t>& ci,
+                                        const std::vector<std::uint32_t>& cj) {
+  std::vector<std::uint32_t> degree(n, 0), start(n + 1, 0), adj(2 * ci.size());
+  for (std::size_t c = 0; c < ci.size(); ++c) {
+    ++start[ci[c] + 1];
+    ++start[cj[c] + 1];
+  }
+  for (std::size_t k = 0; k < n; ++k) start[k + 1] += start[k];
+  std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+  for (std::size_t c = 0; c < ci.size(); ++c) {
+    adj[fill[ci[c]]++] = cj[c];
+    adj[fill[cj[c]]++] = ci[c];
+  }
+  std::vector<std::uint8_t> rattler(n, 0);
+  std::vector<std::uint32_t> stack;
+  for (std::size_t k = 0; k < n; ++k) {
+    degree[k] = start[k + 1] - start[k];
+    if (degree[k] < 2) {
+      rattler[k] = 1;
+      stack.push_back(static_cast<std::uint32_t>(k));
+    }
+  }
+  // Removing a grain lowers the count of its remaining partners.
+  while (!stack.empty()) {
+    const std::uint32_t k = stack.back();
+    stack.pop_back();
+    for (std::uint32_t a = start[k]; a < start[k + 1]; ++a) {
+      const std::uint32_t m = adj[a];
+      if (rattler[m]) continue;
+      if (--degree[m] < 2) {
+        rattler[m] = 1;
+        stack.push_back(m);
+      }
+    }
+  }
+  return rattler;
+}
+
+Measurements measure(const System& sys, double pressure) {
+  const Grains& g = sys.grains();
+  const Cell& cell = sys.cell();
+  const std::size_t n = g.size();
+  const ContactData cd = contact_data(sys);
+  const bool cp = sys.contact().lever_arm == LeverArm::contact_point;
+
+  std::vector<double> fx(g.ext_fx), fy(g.ext_fy), tq(n, 0.0);
+  double s_xx = 0.0, s_yy = 0.0, s_xy = 0.0, d_xx = 0.0, d_yy = 0.0;
+  std::size_t sliding = 0;
+  for (std::size_t c = 0; c < cd.i.size(); ++c) {
+    const std::uint32_t i = cd.i[c], j = cd.j[c];
+    const Vec2 nn{cd.nx[c], cd.ny[c]};
+    const Vec2 t = perp(nn);
+    const double dist = g.radius[i] + g.radius[j] - cd.h[c];
+    const Vec2 r = dist * nn;
+    const Vec2 fe = cd.fn_el[c] * nn + cd.ft[c] * t;  // elastic force of i on j
+    const Vec2 fd = fe + cd.fn_v[c] * nn;
+    fx[j] += fe.x;
+    fy[j] += fe.y;
+    fx[i] -= fe.x;
+    fy[i] -= fe.y;
+    const double li = cp ? g.radius[i] - 0.5 * cd.h[c] : g.radius[i];
+    const double lj = cp ? g.radius[j] - 0.5 * cd.h[c] : g.radius[j];
+    tq[i] -= li * cd.ft[c];
+    tq[j] -= lj * cd.ft[c];
+    s_xx += fe.x * r.x;
+    s_yy += fe.y * r.y;
+    s_xy += 0.5 * (fe.x * r.y + fe.y * r.x);
+    d_xx += fd.x * r.x;
+    d_yy += fd.y * r.y;
+    sliding += cd.sliding[c];
+  }
+  double ekin = 0.0, solid = 0.0, f2 = 0.0, fmax = 0.0, tmax = 0.0;
+  for (std::size_t k = 0; k < n; ++k) {
+    d_xx += g.mass[k] * g.ux[k] * g.ux[k];
+    d_yy += g.mass[k] * g.uy[k] * g.uy[k];
+    ekin += 0.5 * g.mass[k] * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]) +
+            0.5 / g.inv_inertia[k] * g.omega[k] * g.omega[k];
+    solid += std::numbers::pi * g.radius[k] * g.radius[k];
+    const double f = fx[k] * fx[k] + fy[k] * fy[k];
+    f2 += f;
+    fmax = std::max(fmax, std::sqrt(f));
+    tmax = std::max(tmax, std::abs(tq[k]));
+  }
+  const double area = cell.area();
+  Measurements m;
+  m.step = sys.steps();
+  m.time = sys.time();
+  m.l1 = cell.length[0];
+  m.l2 = cell.length[1];
+  m.phi = solid / area;
+  m.sigma1 = s_xx / area;
+  m.sigma2 = s_yy / area;
+  m.sigma12 = s_xy / area;
+  m.q = m.sigma1 != 0.0 ? (m.sigma2 - m.sigma1) / m.sigma1 : 0.0;
+  m.p = 0.5 * (m.sigma1 + m.sigma2);
+  m.sigma1_dyn = d_xx / area;
+  m.sigma2_dyn = d_yy / area;
+  m.p_dyn = 0.5 * (m.sigma1_dyn + m.sigma2_dyn);
+  m.contacts = cd.i.size();
+  m.sliding = sliding;
+  m.xs = m.contacts ? static_cast<double>(sliding) / static_cast<double>(m.contacts) : 0.0;
+  const std::vector<std::uint8_t> rattler = find_rattlers(n, cd.i, cd.j);
+  std::size_t nr = 0, backbone = 0;
+  for (auto r : rattler) nr += r;
+  for (std::size_t c = 0; c < cd.i.size(); ++c) backbone += !rattler[cd.i[c]] && !rattler[cd.j[c]];
+  m.rattlers = nr;
+  m.x0 = static_cast<double>(nr) / static_cast<double>(n);
+  m.z = n > nr ? 2.0 * static_cast<double>(backbone) / static_cast<double>(n - nr) : 0.0;
+  m.ec = ekin / static_cast<double>(n) / pressure;
+  m.f2 = std::sqrt(f2 / static_cast<double>(n)) / pressure;
+  m.fmax = fmax / pressure;
+  m.torque_max = tmax / pressure;
+  const double sig[2] = {m.sigma1, m.sigma2};
+  for (int a = 0; a < 2; ++a) {
+    if (cell.control[a] != AxisControl::stress) continue;
+    const double target = cell.target_stress[a];
+    const double err = target != 0.0 ? std::abs(sig[a] - target) / std::abs(target)
+                                     : std::abs(sig[a]) / pressure;
+    m.stress_error = std::max(m.stress_error, err);
+  }
+  return m;
+}
+
+bool is_equilibrium(const Measurements& m, const EquilibriumTolerances& tol) {
+  return m.fmax < tol.force && m.torque_max < tol.torque && m.stress_error < tol.stress;
+}
+
+}  // namespace grains

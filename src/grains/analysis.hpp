@@ -1,0 +1,64 @@
+// Measured quantities of a state (SPEC §6) and the equilibrium criterion (SPEC §7e).
+//
+// A measurement recomputes every listed contact from the current positions and
+// full-step velocities, without touching the tangential histories:
+//   static stress   sigma_ab = (1/A) sum_c F^el_a r_ij,b   (elastic forces only)
+//   dynamic stress  elastic + viscous contact forces + sum_i m_i u_ia u_ib
+// both with soil-mechanics signs (compression positive), symmetrised.
+// Net forces for f_2, fmax and the criterion: elastic contact forces + external.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "grains/params.hpp"
+
+namespace grains {
+
+class System;
+
+struct Measurements {
+  std::uint64_t step = 0;
+  double time = 0.0;
+  double l1 = 0.0, l2 = 0.0;
+  double phi = 0.0;                         // solid fraction
+  double sigma1 = 0.0, sigma2 = 0.0;        // static sigma_11, sigma_22
+  double sigma12 = 0.0;                     // static shear component
+  double q = 0.0;                           // (sigma2 - sigma1) / sigma1
+  double p = 0.0;                           // (sigma1 + sigma2) / 2
+  double sigma1_dyn = 0.0, sigma2_dyn = 0.0, p_dyn = 0.0;
+  std::size_t contacts = 0;                 // pairs with h > 0
+  std::size_t sliding = 0;                  // contacts at the Coulomb limit
+  std::size_t rattlers = 0;
+  double z = 0.0;    // 2 (contacts between non-rattlers) / (non-rattlers)
+  double x0 = 0.0;   // rattler fraction
+  double xs = 0.0;   // sliding fraction of the contacts
+  double ec = 0.0;   // kinetic energy per grain / (a^2 P)
+  double f2 = 0.0;   // r.m.s. net force / (a P)
+  double fmax = 0.0;        // largest net force / (a P)
+  double torque_max = 0.0;  // largest net torque / (a^2 P)
+  double stress_error = 0.0;  // largest relative misfit of a stress-controlled side
+};
+
+// pressure: the stress unit P (forces scale with a P, torques with a^2 P; a = 1).
+Measurements measure(const System& sys, double pressure = 1.0);
+
+// SPEC §7e on a measurement of sys.
+bool is_equilibrium(const Measurements& m, const EquilibriumTolerances& tol);
+
+// Rattlers: repeatedly remove grains with fewer than 2 force-carrying contacts
+// among the remaining ones. Contacts are pairs (i[c], j[c]) of indices < n.
+// Returns a flag per grain.
+std::vector<std::uint8_t> find_rattlers(std::size_t n, const std::vector<std::uint32_t>& ci,
+                                        const std::vector<std::uint32_t>& cj);
+
+// Per-contact data of the current state (for files and pictures), in the
+// System's internal grain indices.
+struct ContactData {
+  std::vector<std::uint32_t> i, j;
+  std::vector<double> fn_el, fn_v, ft;  // normal elastic, normal viscous, tangential
+  std::vector<double> nx, ny, h;
+  std::vector<std::uint8_t> sliding;
+};
+ContactData contact_data(const System& sys);
+
+}  // namespace grains

@@ -1,0 +1,112 @@
+// Linear spring-dashpot contact with incremental Coulomb friction (SPEC §3),
+// after Cundall & Strack (1979).
+//
+// Symbols, for grains i and j (j possibly a periodic image):
+//   r_ij = r_j - r_i,  n = r_ij / |r_ij| (from i to j),  t = (-n_y, n_x)
+//   h = R_i + R_j - |r_ij|                      normal deflection, contact while h > 0
+//   F_N^el = kn h                               elastic normal force (>= 0)
+//   F_N^v  = -c (v_rel . n),  c = 2 zeta sqrt(kn m_i m_j / (m_i + m_j))
+//                                               viscous force, NOT clipped, so that a
+//                                               binary collision has
+//                                               e = exp(-pi zeta / sqrt(1 - zeta^2))
+//   v_t = (v_j - v_i) . t - (omega_i l_i + omega_j l_j)
+//   F_T <- F_T - kt v_t dt,  then |F_T| <= mu F_N^el (set to +-mu F_N^el: "sliding")
+//   lever arms l = R ("radius") or l = R - h/2 ("contact_point")
+//   force of i on j: F = (F_N^el + F_N^v) n + F_T t; torques -l_i F_T on i, -l_j F_T on j.
+//
+// Velocities: the tangential increment uses the half-step velocities
+// (midpoint rule for the displacement increment over the step, consistent with
+// the drift of the positions); the viscous force uses velocities predicted at
+// the force evaluation time t + dt: u(t + dt/2) + dt/2 a(t + 3dt/4), the
+// acceleration extrapolated linearly from the last two force evaluations (a
+// plain Euler predictor u(t) + dt a(t) errs by dt^2/2 da/dt, about 2% on the
+// restitution coefficient at zeta = 0.5 and dt = T_c/50).
+// F_T is a scalar along t, so it turns with the contact in 2D.
+//
+// Contact boundaries: the viscous force is discontinuous where h crosses 0, so a
+// plain time step applies it over a whole step where the contact lasted part of
+// one, an O(dt) error in the restitution coefficient that depends on the phase
+// of the crossing. The force evaluated at t stands for [t - dt/2, t + dt/2]; the
+// contact is active on the fraction w = clamp(1/2 + h / (|v_n| dt), 0, 1) of it
+// (the crossing time is h/|v_n| away), so F_N^v is weighted by w, also just
+// before a contact forms or just after it opened (h < 0). This makes the impulse second
+// order in dt; w = 1 for every contact whose |h| exceeds |v_n| dt / 2, which in
+// dense, slow flows is all of them.
+#pragma once
+#include <cmath>
+
+#include "grains/core/vec2.hpp"
+#include "grains/params.hpp"
+
+namespace grains {
+
+struct PairForce {
+  double fn_el = 0.0;  // elastic normal force
+  double fn_v = 0.0;   // viscous normal force
+  double ft = 0.0;     // tangential force after the Coulomb projection
+  Vec2 n;              // unit normal
+  double li = 0.0, lj = 0.0;  // lever arms
+  double h = 0.0;      // normal deflection
+  bool touching = false;
+  bool sliding = false;
+};
+
+// One contact evaluation. rij: branch vector; dv_half, dv_pred: relative
+// translational velocity v_j - v_i (affine part included) at the half step and
+// predicted; wi, wj: half-step angular velocities; c: damping coefficient;
+// ft: tangential history, updated in place (reset to 0 when the pair is apart).
+template <LeverArm Lever>
+inline PairForce contact_force(Vec2 rij, double ri, double rj, Vec2 dv_half, Vec2 dv_pred,
+                               double wi, double wj, double kn, double kt, double mu, double c,
+                               double dt, double& ft) {
+  PairForce f;
+  const double d2 = dot(rij, rij);
+  const double rsum = ri + rj;
+  if (d2 >= rsum * rsum) {
+    ft = 0.0;
+    // Cheap necessary test for gap < |dv| dt / 2: (d^2 - rsum^2) < 2 d |dv| dt / 2.
+    const double g2 = d2 - rsum * rsum;
+    if (c > 0.0 && g2 * g2 < d2 * dt * dt * dot(dv_pred, dv_pred)) {
+      const double d = std::sqrt(d2);
+      const Vec2 n = (1.0 / d) * rij;
+      const double vn = dot(dv_pred, n);
+      const double w = 0.5 + (rsum - d) / (std::abs(vn) * dt);
+      if (w > 0.0) {
+        f.n = n;
+        f.h = rsum - d;
+        f.fn_v = -w * c * vn;
+      }
+    }
+    return f;
+  }
+  const double d = std::sqrt(d2);
+  const double inv_d = 1.0 / d;
+  f.n = inv_d * rij;
+  f.h = rsum - d;
+  f.touching = true;
+  const Vec2 t = perp(f.n);
+  if constexpr (Lever == LeverArm::contact_point) {
+    f.li = ri - 0.5 * f.h;
+    f.lj = rj - 0.5 * f.h;
+  } else {
+    f.li = ri;
+    f.lj = rj;
+  }
+  f.fn_el = kn * f.h;
+  const double vn = dot(dv_pred, f.n);
+  f.fn_v = -c * vn;
+  const double avn = std::abs(vn) * dt;
+  if (f.h < 0.5 * avn) f.fn_v *= 0.5 + f.h / avn;
+  const double vt = dot(dv_half, t) - (wi * f.li + wj * f.lj);
+  double trial = ft - kt * vt * dt;
+  const double limit = mu * f.fn_el;
+  if (std::abs(trial) > limit) {
+    trial = std::copysign(limit, trial);
+    f.sliding = true;
+  }
+  ft = trial;
+  f.ft = trial;
+  return f;
+}
+
+}  // namespace grains

@@ -1,0 +1,215 @@
+// Verlet list of the periodic deformable cell: O(N) binning in fractional
+// coordinates, half list (i < j) in CSR form, and the transfer of tangential
+// histories across rebuilds and re-sorts.
+//
+// Bins have a side of at least the cutoff 2 R_max + skin in real units at the
+// build, so a pair within the cutoff lies in adjacent bins; with at least 3 bins
+// per axis the 3x3 neighbourhood holds distinct bins and the periodic image of
+// every pair is unique. Smaller cells fall back to the all-pairs minimum image
+// search. The rebuild criterion (System::needs_rebuild) accounts for the
+// largest fluctuating displacement since the build and for the affine
+// contraction of the cell.
+#include <algorithm>
+#include <cmath>
+
+#include "grains/core/error.hpp"
+#include "grains/system.hpp"
+
+namespace grains {
+
+namespace {
+constexpr std::size_t kRowBlock = 64;  // must match system.cpp
+
+template <class T>
+void permute(std::vector<T>& v, const std::vector<std::uint32_t>& order, std::vector<T>& tmp) {
+  tmp.resize(v.size());
+  for (std::size_t k = 0; k < order.size(); ++k) tmp[k] = v[order[k]];
+  v.swap(tmp);
+}
+
+// Row-major bin of a wrapped fractional position.
+inline std::uint32_t bin_index(double s, int nb) {
+  int b = static_cast<int>(s * nb);
+  return static_cast<std::uint32_t>(std::clamp(b, 0, nb - 1));
+}
+}  // namespace
+
+void System::sort_grains(const std::vector<std::uint32_t>& order) {
+  std::vector<double> tmp;
+  for (auto* v : {&g_.sx, &g_.sy, &g_.ux, &g_.uy, &g_.vpx, &g_.vpy, &g_.omega, &g_.theta, &g_.fx,
+                  &g_.fy, &g_.torque, &g_.ext_fx, &g_.ext_fy, &g_.fx_prev, &g_.fy_prev, &g_.radius, &g_.mass, &g_.inv_mass,
+                  &g_.inv_inertia, &g_.sx0, &g_.sy0}) {
+    permute(*v, order, tmp);
+  }
+  std::vector<std::uint32_t> itmp;
+  permute(g_.id, order, itmp);
+  std::vector<std::uint32_t> inv(order.size());
+  for (std::size_t k = 0; k < order.size(); ++k) inv[order[k]] = static_cast<std::uint32_t>(k);
+  for (auto& c : carry_) {
+    std::uint32_t a = inv[c.i], b = inv[c.j];
+    if (a > b) std::swap(a, b);
+    c.i = a;
+    c.j = b;
+  }
+  std::sort(carry_.begin(), carry_.end(), [](const Carry& l, const Carry& r) {
+    return l.i != r.i ? l.i < r.i : l.j < r.j;
+  });
+}
+
+void System::rebuild_neighbors() {
+  const std::size_t n = g_.size();
+  PairList& pl = pairs_;
+  if (pl.start.size() == n + 1) {
+    carry_.clear();
+    for (std::uint32_t i = 0; i < n; ++i) {
+      for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+        if (pl.ft[p] != 0.0) carry_.push_back({i, pl.j[p], pl.ft[p]});
+      }
+    }
+  }
+  for (std::size_t k = 0; k < n; ++k) {
+    g_.sx[k] -= std::floor(g_.sx[k]);
+    g_.sy[k] -= std::floor(g_.sy[k]);
+    if (g_.sx[k] >= 1.0) g_.sx[k] = 0.0;  // -tiny - floor(-tiny) rounds to 1
+    if (g_.sy[k] >= 1.0) g_.sy[k] = 0.0;
+  }
+
+  const double l0 = cell_.length[0], l1 = cell_.length[1];
+  const double skin = integ_.skin;
+  const double cut = 2.0 * rmax_ + skin;
+  if (l0 < 2.0 * cut || l1 < 2.0 * cut) flags_ |= kFlagCellTooSmall;
+  int nbx = static_cast<int>(l0 / cut), nby = static_cast<int>(l1 / cut);
+  // A dilute gas needs no more bins than a few per grain.
+  while (static_cast<std::size_t>(nbx) * nby > 4 * n + 64) {
+    nbx = std::max(3, nbx / 2);
+    nby = std::max(3, nby / 2);
+    if (nbx == 3 && nby == 3) break;
+  }
+  const bool binned = nbx >= 3 && nby >= 3;
+
+  if (binned) {
+    const std::size_t nbins = static_cast<std::size_t>(nbx) * nby;
+    bin_of_.resize(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      bin_of_[k] = bin_index(g_.sy[k], nby) * nbx + bin_index(g_.sx[k], nbx);
+    }
+    // Spatial re-sort for cache locality, every sort_every rebuilds.
+    if (integ_.sort_every > 0 && rebuilds_ % static_cast<std::uint64_t>(integ_.sort_every) == 0) {
+      bin_start_.assign(nbins + 1, 0);
+      for (std::size_t k = 0; k < n; ++k) ++bin_start_[bin_of_[k] + 1];
+      for (std::size_t b = 0; b < nbins; ++b) bin_start_[b + 1] += bin_start_[b];
+      std::vector<std::uint32_t> order(n);
+      std::vector<std::uint32_t> fill(bin_start_.begin(), bin_start_.end() - 1);
+      for (std::size_t k = 0; k < n; ++k) order[fill[bin_of_[k]]++] = static_cast<std::uint32_t>(k);
+      sort_grains(order);
+      for (std::size_t k = 0; k < n; ++k) {
+        bin_of_[k] = bin_index(g_.sy[k], nby) * nbx + bin_index(g_.sx[k], nbx);
+      }
+    }
+    // Counting sort into bins; members of a bin in ascending index order.
+    bin_start_.assign(nbins + 1, 0);
+    for (std::size_t k = 0; k < n; ++k) ++bin_start_[bin_of_[k] + 1];
+    for (std::size_t b = 0; b < nbins; ++b) bin_start_[b + 1] += bin_start_[b];
+    bin_members_.resize(n);
+    row_buf_.assign(bin_start_.begin(), bin_start_.end() - 1);
+    for (std::size_t k = 0; k < n; ++k) bin_members_[row_buf_[bin_of_[k]]++] = static_cast<std::uint32_t>(k);
+  }
+
+  pl.start.resize(n + 1);
+  pl.j.clear();
+  pl.shift_x.clear();
+  pl.shift_y.clear();
+  pl.start[0] = 0;
+  struct Cand {
+    std::uint32_t j;
+    std::int8_t sx, sy;
+  };
+  std::vector<Cand> row;
+  row.reserve(64);
+  for (std::uint32_t i = 0; i < n; ++i) {
+    row.clear();
+    const double sxi = g_.sx[i], syi = g_.sy[i], ri = g_.radius[i];
+    auto consider = [&](std::uint32_t j, std::int8_t shx, std::int8_t shy) {
+      const double rx = l0 * (g_.sx[j] + shx - sxi), ry = l1 * (g_.sy[j] + shy - syi);
+      const double c = ri + g_.radius[j] + skin;
+      if (rx * rx + ry * ry < c * c) row.push_back({j, shx, shy});
+    };
+    if (binned) {
+      const int bx = static_cast<int>(bin_of_[i] % nbx), by = static_cast<int>(bin_of_[i] / nbx);
+      for (int dy = -1; dy <= 1; ++dy) {
+        int cy = by + dy;
+        std::int8_t shy = 0;
+        if (cy < 0) { cy += nby; shy = -1; }
+        if (cy >= nby) { cy -= nby; shy = 1; }
+        for (int dx = -1; dx <= 1; ++dx) {
+          int cx = bx + dx;
+          std::int8_t shx = 0;
+          if (cx < 0) { cx += nbx; shx = -1; }
+          if (cx >= nbx) { cx -= nbx; shx = 1; }
+          const std::size_t b = static_cast<std::size_t>(cy) * nbx + cx;
+          for (std::uint32_t m = bin_start_[b]; m < bin_start_[b + 1]; ++m) {
+            const std::uint32_t j = bin_members_[m];
+            if (j > i) consider(j, shx, shy);
+          }
+        }
+      }
+      std::sort(row.begin(), row.end(), [](const Cand& a, const Cand& b) { return a.j < b.j; });
+    } else {
+      for (std::uint32_t j = i + 1; j < n; ++j) {
+        const double dx = g_.sx[j] - sxi, dy = g_.sy[j] - syi;
+        const std::int8_t shx = dx > 0.5 ? -1 : (dx < -0.5 ? 1 : 0);
+        const std::int8_t shy = dy > 0.5 ? -1 : (dy < -0.5 ? 1 : 0);
+        consider(j, shx, shy);
+      }
+    }
+    for (const Cand& c : row) {
+      pl.j.push_back(c.j);
+      pl.shift_x.push_back(c.sx);
+      pl.shift_y.push_back(c.sy);
+    }
+    pl.start[i + 1] = static_cast<std::uint32_t>(pl.j.size());
+  }
+
+  const std::size_t np = pl.j.size();
+  pl.ft.assign(np, 0.0);
+  pl.sliding.assign(np, 0);
+  pl.damp.resize(np);
+  pl.pfx.assign(np, 0.0);
+  pl.pfy.assign(np, 0.0);
+  pl.ptq_j.assign(np, 0.0);
+  // Merge the carried histories (both sequences sorted by (i, j)).
+  std::size_t c = 0;
+  for (std::uint32_t i = 0; i < n && c < carry_.size(); ++i) {
+    for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1] && c < carry_.size(); ++p) {
+      while (c < carry_.size() && (carry_[c].i < i || (carry_[c].i == i && carry_[c].j < pl.j[p]))) ++c;
+      if (c < carry_.size() && carry_[c].i == i && carry_[c].j == pl.j[p]) pl.ft[p] = carry_[c++].ft;
+    }
+  }
+  carry_.clear();
+  for (std::uint32_t i = 0; i < n; ++i) {
+    for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+      const double mi = g_.mass[i], mj = g_.mass[pl.j[p]];
+      pl.damp[p] = 2.0 * contact_.zeta * std::sqrt(contact_.kn * mi * mj / (mi + mj));
+    }
+  }
+  // Incoming pairs per grain, in ascending pair (hence row) order.
+  pl.in_start.assign(n + 1, 0);
+  for (std::size_t p = 0; p < np; ++p) ++pl.in_start[pl.j[p] + 1];
+  for (std::size_t k = 0; k < n; ++k) pl.in_start[k + 1] += pl.in_start[k];
+  pl.in_pair.resize(np);
+  row_buf_.assign(pl.in_start.begin(), pl.in_start.end() - 1);
+  for (std::size_t p = 0; p < np; ++p) pl.in_pair[row_buf_[pl.j[p]]++] = static_cast<std::uint32_t>(p);
+
+  const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;
+  block_stress_.resize(3 * nrb);
+  block_flags_.resize(nrb);
+  g_.sx0 = g_.sx;
+  g_.sy0 = g_.sy;
+  build_length_[0] = l0;
+  build_length_[1] = l1;
+  max_disp_ = 0.0;
+  force_rebuild_ = false;
+  ++rebuilds_;
+}
+
+}  // namespace grains

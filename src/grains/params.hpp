@@ -1,0 +1,48 @@
+// Model and run parameters of the physics library, in reduced units (SPEC §1):
+// lengths in a (largest diameter), masses in m (mass of a disk of diameter a),
+// stresses in P (2D: force per unit length). Every struct has documented
+// defaults and a validate() that names the offending field and its range.
+#pragma once
+#include <cstdint>
+#include <string>
+
+namespace grains {
+
+// Lever arms of the tangential force (SPEC §3).
+enum class LeverArm {
+  radius,         // l = R (LAMMPS, YADE default; no ratcheting)
+  contact_point,  // l = R - h/2 (exactly objective)
+};
+
+const char* to_string(LeverArm l);
+LeverArm lever_arm_from_string(const std::string& s);  // throws ParameterError
+
+struct ContactParams {
+  double kn = 1e4;    // K_N, normal stiffness (force per unit overlap)
+  double kt = 1e4;    // K_T, tangential stiffness
+  double mu = 0.5;    // Coulomb friction coefficient
+  double zeta = 1.0;  // normal viscous damping, fraction of critical, [0, 1]
+  LeverArm lever_arm = LeverArm::radius;
+  void validate() const;
+};
+
+struct IntegrationParams {
+  double dt = 0.0;          // time step; 0: dt_factor * T_c (SPEC §4)
+  double dt_factor = 0.02;  // dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N))
+  double skin = 0.1;        // Verlet skin, in units of a
+  int threads = 0;          // OpenMP threads; 0: all cores
+  int sort_every = 50;      // spatial re-sort of grains every that many list rebuilds (0: never)
+  double max_overlap = 0.5; // overlap h above this fraction of the smaller radius stops the run
+  double cell_mass_factor = 1.0;  // M_cell of stress-controlled sides / total grain mass
+  void validate() const;
+};
+
+// Equilibrium criterion (SPEC §7e), in units of aP, a^2 P and relative.
+struct EquilibriumTolerances {
+  double force = 1e-4;
+  double torque = 1e-4;
+  double stress = 1e-4;
+  void validate() const;
+};
+
+}  // namespace grains

@@ -1,0 +1,87 @@
+// Isotropic compression to equilibrium; see preparation.hpp.
+#include "grains/protocols/preparation.hpp"
+
+#include <cmath>
+#include <sstream>
+#include <string>
+
+#include "grains/core/error.hpp"
+#include "grains/system.hpp"
+
+namespace grains {
+
+void PreparationParams::validate() const {
+  require(std::isfinite(pressure) && pressure > 0.0, "preparation.pressure", pressure, "> 0");
+  require(std::isfinite(mu_prep) && mu_prep >= 0.0, "preparation.mu", mu_prep, ">= 0");
+  require(std::isfinite(mu_test) && mu_test >= 0.0, "contact.mu", mu_test, ">= 0");
+  tol.validate();
+  require(max_steps >= 1, "preparation.max_steps", max_steps, ">= 1");
+  require(check_every >= 1, "preparation.check_every", check_every, ">= 1");
+  require(record_every >= 1, "preparation.record_every", record_every, ">= 1");
+}
+
+std::string describe_flags(unsigned flags) {
+  std::string s;
+  auto add = [&s](const char* t) { s += s.empty() ? t : std::string("; ") + t; };
+  if (flags & kFlagNonFinite) add("a force, velocity or cell length became NaN or infinite");
+  if (flags & kFlagOverlap) add("an overlap exceeded integration.max_overlap of the smaller radius (time step too large or stiffness too low for the load)");
+  if (flags & kFlagCellTooSmall) add("a cell side shrank below twice the neighbour cutoff 2 (2 R_max + skin)");
+  return s;
+}
+
+void check_stable(const System& sys) {
+  if (sys.flags() == 0) return;
+  std::ostringstream s;
+  s << "simulation unstable at step " << sys.steps() << " (t = " << sys.time()
+    << ", cell " << sys.cell().length[0] << " x " << sys.cell().length[1]
+    << "): " << describe_flags(sys.flags());
+  throw SimulationError(s.str());
+}
+
+PreparationResult prepare_isotropic(System& sys, const PreparationParams& params,
+                                    const RecordObserver& on_record) {
+  params.validate();
+  Cell& cell = sys.cell();
+  for (int a = 0; a < 2; ++a) {
+    cell.control[a] = AxisControl::stress;
+    cell.target_stress[a] = params.pressure;
+  }
+  sys.set_mu(params.mu_prep);
+  sys.compute_forces();
+  PreparationResult res;
+  bool test_mu = params.mu_test == params.mu_prep;
+  if (on_record) on_record(measure(sys, params.pressure), false);
+  while (res.steps < params.max_steps) {
+    sys.step();
+    ++res.steps;
+    const bool check = res.steps % params.check_every == 0;
+    const bool record = res.steps % params.record_every == 0;
+    if (!check && !record) continue;
+    check_stable(sys);
+    const Measurements m = measure(sys, params.pressure);
+    if (record && on_record) on_record(m, false);
+    if (check && is_equilibrium(m, params.tol)) {
+      if (test_mu) {
+        res.equilibrium = true;
+        break;
+      }
+      // The cone widens (or narrows): equilibrium holds again unless mu < mu_prep.
+      sys.set_mu(params.mu_test);
+      sys.compute_forces();
+      test_mu = true;
+      if (is_equilibrium(measure(sys, params.pressure), params.tol)) {
+        res.equilibrium = true;
+        break;
+      }
+    }
+  }
+  if (!test_mu) {
+    sys.set_mu(params.mu_test);
+    sys.compute_forces();
+  }
+  res.final = measure(sys, params.pressure);
+  if (on_record) on_record(res.final, true);
+  return res;
+}
+
+}  // namespace grains

@@ -1,0 +1,50 @@
+// Isotropic compression of a granular gas under a constant pressure (SPEC §7a).
+//
+// Both sides of the cell are stress controlled at sigma^ext = P; the friction
+// coefficient is mu_prep until the equilibrium criterion (SPEC §7e) holds, then
+// the test value mu replaces it. If mu < mu_prep some contacts leave the Coulomb
+// cone, so the compression goes on with mu until equilibrium holds again.
+#pragma once
+#include <cstdint>
+#include <functional>
+
+#include "grains/analysis.hpp"
+#include "grains/params.hpp"
+
+namespace grains {
+
+class System;
+
+struct PreparationParams {
+  double pressure = 1.0;   // P
+  double mu_prep = 0.15;   // friction during the compression
+  double mu_test = 0.5;    // friction set at the end
+  EquilibriumTolerances tol;
+  std::uint64_t max_steps = 20'000'000;
+  std::uint64_t check_every = 200;   // steps between equilibrium checks
+  std::uint64_t record_every = 2000; // steps between recorded measurements
+  void validate() const;
+};
+
+struct PreparationResult {
+  bool equilibrium = false;
+  std::uint64_t steps = 0;  // steps taken by this protocol
+  Measurements final;
+};
+
+// Called with every recorded measurement (and the final one); the flag says
+// whether it is the final state.
+using RecordObserver = std::function<void(const Measurements&, bool final)>;
+
+// Runs the compression on sys. Throws SimulationError with a diagnosis if the
+// system goes unstable; returns equilibrium = false if max_steps ran out.
+PreparationResult prepare_isotropic(System& sys, const PreparationParams& params,
+                                    const RecordObserver& on_record = {});
+
+// Text describing the step flags raised (empty if none).
+std::string describe_flags(unsigned flags);
+
+// Throws SimulationError naming the problem and the state if sys raised flags.
+void check_stable(const System& sys);
+
+}  // namespace grains

@@ -1,0 +1,117 @@
+// Sample generation: random diameters (SPEC §2) and the granular gas of the
+// preparation (SPEC §7a) by random sequential addition with a bin grid.
+#include "grains/sample.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <string>
+
+#include "grains/core/error.hpp"
+
+namespace grains {
+
+void SampleState::resize(std::size_t n) {
+  x.resize(n);
+  y.resize(n);
+  radius.resize(n);
+  vx.assign(n, 0.0);
+  vy.assign(n, 0.0);
+  omega.assign(n, 0.0);
+  theta.assign(n, 0.0);
+  contact_i.clear();
+  contact_j.clear();
+  contact_ft.clear();
+}
+
+void SampleState::validate() const {
+  const std::size_t n = radius.size();
+  require(n >= 2, "sample.n", n, ">= 2");
+  require(std::isfinite(lx) && lx > 0.0, "sample.lx", lx, "> 0");
+  require(std::isfinite(ly) && ly > 0.0, "sample.ly", ly, "> 0");
+  auto same = [n](std::size_t m) { return m == n; };
+  if (!same(x.size()) || !same(y.size()) || !same(vx.size()) || !same(vy.size()) ||
+      !same(omega.size()) || !same(theta.size())) {
+    throw ParameterError("sample: per-grain arrays must all have " + std::to_string(n) + " entries");
+  }
+  if (contact_i.size() != contact_j.size() || contact_i.size() != contact_ft.size()) {
+    throw ParameterError("sample: contact_i, contact_j and contact_ft must have equal sizes");
+  }
+  double rmax = 0.0;
+  for (std::size_t k = 0; k < n; ++k) {
+    require(std::isfinite(radius[k]) && radius[k] > 0.0, "sample.radius[" + std::to_string(k) + "]",
+            radius[k], "> 0");
+    require(std::isfinite(x[k]) && std::isfinite(y[k]), "sample.position[" + std::to_string(k) + "]",
+            x[k], "finite");
+    rmax = std::max(rmax, radius[k]);
+  }
+  for (std::size_t c = 0; c < contact_i.size(); ++c) {
+    require(contact_i[c] < n && contact_j[c] < n && contact_i[c] != contact_j[c],
+            "sample.contact[" + std::to_string(c) + "]", contact_i[c], "a pair of distinct grains < n");
+  }
+  require(std::min(lx, ly) > 4.0 * rmax, "sample.cell", std::min(lx, ly),
+          "larger than 4 times the largest radius");
+}
+
+std::vector<double> random_radii(std::size_t n, Random& rng) {
+  std::vector<double> r(n);
+  for (auto& v : r) v = 0.5 * rng.uniform(0.5, 1.0);
+  return r;
+}
+
+SampleState make_gas(std::size_t n, double phi, std::uint64_t seed) {
+  require(n >= 2, "sample.n", n, ">= 2");
+  require(phi > 0.0 && phi <= 0.5, "preparation.phi_gas", phi, "in (0, 0.5]");
+  Random rng(seed);
+  std::vector<double> radii = random_radii(n, rng);
+  double solid = 0.0;
+  for (double r : radii) solid += std::numbers::pi * r * r;
+  const double side = std::sqrt(solid / phi);
+  SampleState s;
+  s.resize(n);
+  s.lx = s.ly = side;
+  // Insert the largest disks first (ids keep the draw order).
+  std::vector<std::uint32_t> order(n);
+  for (std::size_t k = 0; k < n; ++k) order[k] = static_cast<std::uint32_t>(k);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::uint32_t a, std::uint32_t b) { return radii[a] > radii[b]; });
+  const double cell = 1.0;  // >= largest diameter
+  const int nb = std::max(1, static_cast<int>(side / cell));
+  const double bsize = side / nb;
+  std::vector<std::vector<std::uint32_t>> bins(static_cast<std::size_t>(nb) * nb);
+  auto wrap = [side](double d) { return d - side * std::round(d / side); };
+  for (std::uint32_t k : order) {
+    const double r = radii[k];
+    bool placed = false;
+    for (int attempt = 0; attempt < 100000 && !placed; ++attempt) {
+      const double px = rng.uniform() * side, py = rng.uniform() * side;
+      const int bx = std::min(nb - 1, static_cast<int>(px / bsize));
+      const int by = std::min(nb - 1, static_cast<int>(py / bsize));
+      bool free = true;
+      for (int dy = -1; dy <= 1 && free; ++dy) {
+        for (int dx = -1; dx <= 1 && free; ++dx) {
+          const int cx = ((bx + dx) % nb + nb) % nb, cy = ((by + dy) % nb + nb) % nb;
+          for (std::uint32_t m : bins[static_cast<std::size_t>(cy) * nb + cx]) {
+            const double ddx = wrap(s.x[m] - px), ddy = wrap(s.y[m] - py);
+            const double c = r + radii[m];
+            if (ddx * ddx + ddy * ddy < c * c) {
+              free = false;
+              break;
+            }
+          }
+        }
+      }
+      if (free) {
+        s.x[k] = px;
+        s.y[k] = py;
+        s.radius[k] = r;
+        bins[static_cast<std::size_t>(by) * nb + bx].push_back(k);
+        placed = true;
+      }
+    }
+    if (!placed) throw ParameterError("preparation.phi_gas: could not place all disks at this solid fraction");
+  }
+  return s;
+}
+
+}  // namespace grains

@@ -1,0 +1,43 @@
+// A sample as plain data, in the input order of the grains (stable ids):
+// what files hold and what a System is built from and exported to.
+// Positions are Cartesian in [0, L); velocities are the fluctuating part u.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "grains/core/random.hpp"
+
+namespace grains {
+
+struct SampleState {
+  double lx = 0.0, ly = 0.0;          // cell sides L_1, L_2
+  double vlx = 0.0, vly = 0.0;        // dL/dt
+  std::vector<double> x, y, radius;
+  std::vector<double> vx, vy, omega, theta;
+  // Contacts with history (i < j, indices in this order), ft along t = perp(n).
+  std::vector<std::uint32_t> contact_i, contact_j;
+  std::vector<double> contact_ft;
+  double time = 0.0;
+  std::uint64_t steps = 0;
+
+  std::size_t size() const { return radius.size(); }
+  // Zero velocities, angles and contacts for n grains (positions, radii untouched).
+  void resize(std::size_t n);
+  // Throws ParameterError for inconsistent sizes, non-positive radii, a grain
+  // outside the cell or a cell too small for its grains.
+  void validate() const;
+};
+
+// Diameters uniform on [a/2, a] (SPEC §2) from the generator.
+std::vector<double> random_radii(std::size_t n, Random& rng);
+
+// Random non-overlapping disks at solid fraction phi in a square periodic cell
+// (random sequential addition, largest disks first). Throws ParameterError if
+// n < 2 or phi is outside (0, 0.5].
+SampleState make_gas(std::size_t n, double phi, std::uint64_t seed);
+
+// Mass and moment of inertia of homogeneous disks (SPEC §2): m = (d/a)^2, I = m d^2 / 8.
+inline double disk_mass(double radius) { return 4.0 * radius * radius; }
+inline double disk_inertia(double radius) { return disk_mass(radius) * radius * radius * 0.5; }
+
+}  // namespace grains

@@ -1,0 +1,450 @@
+// Time stepping of the periodic disk system; see system.hpp for the stages.
+//
+// Determinism: every sum over grains or pairs is done in a fixed order that does
+// not depend on the number of threads (rows of the half list in index order,
+// then incoming pairs in index order; stress and other reductions by fixed-size
+// blocks summed serially). One parallel region per step; stage functions use
+// orphaned work-sharing loops, so they also run serially outside of it.
+#include "grains/system.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include "grains/contact.hpp"
+#include "grains/core/error.hpp"
+
+namespace grains {
+
+namespace {
+constexpr std::size_t kRowBlock = 64;    // rows per stress partial sum
+constexpr std::size_t kGrainBlock = 256; // grains per partial sum in the kicks
+
+std::size_t blocks_of(std::size_t n, std::size_t b) { return (n + b - 1) / b; }
+}  // namespace
+
+double contact_period(double kn, double min_mass) {
+  return 2.0 * std::numbers::pi * std::sqrt(min_mass / (2.0 * kn));
+}
+
+void Grains::resize(std::size_t n) {
+  for (auto* v : {&sx, &sy, &ux, &uy, &vpx, &vpy, &omega, &theta, &fx, &fy, &torque, &ext_fx,
+                  &ext_fy, &fx_prev, &fy_prev, &radius, &mass, &inv_mass, &inv_inertia, &sx0, &sy0}) {
+    v->assign(n, 0.0);
+  }
+  id.resize(n);
+  for (std::size_t k = 0; k < n; ++k) id[k] = static_cast<std::uint32_t>(k);
+}
+
+System::System(const SampleState& sample, const ContactParams& contact,
+               const IntegrationParams& integration)
+    : contact_(contact), integ_(integration) {
+  contact_.validate();
+  integ_.validate();
+  sample.validate();
+  const std::size_t n = sample.size();
+  g_.resize(n);
+  double total_mass = 0.0, min_mass = 1e300;
+  for (std::size_t k = 0; k < n; ++k) {
+    g_.sx[k] = sample.x[k] / sample.lx;
+    g_.sy[k] = sample.y[k] / sample.ly;
+    g_.ux[k] = sample.vx[k];
+    g_.uy[k] = sample.vy[k];
+    g_.vpx[k] = sample.vx[k];
+    g_.vpy[k] = sample.vy[k];
+    g_.omega[k] = sample.omega[k];
+    g_.theta[k] = sample.theta[k];
+    const double r = sample.radius[k];
+    g_.radius[k] = r;
+    g_.mass[k] = disk_mass(r);
+    g_.inv_mass[k] = 1.0 / disk_mass(r);
+    g_.inv_inertia[k] = 1.0 / disk_inertia(r);
+    total_mass += g_.mass[k];
+    min_mass = std::min(min_mass, g_.mass[k]);
+    rmax_ = std::max(rmax_, r);
+  }
+  cell_.length[0] = sample.lx;
+  cell_.length[1] = sample.ly;
+  cell_.velocity[0] = sample.vlx;
+  cell_.velocity[1] = sample.vly;
+  cell_.mass = integ_.cell_mass_factor * total_mass;
+  threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();
+  dt_ = integ_.dt > 0.0 ? integ_.dt : integ_.dt_factor * contact_period(contact_.kn, min_mass);
+  time_ = sample.time;
+  steps_ = sample.steps;
+  for (std::size_t c = 0; c < sample.contact_i.size(); ++c) {
+    std::uint32_t a = sample.contact_i[c], b = sample.contact_j[c];
+    if (a > b) std::swap(a, b);
+    carry_.push_back({a, b, sample.contact_ft[c]});
+  }
+  std::sort(carry_.begin(), carry_.end(), [](const Carry& l, const Carry& r) {
+    return l.i != r.i ? l.i < r.i : l.j < r.j;
+  });
+  compute_forces();
+}
+
+void System::set_mu(double mu) {
+  require(mu >= 0.0 && std::isfinite(mu), "contact.mu", mu, ">= 0");
+  contact_.mu = mu;
+}
+
+void System::set_contact(const ContactParams& c) {
+  c.validate();
+  contact_ = c;
+  force_rebuild_ = true;  // damping coefficients are cached per pair
+}
+
+std::vector<std::uint32_t> System::index_of_id() const {
+  std::vector<std::uint32_t> idx(g_.size());
+  for (std::size_t k = 0; k < g_.size(); ++k) idx[g_.id[k]] = static_cast<std::uint32_t>(k);
+  return idx;
+}
+
+SampleState System::export_state() const {
+  SampleState s;
+  const std::size_t n = g_.size();
+  s.resize(n);
+  s.lx = cell_.length[0];
+  s.ly = cell_.length[1];
+  s.vlx = cell_.velocity[0];
+  s.vly = cell_.velocity[1];
+  s.time = time_;
+  s.steps = steps_;
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::uint32_t o = g_.id[k];
+    const double fx = g_.sx[k] - std::floor(g_.sx[k]);
+    const double fy = g_.sy[k] - std::floor(g_.sy[k]);
+    s.x[o] = fx < 1.0 ? s.lx * fx : 0.0;
+    s.y[o] = fy < 1.0 ? s.ly * fy : 0.0;
+    s.radius[o] = g_.radius[k];
+    s.vx[o] = g_.ux[k];
+    s.vy[o] = g_.uy[k];
+    s.omega[o] = g_.omega[k];
+    s.theta[o] = g_.theta[k];
+  }
+  for (std::uint32_t i = 0; i < n; ++i) {
+    for (std::size_t p = pairs_.start[i]; p < pairs_.start[i + 1]; ++p) {
+      const Vec2 r = branch(i, p);
+      const double rs = g_.radius[i] + g_.radius[pairs_.j[p]];
+      if (dot(r, r) >= rs * rs) continue;
+      std::uint32_t a = g_.id[i], b = g_.id[pairs_.j[p]];
+      if (a > b) std::swap(a, b);  // F_T is invariant under the swap (t flips with n)
+      s.contact_i.push_back(a);
+      s.contact_j.push_back(b);
+      s.contact_ft.push_back(pairs_.ft[p]);
+    }
+  }
+  // Contacts in (i, j) order, independent of the internal ordering of grains.
+  std::vector<std::size_t> order(s.contact_i.size());
+  for (std::size_t c = 0; c < order.size(); ++c) order[c] = c;
+  std::sort(order.begin(), order.end(), [&](std::size_t l, std::size_t r) {
+    return s.contact_i[l] != s.contact_i[r] ? s.contact_i[l] < s.contact_i[r]
+                                            : s.contact_j[l] < s.contact_j[r];
+  });
+  SampleState sorted = s;
+  for (std::size_t c = 0; c < order.size(); ++c) {
+    sorted.contact_i[c] = s.contact_i[order[c]];
+    sorted.contact_j[c] = s.contact_j[order[c]];
+    sorted.contact_ft[c] = s.contact_ft[order[c]];
+  }
+  return sorted;
+}
+
+void System::compute_forces() {
+  if (force_rebuild_ || needs_rebuild()) rebuild_neighbors();
+  for (int a = 0; a < 2; ++a) vpred_cell_[a] = cell_.velocity[a];
+  g_.vpx = g_.ux;  // full-step velocities are the current ones
+  g_.vpy = g_.uy;
+  const double saved = dt_;
+  // dt = 0: evaluate without advancing the tangential springs (Coulomb still applies).
+  dt_ = 0.0;
+#pragma omp parallel num_threads(threads_) if (threads_ > 1)
+  { evaluate_forces(); }
+  dt_ = saved;
+  g_.fx_prev = g_.fx;  // no earlier force: the predictor starts at first order
+  g_.fy_prev = g_.fy;
+  kinetic_stress();
+  integrate_cell(false);
+}
+
+void System::step() {
+#pragma omp parallel num_threads(threads_) if (threads_ > 1)
+  {
+    kick_drift();
+#pragma omp single
+    {
+      max_disp_ = 0.0;
+      for (double d : block_disp_) max_disp_ = std::max(max_disp_, d);
+      if (force_rebuild_ || needs_rebuild()) rebuild_neighbors();
+    }
+    evaluate_forces();
+    kick();
+  }
+  kinetic_stress();
+  integrate_cell(true);
+  time_ += dt_;
+  ++steps_;
+}
+
+void System::run(std::uint64_t nsteps) {
+  for (std::uint64_t k = 0; k < nsteps; ++k) step();
+}
+
+// Stage 1: first half kick of grains and cell, drift, predicted velocities.
+void System::kick_drift() {
+  const double dt = dt_, hdt = 0.5 * dt_;
+#pragma omp single
+  {
+    for (int a = 0; a < 2; ++a) {
+      cell_.velocity[a] += hdt * cell_.acceleration[a];
+      vpred_cell_[a] = cell_.velocity[a] + hdt * cell_.acceleration[a];
+      mid_length_[a] = cell_.length[a] + 0.5 * dt * cell_.velocity[a];
+      cell_.length[a] += dt * cell_.velocity[a];
+    }
+    block_disp_.assign(blocks_of(g_.size(), kGrainBlock), 0.0);
+  }
+  const double inv_l0 = 1.0 / mid_length_[0], inv_l1 = 1.0 / mid_length_[1];
+  const double l0 = cell_.length[0], l1 = cell_.length[1];
+  const std::size_t n = g_.size();
+  const long nb = static_cast<long>(blocks_of(n, kGrainBlock));
+  double* __restrict sx = g_.sx.data();
+  double* __restrict sy = g_.sy.data();
+  double* __restrict ux = g_.ux.data();
+  double* __restrict uy = g_.uy.data();
+  double* __restrict w = g_.omega.data();
+  double* __restrict th = g_.theta.data();
+  double* __restrict vpx = g_.vpx.data();
+  double* __restrict vpy = g_.vpy.data();
+  const double* __restrict fx = g_.fx.data();
+  const double* __restrict fy = g_.fy.data();
+  double* __restrict fxp = g_.fx_prev.data();
+  double* __restrict fyp = g_.fy_prev.data();
+  const double* __restrict tq = g_.torque.data();
+  const double* __restrict im = g_.inv_mass.data();
+  const double* __restrict ii = g_.inv_inertia.data();
+  const double* __restrict sx0 = g_.sx0.data();
+  const double* __restrict sy0 = g_.sy0.data();
+#pragma omp for schedule(static)
+  for (long b = 0; b < nb; ++b) {
+    const std::size_t lo = static_cast<std::size_t>(b) * kGrainBlock;
+    const std::size_t hi = std::min(n, lo + kGrainBlock);
+    double dmax = 0.0;
+    for (std::size_t k = lo; k < hi; ++k) {
+      const double ax = fx[k] * im[k], ay = fy[k] * im[k];
+      // a over [t + dt/2, t + dt] extrapolated from a(t) and a(t - dt): a(t + 3dt/4).
+      const double px = (1.75 * fx[k] - 0.75 * fxp[k]) * im[k];
+      const double py = (1.75 * fy[k] - 0.75 * fyp[k]) * im[k];
+      fxp[k] = fx[k];
+      fyp[k] = fy[k];
+      ux[k] += hdt * ax;
+      uy[k] += hdt * ay;
+      w[k] += hdt * tq[k] * ii[k];
+      sx[k] += dt * ux[k] * inv_l0;
+      sy[k] += dt * uy[k] * inv_l1;
+      th[k] += dt * w[k];
+      vpx[k] = ux[k] + hdt * px;
+      vpy[k] = uy[k] + hdt * py;
+      const double dx = l0 * (sx[k] - sx0[k]), dy = l1 * (sy[k] - sy0[k]);
+      dmax = std::max(dmax, dx * dx + dy * dy);
+    }
+    block_disp_[b] = std::sqrt(dmax);
+  }
+}
+
+// Stage 3: contact forces, Love-Weber contact stress, fixed-order gather.
+void System::evaluate_forces() {
+  switch (contact_.lever_arm) {
+    case LeverArm::radius: evaluate_forces_impl<LeverArm::radius>(); break;
+    case LeverArm::contact_point: evaluate_forces_impl<LeverArm::contact_point>(); break;
+  }
+}
+
+template <LeverArm Lever>
+void System::evaluate_forces_impl() {
+  const std::size_t n = g_.size();
+  const double l0 = cell_.length[0], l1 = cell_.length[1];
+  // Affine velocity gradients D = diag(L'/L) at the half step and predicted.
+  const double dh0 = cell_.velocity[0] / l0, dh1 = cell_.velocity[1] / l1;
+  const double dp0 = vpred_cell_[0] / l0, dp1 = vpred_cell_[1] / l1;
+  const double kn = contact_.kn, kt = contact_.kt, mu = contact_.mu, dt = dt_;
+  const double max_overlap = integ_.max_overlap;
+  const double* __restrict sx = g_.sx.data();
+  const double* __restrict sy = g_.sy.data();
+  const double* __restrict ux = g_.ux.data();
+  const double* __restrict uy = g_.uy.data();
+  const double* __restrict vpx = g_.vpx.data();
+  const double* __restrict vpy = g_.vpy.data();
+  const double* __restrict w = g_.omega.data();
+  const double* __restrict rad = g_.radius.data();
+  const double* __restrict efx = g_.ext_fx.data();
+  const double* __restrict efy = g_.ext_fy.data();
+  double* __restrict fx = g_.fx.data();
+  double* __restrict fy = g_.fy.data();
+  double* __restrict tq = g_.torque.data();
+  const std::uint32_t* __restrict start = pairs_.start.data();
+  const std::uint32_t* __restrict pj = pairs_.j.data();
+  const std::int8_t* __restrict shx = pairs_.shift_x.data();
+  const std::int8_t* __restrict shy = pairs_.shift_y.data();
+  const double* __restrict damp = pairs_.damp.data();
+  double* __restrict ft = pairs_.ft.data();
+  std::uint8_t* __restrict sliding = pairs_.sliding.data();
+  double* __restrict pfx = pairs_.pfx.data();
+  double* __restrict pfy = pairs_.pfy.data();
+  double* __restrict ptj = pairs_.ptq_j.data();
+  double* __restrict bs = block_stress_.data();
+  unsigned* __restrict bflag = block_flags_.data();
+  const long nrb = static_cast<long>(blocks_of(n, kRowBlock));
+
+#pragma omp for schedule(static)
+  for (long b = 0; b < nrb; ++b) {
+    const std::size_t lo = static_cast<std::size_t>(b) * kRowBlock;
+    const std::size_t hi = std::min(n, lo + kRowBlock);
+    double sxx = 0.0, syy = 0.0, sxy = 0.0;
+    unsigned flags = 0;
+    for (std::size_t i = lo; i < hi; ++i) {
+      double fxi = efx[i], fyi = efy[i], tqi = 0.0;
+      const double sxi = sx[i], syi = sy[i], ri = rad[i];
+      const double uxi = ux[i], uyi = uy[i], vxi = vpx[i], vyi = vpy[i], wi = w[i];
+      for (std::uint32_t p = start[i]; p < start[i + 1]; ++p) {
+        const std::uint32_t j = pj[p];
+        const Vec2 r{l0 * (sx[j] + shx[p] - sxi), l1 * (sy[j] + shy[p] - syi)};
+        const double rj = rad[j];
+        const Vec2 dvh{ux[j] - uxi + dh0 * r.x, uy[j] - uyi + dh1 * r.y};
+        const Vec2 dvp{vpx[j] - vxi + dp0 * r.x, vpy[j] - vyi + dp1 * r.y};
+        const PairForce f =
+            contact_force<Lever>(r, ri, rj, dvh, dvp, wi, w[j], kn, kt, mu, damp[p], dt, ft[p]);
+        if (!f.touching) {
+          // Apart, or only the pre-contact share of the viscous force (contact.hpp).
+          sliding[p] = 0;
+          pfx[p] = f.fn_v * f.n.x;
+          pfy[p] = f.fn_v * f.n.y;
+          ptj[p] = 0.0;
+          fxi -= pfx[p];
+          fyi -= pfy[p];
+          sxx += pfx[p] * r.x;
+          syy += pfy[p] * r.y;
+          sxy += 0.5 * (pfx[p] * r.y + pfy[p] * r.x);
+          continue;
+        }
+        const Vec2 t = perp(f.n);
+        const double fn = f.fn_el + f.fn_v;
+        const double fxj = fn * f.n.x + f.ft * t.x;
+        const double fyj = fn * f.n.y + f.ft * t.y;
+        pfx[p] = fxj;
+        pfy[p] = fyj;
+        ptj[p] = -f.lj * f.ft;
+        sliding[p] = f.sliding;
+        fxi -= fxj;
+        fyi -= fyj;
+        tqi -= f.li * f.ft;
+        sxx += fxj * r.x;
+        syy += fyj * r.y;
+        sxy += 0.5 * (fxj * r.y + fyj * r.x);
+        if (f.h > max_overlap * std::min(ri, rj)) flags |= kFlagOverlap;
+      }
+      fx[i] = fxi;
+      fy[i] = fyi;
+      tq[i] = tqi;
+    }
+    bs[3 * b] = sxx;
+    bs[3 * b + 1] = syy;
+    bs[3 * b + 2] = sxy;
+    bflag[b] = flags;
+  }
+
+  const std::uint32_t* __restrict in_start = pairs_.in_start.data();
+  const std::uint32_t* __restrict in_pair = pairs_.in_pair.data();
+#pragma omp for schedule(static)
+  for (long k = 0; k < static_cast<long>(n); ++k) {
+    double a = fx[k], c = fy[k], t = tq[k];
+    for (std::uint32_t q = in_start[k]; q < in_start[k + 1]; ++q) {
+      const std::uint32_t p = in_pair[q];
+      a += pfx[p];
+      c += pfy[p];
+      t += ptj[p];
+    }
+    fx[k] = a;
+    fy[k] = c;
+    tq[k] = t;
+  }
+
+#pragma omp single
+  {
+    double sxx = 0.0, syy = 0.0, sxy = 0.0;
+    unsigned flags = 0;
+    for (long b = 0; b < nrb; ++b) {
+      sxx += bs[3 * b];
+      syy += bs[3 * b + 1];
+      sxy += bs[3 * b + 2];
+      flags |= bflag[b];
+    }
+    const double inv_a = 1.0 / cell_.area();
+    contact_stress_ = {sxx * inv_a, syy * inv_a, sxy * inv_a};
+    flags_ |= flags;
+  }
+}
+
+// Stage 4: second half kick.
+void System::kick() {
+  const double hdt = 0.5 * dt_;
+  const long n = static_cast<long>(g_.size());
+  double* __restrict ux = g_.ux.data();
+  double* __restrict uy = g_.uy.data();
+  double* __restrict w = g_.omega.data();
+  const double* __restrict fx = g_.fx.data();
+  const double* __restrict fy = g_.fy.data();
+  const double* __restrict tq = g_.torque.data();
+  const double* __restrict im = g_.inv_mass.data();
+  const double* __restrict ii = g_.inv_inertia.data();
+#pragma omp for schedule(static)
+  for (long k = 0; k < n; ++k) {
+    ux[k] += hdt * fx[k] * im[k];
+    uy[k] += hdt * fy[k] * im[k];
+    w[k] += hdt * tq[k] * ii[k];
+  }
+}
+
+// Kinetic part of the Love-Weber stress, sum of m u_a u_b, serial in index order.
+void System::kinetic_stress() {
+  double kxx = 0.0, kyy = 0.0, kxy = 0.0;
+  bool finite = true;
+  for (std::size_t k = 0; k < g_.size(); ++k) {
+    const double m = g_.mass[k];
+    kxx += m * g_.ux[k] * g_.ux[k];
+    kyy += m * g_.uy[k] * g_.uy[k];
+    kxy += m * g_.ux[k] * g_.uy[k];
+    finite = finite && std::isfinite(g_.fx[k] + g_.fy[k] + g_.torque[k] + g_.omega[k]);
+  }
+  if (!finite) flags_ |= kFlagNonFinite;
+  const double inv_a = 1.0 / cell_.area();
+  stress_ = {contact_stress_.xx + kxx * inv_a, contact_stress_.yy + kyy * inv_a,
+             contact_stress_.xy + kxy * inv_a};
+}
+
+// Stage 5: M_cell L'' = (sigma^int - sigma^ext) A / L for stress-controlled sides.
+void System::integrate_cell(bool second_half_kick) {
+  const double sig[2] = {stress_.xx, stress_.yy};
+  for (int a = 0; a < 2; ++a) {
+    if (cell_.control[a] == AxisControl::stress) {
+      const double face = cell_.area() / cell_.length[a];
+      cell_.acceleration[a] = (sig[a] - cell_.target_stress[a]) * face / cell_.mass;
+      if (second_half_kick) cell_.velocity[a] += 0.5 * dt_ * cell_.acceleration[a];
+    } else {
+      cell_.acceleration[a] = 0.0;
+    }
+    if (!std::isfinite(cell_.length[a] + cell_.velocity[a])) flags_ |= kFlagNonFinite;
+  }
+}
+
+bool System::needs_rebuild() const {
+  if (pairs_.start.size() != g_.size() + 1) return true;
+  double lambda = 1.0;
+  for (int a = 0; a < 2; ++a) lambda = std::max(lambda, build_length_[a] / cell_.length[a]);
+  // A pair out of the list at the build may now touch only if this bound is violated
+  // (grains moved by max_disp_ each, plus the affine shrink of the cell).
+  return (lambda - 1.0) * 2.0 * rmax_ + 2.0 * lambda * max_disp_ > integ_.skin;
+}
+
+}  // namespace grains

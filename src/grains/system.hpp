@@ -1,0 +1,130 @@
+// The simulation: grains, periodic cell, Verlet list, contact law, integrator.
+//
+// One time step (step()) is this fixed sequence of stages (velocity Verlet,
+// SPEC §4):
+//   1. kick_drift     u += dt/2 F/m, omega += dt/2 T/I; L' += dt/2 L''; s += dt u/L;
+//                     L += dt L'; predicted velocities u + dt/2 F/m for damping
+//   2. neighbors      rebuild the Verlet list when the skin criterion (with the
+//                     affine motion of the cell) says so
+//   3. forces         contact law on every listed pair, fixed-order gather
+//   4. kick           u += dt/2 F/m, omega += dt/2 T/I; kinetic stress
+//   5. cell           Love-Weber stress, L'' of stress-controlled sides, L' += dt/2 L''
+// Protocols act between steps (setting cell controls, external forces, mu).
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "grains/params.hpp"
+#include "grains/sample.hpp"
+#include "grains/state.hpp"
+
+namespace grains {
+
+// Flags raised by the hot loops (never exceptions); checked by drivers.
+enum StepFlag : unsigned {
+  kFlagNonFinite = 1u,     // a force, velocity or cell length is NaN or infinite
+  kFlagOverlap = 2u,       // an overlap exceeded max_overlap of the smaller radius
+  kFlagCellTooSmall = 4u,  // a side shrank below twice the neighbour cutoff
+};
+
+// Total (elastic + viscous + kinetic) Love-Weber stress, compression positive.
+struct StressTensor {
+  double xx = 0.0, yy = 0.0, xy = 0.0;
+};
+
+class System {
+ public:
+  // Takes the sample and the parameters; dt is resolved from dt_factor if 0.
+  System(const SampleState& sample, const ContactParams& contact,
+         const IntegrationParams& integration);
+
+  void step();
+  void run(std::uint64_t nsteps);
+
+  // Accessors. Mutating the state directly is allowed between steps; call
+  // invalidate_neighbors() after moving grains by hand.
+  const Grains& grains() const { return g_; }
+  Grains& grains() { return g_; }
+  const Cell& cell() const { return cell_; }
+  Cell& cell() { return cell_; }
+  const PairList& pairs() const { return pairs_; }
+  const ContactParams& contact() const { return contact_; }
+  const IntegrationParams& integration() const { return integ_; }
+  double dt() const { return dt_; }
+  double time() const { return time_; }
+  std::uint64_t steps() const { return steps_; }
+  std::uint64_t rebuilds() const { return rebuilds_; }
+  int threads() const { return threads_; }
+  unsigned flags() const { return flags_; }
+  // Total Love-Weber stress of the last force evaluation (drives the cell).
+  const StressTensor& stress() const { return stress_; }
+
+  // Change the friction coefficient (e.g. mu_prep -> mu): tangential forces above the
+  // new Coulomb bound are clipped at the next step.
+  void set_mu(double mu);
+  // Damping coefficients depend on zeta and K_N: recomputed at the next rebuild.
+  void set_contact(const ContactParams& c);
+  void invalidate_neighbors() { force_rebuild_ = true; }
+  // Evaluates forces and stress for the current positions without moving anything
+  // (after construction or after a by-hand change); keeps the contact history.
+  void compute_forces();
+
+  // Grain index (after internal re-sorting) of stable id k.
+  std::vector<std::uint32_t> index_of_id() const;
+  // Plain-data copy in stable-id order, with contact histories.
+  SampleState export_state() const;
+
+  // Real branch vector r_ij = r_j - r_i of listed pair p (row i).
+  Vec2 branch(std::uint32_t i, std::size_t p) const {
+    return {cell_.length[0] * (g_.sx[pairs_.j[p]] + pairs_.shift_x[p] - g_.sx[i]),
+            cell_.length[1] * (g_.sy[pairs_.j[p]] + pairs_.shift_y[p] - g_.sy[i])};
+  }
+
+ private:
+  struct Carry {  // tangential history carried across a rebuild
+    std::uint32_t i, j;
+    double ft;
+  };
+  void kick_drift();
+  bool needs_rebuild() const;
+  void rebuild_neighbors();
+  void sort_grains(const std::vector<std::uint32_t>& order);
+  void evaluate_forces();
+  template <LeverArm Lever>
+  void evaluate_forces_impl();
+  void kick();
+  void kinetic_stress();
+  void integrate_cell(bool second_half_kick);
+
+  Grains g_;
+  Cell cell_;
+  PairList pairs_;
+  ContactParams contact_;
+  IntegrationParams integ_;
+  double dt_ = 0.0;
+  double time_ = 0.0;
+  std::uint64_t steps_ = 0;
+  std::uint64_t rebuilds_ = 0;
+  int threads_ = 1;
+  unsigned flags_ = 0;
+  bool force_rebuild_ = true;
+  double max_disp_ = 0.0;        // largest |L (s - s0)| since the last build
+  double build_length_[2] = {1.0, 1.0};
+  double rmax_ = 0.0;
+  double vpred_cell_[2] = {0.0, 0.0};  // predicted L' at the force evaluation
+  double mid_length_[2] = {1.0, 1.0};  // L at the half step (drift of s)
+  StressTensor stress_;                // contact + kinetic
+  StressTensor contact_stress_;        // contacts only (elastic + viscous)
+  std::vector<double> block_stress_;   // per row-block partial sums (xx, yy, xy)
+  std::vector<unsigned> block_flags_;
+  std::vector<double> block_disp_;
+  std::vector<Carry> carry_;
+  // Reused buffers of the rebuild (no allocation once warm).
+  std::vector<std::uint32_t> bin_of_, bin_start_, bin_members_, row_buf_;
+  std::vector<std::int8_t> row_shx_, row_shy_;
+};
+
+// T_c = 2 pi sqrt(m_min / (2 K_N)): contact period of the two lightest grains.
+double contact_period(double kn, double min_mass);
+
+}  // namespace grains

@@ -1,0 +1,531 @@
+// Study file parsing, overrides, validation and writing.
+// Every key is described once, in study_key_table(): section, name, kind,
+// accessor into Study, allowed range, unit and doc line. parse_study, validate,
+// to_toml, the unknown-key messages and study_keys() all read that one table,
+// so a new key is one new line there (plus its struct field and docs row).
+#include "io/config.hpp"
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <system_error>
+#include <type_traits>
+#include <utility>
+#include <variant>
+
+namespace grains::io {
+namespace {
+
+constexpr std::int64_t int64_max = std::numeric_limits<std::int64_t>::max();
+
+// Storage of one key inside its owner. Owner is Study for the sections; a later
+// [[stage]] table would get its own Owner type and key table, same machinery.
+template <class T, class Owner>
+struct Field {
+  T& (*ref)(Owner&);
+  const T& (*get)(const Owner&);
+};
+
+// Field for member Member of section Section of Study. The lambdas capture
+// nothing (the pointers are template arguments), so they decay to pointers.
+template <auto Section, auto Member>
+constexpr auto study_field() {
+  using T = std::remove_cvref_t<decltype((std::declval<Study&>().*Section).*Member)>;
+  return Field<T, Study>{[](Study& s) -> T& { return (s.*Section).*Member; },
+                         [](const Study& s) -> const T& { return (s.*Section).*Member; }};
+}
+
+template <class Owner>
+struct IntRule {
+  Field<std::int64_t, Owner> field;
+  std::int64_t lo, hi;  // closed interval
+};
+
+struct Bound {
+  double value;
+  bool open;
+};
+constexpr Bound closed(double v) {
+  return {v, false};
+}
+constexpr Bound open(double v) {
+  return {v, true};
+}
+
+template <class Owner>
+struct RealRule {
+  Field<double, Owner> field;
+  Bound lo, hi;
+};
+
+// A string key is either one of `choices`, or (when `suffixes` is set) empty
+// or a path ending in one of the suffixes.
+template <class Owner>
+struct TextRule {
+  Field<std::string, Owner> field;
+  std::vector<std::string_view> choices;
+  std::vector<std::string_view> suffixes;
+};
+
+template <class Owner>
+using Rule = std::variant<IntRule<Owner>, RealRule<Owner>, TextRule<Owner>>;
+
+template <class Owner>
+struct Key {
+  std::string_view section;
+  std::string_view name;
+  Rule<Owner> rule;
+  std::string_view unit;
+  std::string_view doc;
+};
+
+struct Section {
+  std::string_view name;
+  std::string_view doc;
+};
+
+// Sections in file order. Arrays of tables ([[stage]]) would get their own list.
+const std::vector<Section>& study_sections() {
+  static const std::vector<Section> sections = {
+      {"sample", "the grains: generated from a seed, or read from a file"},
+      {"contact", "grain-grain contact law during the tests"},
+      {"integration", "time step and threads"},
+      {"cell", "periodic deformable cell"},
+      {"preparation", "isotropic compression from a granular gas"},
+  };
+  return sections;
+}
+
+template <auto S, auto M>
+Key<Study> int_key(std::string_view section, std::string_view name, std::int64_t lo,
+                   std::int64_t hi, std::string_view unit, std::string_view doc) {
+  return {section, name, IntRule<Study>{study_field<S, M>(), lo, hi}, unit, doc};
+}
+
+template <auto S, auto M>
+Key<Study> real_key(std::string_view section, std::string_view name, Bound lo, Bound hi,
+                    std::string_view unit, std::string_view doc) {
+  return {section, name, RealRule<Study>{study_field<S, M>(), lo, hi}, unit, doc};
+}
+
+template <auto S, auto M>
+Key<Study> text_key(std::string_view section, std::string_view name,
+                    std::vector<std::string_view> choices, std::vector<std::string_view> suffixes,
+                    std::string_view doc) {
+  return {section, name,
+          TextRule<Study>{study_field<S, M>(), std::move(choices), std::move(suffixes)}, "", doc};
+}
+
+// The one list of keys. Keep it in the order of docs/config.md.
+const std::vector<Key<Study>>& study_key_table() {
+  using S = Study;
+  static const std::vector<Key<Study>> keys = {
+      int_key<&S::sample, &SampleConfig::n>("sample", "n", 2, 100000000, "", "number of disks"),
+      int_key<&S::sample, &SampleConfig::seed>("sample", "seed", 0, int64_max, "",
+                                               "seed of the random generator"),
+      text_key<&S::sample, &SampleConfig::from>(
+          "sample", "from", {}, {".h5", ".txt"},
+          "sample file to start from (empty: generate a granular gas)"),
+
+      real_key<&S::contact, &ContactConfig::kappa>("contact", "kappa", closed(1), closed(1e9), "",
+                                                   "stiffness level K_N / P"),
+      real_key<&S::contact, &ContactConfig::kt_ratio>("contact", "kt_ratio", closed(0), closed(10),
+                                                      "",
+                                                      "tangential to normal stiffness K_T / K_N"),
+      real_key<&S::contact, &ContactConfig::mu>("contact", "mu", closed(0), closed(100), "",
+                                                "Coulomb friction coefficient during the tests"),
+      real_key<&S::contact, &ContactConfig::zeta>("contact", "zeta", closed(0), closed(1), "",
+                                                  "normal damping, fraction of critical"),
+      text_key<&S::contact, &ContactConfig::lever_arm>(
+          "contact", "lever_arm", {"radius", "contact_point"}, {},
+          "lever arm of the tangential force: radius l = R, contact_point l = R - h/2"),
+
+      real_key<&S::integration, &IntegrationConfig::dt_factor>(
+          "integration", "dt_factor", open(0), closed(0.2), "",
+          "dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N))"),
+      int_key<&S::integration, &IntegrationConfig::threads>("integration", "threads", 0, 1024, "",
+                                                            "OpenMP threads, 0: all cores"),
+      real_key<&S::integration, &IntegrationConfig::skin>("integration", "skin", open(0), closed(1),
+                                                          "a", "Verlet list skin"),
+
+      real_key<&S::cell, &CellConfig::mass_factor>(
+          "cell", "mass_factor", open(0), closed(1e6), "",
+          "mass of each stress-controlled side, as a multiple of the total grain mass"),
+
+      real_key<&S::preparation, &PreparationConfig::mu>("preparation", "mu", closed(0), closed(100),
+                                                        "", "friction during the compression"),
+      real_key<&S::preparation, &PreparationConfig::phi_gas>(
+          "preparation", "phi_gas", open(0), closed(0.5), "", "solid fraction of the initial gas"),
+      real_key<&S::preparation, &PreparationConfig::pressure>(
+          "preparation", "pressure", open(0), closed(1e6), "",
+          "confining pressure P (1 in reduced units; K_N = kappa * P)"),
+      real_key<&S::preparation, &PreparationConfig::tol_force>(
+          "preparation", "tol_force", open(0), closed(1), "aP",
+          "equilibrium: largest net force on a grain"),
+      real_key<&S::preparation, &PreparationConfig::tol_torque>(
+          "preparation", "tol_torque", open(0), closed(1), "a^2 P",
+          "equilibrium: largest net torque on a grain"),
+      real_key<&S::preparation, &PreparationConfig::tol_stress>(
+          "preparation", "tol_stress", open(0), closed(1), "",
+          "equilibrium: relative error of each controlled stress"),
+      int_key<&S::preparation, &PreparationConfig::max_steps>(
+          "preparation", "max_steps", 1, 1000000000000, "",
+          "the preparation fails with a diagnosis if not in equilibrium by then"),
+      int_key<&S::preparation, &PreparationConfig::check_every>(
+          "preparation", "check_every", 1, 1000000000, "", "steps between equilibrium checks"),
+      int_key<&S::preparation, &PreparationConfig::record_every>(
+          "preparation", "record_every", 1, 1000000000, "", "steps between rows of series.csv"),
+  };
+  return keys;
+}
+
+[[noreturn]] void fail(std::string message) {
+  throw ConfigError(message);
+}
+
+template <class Owner>
+std::string dotted(const Key<Owner>& key) {
+  return fmt::format("{}.{}", key.section, key.name);
+}
+
+// A TOML basic string: quotes, backslashes and control characters escaped.
+std::string toml_string(std::string_view text) {
+  std::string out = "\"";
+  for (char ch : text) {
+    const auto c = static_cast<unsigned char>(ch);
+    switch (c) {
+      case '"': out += "\\\""; break;
+      case '\\': out += "\\\\"; break;
+      case '\n': out += "\\n"; break;
+      case '\t': out += "\\t"; break;
+      case '\r': out += "\\r"; break;
+      case '\b': out += "\\b"; break;
+      case '\f': out += "\\f"; break;
+      default:
+        if (c < 0x20 || c == 0x7f) {
+          out += fmt::format("\\u{:04X}", static_cast<unsigned>(c));
+        } else {
+          out += ch;
+        }
+    }
+  }
+  return out + "\"";
+}
+
+// fmt "{}" is the shortest text that reads back to the same double; a ".0"
+// keeps it a TOML float when it looks like an integer ("inf", "nan" have an n).
+std::string toml_float(double v) {
+  std::string s = fmt::format("{}", v);
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
+}
+
+// A value as the user wrote it, for "key = value: must be ..." messages.
+std::string node_text(const toml::node& node) {
+  if (const auto* v = node.as_integer()) return fmt::format("{}", v->get());
+  if (const auto* v = node.as_floating_point()) return toml_float(v->get());
+  if (const auto* v = node.as_string()) return toml_string(v->get());
+  if (const auto* v = node.as_boolean()) return v->get() ? "true" : "false";
+  if (node.is_table()) return "{...}";
+  std::ostringstream os;
+  node.visit([&](const auto& n) { os << n; });
+  return os.str();
+}
+
+template <class Owner>
+std::string allowed_text(const Rule<Owner>& rule) {
+  if (const auto* r = std::get_if<IntRule<Owner>>(&rule)) {
+    if (r->hi == int64_max) return fmt::format(">= {}", r->lo);
+    return fmt::format("[{}, {}]", r->lo, r->hi);
+  }
+  if (const auto* r = std::get_if<RealRule<Owner>>(&rule)) {
+    // %g keeps bounds short and readable (1e+09 rather than 1000000000).
+    return fmt::format("{}{:g}, {:g}{}", r->lo.open ? '(' : '[', r->lo.value, r->hi.value,
+                       r->hi.open ? ')' : ']');
+  }
+  const auto& t = std::get<TextRule<Owner>>(rule);
+  std::string out;
+  if (!t.suffixes.empty()) {
+    out = "empty or a path ending in ";
+    for (std::size_t i = 0; i < t.suffixes.size(); ++i) {
+      out += fmt::format("{}{}", i == 0 ? "" : " or ", t.suffixes[i]);
+    }
+    return out;
+  }
+  out = "one of ";
+  for (std::size_t i = 0; i < t.choices.size(); ++i) {
+    out += fmt::format("{}\"{}\"", i == 0 ? "" : ", ", t.choices[i]);
+  }
+  return out;
+}
+
+// "in [1, 1e+09]" for intervals, the bare text otherwise (">= 0", "one of ...").
+template <class Owner>
+std::string requirement(const Rule<Owner>& rule) {
+  std::string allowed = allowed_text(rule);
+  return allowed.front() == '[' || allowed.front() == '(' ? "in " + allowed : allowed;
+}
+
+bool ends_with_any(std::string_view s, const std::vector<std::string_view>& suffixes) {
+  for (auto suffix : suffixes) {
+    if (s.size() > suffix.size() && s.ends_with(suffix)) return true;
+  }
+  return false;
+}
+
+// Range check of one key on an owner; written so that NaN fails every bound.
+template <class Owner>
+void check_key(const Key<Owner>& key, const Owner& owner) {
+  const std::string range = requirement(key.rule);
+  if (const auto* r = std::get_if<IntRule<Owner>>(&key.rule)) {
+    const std::int64_t v = r->field.get(owner);
+    if (v < r->lo || v > r->hi) fail(fmt::format("{} = {}: must be {}", dotted(key), v, range));
+  } else if (const auto* f = std::get_if<RealRule<Owner>>(&key.rule)) {
+    const double v = f->field.get(owner);
+    const bool lo_ok = f->lo.open ? v > f->lo.value : v >= f->lo.value;
+    const bool hi_ok = f->hi.open ? v < f->hi.value : v <= f->hi.value;
+    if (!(lo_ok && hi_ok)) fail(fmt::format("{} = {}: must be {}", dotted(key), v, range));
+  } else {
+    const auto& t = std::get<TextRule<Owner>>(key.rule);
+    const std::string& v = t.field.get(owner);
+    bool ok = false;
+    if (!t.suffixes.empty()) {
+      ok = v.empty() || ends_with_any(v, t.suffixes);
+    } else {
+      for (auto choice : t.choices) ok = ok || v == choice;
+    }
+    if (!ok) fail(fmt::format("{} = {}: must be {}", dotted(key), toml_string(v), range));
+  }
+}
+
+// Type check and store one TOML value; integers are accepted for floats.
+template <class Owner>
+void read_key(const Key<Owner>& key, const toml::node& node, Owner& owner) {
+  const std::string range = requirement(key.rule);
+  if (const auto* r = std::get_if<IntRule<Owner>>(&key.rule)) {
+    const auto* v = node.as_integer();
+    if (!v)
+      fail(fmt::format("{} = {}: must be an integer {}", dotted(key), node_text(node), range));
+    r->field.ref(owner) = v->get();
+  } else if (const auto* f = std::get_if<RealRule<Owner>>(&key.rule)) {
+    if (const auto* i = node.as_integer()) {
+      f->field.ref(owner) = static_cast<double>(i->get());
+    } else if (const auto* d = node.as_floating_point()) {
+      f->field.ref(owner) = d->get();
+    } else {
+      fail(fmt::format("{} = {}: must be a number {}", dotted(key), node_text(node), range));
+    }
+  } else {
+    const auto& t = std::get<TextRule<Owner>>(key.rule);
+    const auto* s = node.as_string();
+    if (!s) fail(fmt::format("{} = {}: must be a string, {}", dotted(key), node_text(node), range));
+    t.field.ref(owner) = s->get();
+  }
+  check_key(key, owner);
+}
+
+// Names for the "allowed: ..." part of messages, in file order.
+std::string section_list() {
+  std::string out;
+  for (const auto& section : study_sections()) {
+    out += fmt::format("{}{}", out.empty() ? "" : ", ", section.name);
+  }
+  return out;
+}
+
+std::string unknown_section_message(std::string_view name) {
+  return fmt::format("unknown section [{}] (allowed: {})", name, section_list());
+}
+
+std::string unknown_key_message(std::string_view section, std::string_view name) {
+  std::string allowed;
+  for (const auto& key : study_key_table()) {
+    if (key.section == section)
+      allowed += fmt::format("{}{}", allowed.empty() ? "" : ", ", key.name);
+  }
+  return fmt::format("unknown key '{}.{}' (allowed in [{}]: {})", section, name, section, allowed);
+}
+
+bool is_section(std::string_view name) {
+  for (const auto& section : study_sections()) {
+    if (section.name == name) return true;
+  }
+  return false;
+}
+
+const Key<Study>* find_key(std::string_view section, std::string_view name) {
+  for (const auto& key : study_key_table()) {
+    if (key.section == section && key.name == name) return &key;
+  }
+  return nullptr;
+}
+
+// Shells and users write "key = value" too; spaces around '=' are not part of either.
+std::string_view trim(std::string_view s) {
+  const auto first = s.find_first_not_of(" \t");
+  if (first == std::string_view::npos) return {};
+  const auto last = s.find_last_not_of(" \t");
+  return s.substr(first, last - first + 1);
+}
+
+// Applies "section.key=value" to the parsed document, before conversion, so
+// the value goes through the same type and range checks as a file value. The
+// value is read as TOML; where that fails, or a string key gets a non-string,
+// the raw text is the string (so `contact.lever_arm=contact_point` works).
+void apply_override(toml::table& doc, const std::string& text) {
+  const auto eq = text.find('=');
+  if (eq == std::string::npos) fail(fmt::format("override '{}': expected section.key=value", text));
+  const std::string_view all = text;
+  const std::string_view path = trim(all.substr(0, eq));
+  const std::string_view value = trim(all.substr(eq + 1));
+  const auto dot = path.find('.');
+  if (dot == std::string_view::npos) {
+    fail(fmt::format("override '{}': key '{}' must be section.key", text, path));
+  }
+  const std::string_view section = path.substr(0, dot);
+  const std::string_view name = path.substr(dot + 1);
+  if (!is_section(section))
+    fail(fmt::format("override '{}': {}", text, unknown_section_message(section)));
+  const Key<Study>* key = find_key(section, name);
+  if (!key) fail(fmt::format("override '{}': {}", text, unknown_key_message(section, name)));
+
+  const bool wants_string = std::holds_alternative<TextRule<Study>>(key->rule);
+  toml::table parsed;
+  bool as_toml = false;
+  try {
+    const std::string line = fmt::format("v = {}", value);
+    parsed = toml::parse(line, std::string_view("override"));
+    const toml::node* v = parsed.get("v");
+    // More than one key means the value smuggled in a newline: not one TOML value.
+    as_toml = parsed.size() == 1 && v && (!wants_string || v->is_string());
+  } catch (const toml::parse_error&) {
+    as_toml = false;
+  }
+
+  // A section absent from the file is created so that the override lands.
+  toml::node* target = doc.get(section);
+  if (!target) target = doc.insert(std::string(section), toml::table{}).first->second.as_table();
+  toml::table* table = target->as_table();
+  if (!table) fail(fmt::format("override '{}': [{}] in the study is not a table", text, section));
+  if (as_toml) {
+    parsed.get("v")->visit([&](const auto& node) { table->insert_or_assign(name, node); });
+  } else {
+    table->insert_or_assign(name, std::string(value));
+  }
+}
+
+// Unknown sections and keys first, then every present key in table order.
+void read_study(const toml::table& doc, Study& s) {
+  for (const auto& [name, node] : doc) {
+    if (!is_section(name.str())) fail(unknown_section_message(name.str()));
+    if (!node.is_table())
+      fail(fmt::format("[{}] must be a table, got {} = {}", name.str(), name.str(),
+                       node_text(node)));
+  }
+  for (const auto& section : study_sections()) {
+    const toml::table* table = doc.get_as<toml::table>(section.name);
+    if (!table) continue;
+    for (const auto& [name, node] : *table) {
+      if (!find_key(section.name, name.str())) fail(unknown_key_message(section.name, name.str()));
+    }
+    for (const auto& key : study_key_table()) {
+      if (key.section != section.name) continue;
+      if (const toml::node* node = table->get(key.name)) read_key(key, *node, s);
+    }
+  }
+}
+
+template <class Owner>
+std::string_view type_name(const Rule<Owner>& rule) {
+  if (std::holds_alternative<IntRule<Owner>>(rule)) return "integer";
+  if (std::holds_alternative<RealRule<Owner>>(rule)) return "float";
+  return "string";
+}
+
+template <class Owner>
+std::string value_text(const Rule<Owner>& rule, const Owner& owner) {
+  if (const auto* r = std::get_if<IntRule<Owner>>(&rule))
+    return fmt::format("{}", r->field.get(owner));
+  if (const auto* r = std::get_if<RealRule<Owner>>(&rule)) return toml_float(r->field.get(owner));
+  return toml_string(std::get<TextRule<Owner>>(rule).field.get(owner));
+}
+
+}  // namespace
+
+Study parse_study(std::string_view toml_text, const std::vector<std::string>& overrides,
+                  std::string_view source_name) {
+  toml::table doc;
+  try {
+    doc = toml::parse(toml_text, source_name);
+  } catch (const toml::parse_error& e) {
+    fail(fmt::format("{}:{}:{}: {}", source_name, e.source().begin.line, e.source().begin.column,
+                     e.description()));
+  }
+  // Overrides edit the document in order, so the last one for a key wins.
+  for (const auto& text : overrides) apply_override(doc, text);
+  Study s = default_study();
+  read_study(doc, s);
+  return s;
+}
+
+Study load_study(const std::filesystem::path& path, const std::vector<std::string>& overrides) {
+  // status() with an error code: a missing file is a message, not a filesystem_error.
+  std::error_code ec;
+  const auto status = std::filesystem::status(path, ec);
+  if (!std::filesystem::exists(status)) {
+    fail(fmt::format("cannot read study file '{}': no such file", path.string()));
+  }
+  if (!std::filesystem::is_regular_file(status)) {
+    fail(fmt::format("cannot read study file '{}': not a regular file", path.string()));
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail(fmt::format("cannot read study file '{}': cannot open it", path.string()));
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) fail(fmt::format("cannot read study file '{}': read error", path.string()));
+  return parse_study(text.str(), overrides, path.string());
+}
+
+Study default_study() {
+  return Study{};
+}
+
+std::string to_toml(const Study& s, std::string_view program_version) {
+  std::string out = fmt::format("# grains study, written by grains {}\n# seed = {}\n",
+                                program_version, s.sample.seed);
+  out += "# Every key is written, defaults included; reference: docs/config.md\n";
+  for (const auto& section : study_sections()) {
+    out += fmt::format("\n# {}\n[{}]\n", section.doc, section.name);
+    for (const auto& key : study_key_table()) {
+      if (key.section != section.name) continue;
+      const std::string line = fmt::format("{} = {}", key.name, value_text(key.rule, s));
+      const std::string unit = key.unit.empty() ? "" : fmt::format(", unit {}", key.unit);
+      // Comments aligned at column 32 unless the value is longer.
+      out += fmt::format("{:<31} # {}{}; {}\n", line, key.doc, unit, allowed_text(key.rule));
+    }
+  }
+  return out;
+}
+
+// The same per-key checks as parsing, so messages do not depend on where a
+// value came from (file, override or code).
+void validate(const Study& s) {
+  for (const auto& key : study_key_table()) check_key(key, s);
+}
+
+// Defaults rendered exactly as to_toml writes them, so docs and files agree.
+std::vector<KeyInfo> study_keys() {
+  const Study defaults = default_study();
+  std::vector<KeyInfo> out;
+  for (const auto& key : study_key_table()) {
+    out.push_back({std::string(key.section), std::string(key.name),
+                   std::string(type_name(key.rule)), value_text(key.rule, defaults),
+                   allowed_text(key.rule), std::string(key.unit), std::string(key.doc)});
+  }
+  return out;
+}
+
+}  // namespace grains::io

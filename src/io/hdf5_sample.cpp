@@ -1,0 +1,470 @@
+// HDF5 sample files (hdf5_sample.hpp), on the HDF5 C API.
+// Every hid_t lives in an Hid so that error paths close what they opened; every
+// HDF5 failure becomes an IoError carrying the path and the reason taken from
+// the HDF5 error stack (whose automatic printing is switched off).
+#include "io/hdf5_sample.hpp"
+
+#include <fmt/format.h>
+#include <hdf5.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <iterator>
+#include <limits>
+#include <optional>
+#include <span>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+#include "grains/core/error.hpp"
+
+namespace grains::io {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Owning hid_t with its close function.
+class Hid {
+ public:
+  using Closer = herr_t (*)(hid_t);
+  Hid() = default;
+  Hid(hid_t id, Closer closer) : id_(id), closer_(closer) {}
+  Hid(const Hid&) = delete;
+  Hid& operator=(const Hid&) = delete;
+  Hid(Hid&& o) noexcept : id_(std::exchange(o.id_, -1)), closer_(o.closer_) {}
+  Hid& operator=(Hid&& o) noexcept {
+    if (this != &o) {
+      close();
+      id_ = std::exchange(o.id_, -1);
+      closer_ = o.closer_;
+    }
+    return *this;
+  }
+  ~Hid() { close(); }
+
+  hid_t get() const { return id_; }
+  bool valid() const { return id_ >= 0; }
+  // Closes now; the status matters for files, whose close writes the metadata.
+  herr_t close() {
+    herr_t status = 0;
+    if (id_ >= 0 && closer_ != nullptr) status = closer_(id_);
+    id_ = -1;
+    return status;
+  }
+
+ private:
+  hid_t id_ = -1;
+  Closer closer_ = nullptr;
+};
+
+void init_hdf5() {
+  // Errors are reported through IoError; HDF5 must not print its stack to stderr.
+  static const bool silenced = [] {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    return true;
+  }();
+  (void)silenced;
+  H5Eclear2(H5E_DEFAULT);
+}
+
+herr_t collect_error(unsigned, const H5E_error2_t* e, void* data) {
+  if (e->desc != nullptr && e->desc[0] != '\0')
+    static_cast<std::vector<std::string>*>(data)->emplace_back(e->desc);
+  return 0;
+}
+
+// The outermost HDF5 message says what failed, the innermost one why.
+std::string hdf5_reason() {
+  std::vector<std::string> messages;
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_DOWNWARD, collect_error, &messages);
+  H5Eclear2(H5E_DEFAULT);
+  if (messages.empty()) return "unknown HDF5 error";
+  if (messages.size() == 1 || messages.front() == messages.back()) return messages.front();
+  return messages.front() + ": " + messages.back();
+}
+
+// Error context of one file: every message starts with the path.
+class Context {
+ public:
+  explicit Context(const fs::path& path) : path_(path) {}
+
+  [[noreturn]] void fail(const std::string& what) const {
+    throw IoError(fmt::format("{}: {}", path_.string(), what));
+  }
+  [[noreturn]] void fail_hdf5(const std::string& what) const {
+    throw IoError(fmt::format("{}: {} ({})", path_.string(), what, hdf5_reason()));
+  }
+  hid_t check(hid_t id, const std::string& what) const {
+    if (id < 0) fail_hdf5(what);
+    return id;
+  }
+  Hid own(hid_t id, Hid::Closer closer, const std::string& what) const {
+    return Hid(check(id, what), closer);
+  }
+
+ private:
+  const fs::path& path_;
+};
+
+void write_dataset(const Context& ctx, hid_t file, const char* name, hid_t file_type,
+                   hid_t mem_type, std::span<const hsize_t> dims, const void* data) {
+  const std::string what = fmt::format("cannot write dataset '{}'", name);
+  // Zero-sized dimensions (an empty contact table) are valid HDF5 dataspaces.
+  Hid space = ctx.own(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
+                      H5Sclose, what);
+  Hid dset =
+      ctx.own(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+              H5Dclose, what);
+  hsize_t count = 1;
+  for (hsize_t d : dims) count *= d;
+  if (count > 0)
+    ctx.check(H5Dwrite(dset.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), what);
+}
+
+void write_doubles(const Context& ctx, hid_t file, const char* name, const std::vector<double>& v,
+                   std::span<const hsize_t> dims) {
+  write_dataset(ctx, file, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, dims, v.data());
+}
+
+// N x 2 row-major array from two columns.
+std::vector<double> interleave(const std::vector<double>& a, const std::vector<double>& b) {
+  std::vector<double> out(2 * a.size());
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    out[2 * k] = a[k];
+    out[2 * k + 1] = b[k];
+  }
+  return out;
+}
+
+Hid scalar_space(const Context& ctx, const std::string& what) {
+  return ctx.own(H5Screate(H5S_SCALAR), H5Sclose, what);
+}
+
+void write_attribute(const Context& ctx, hid_t loc, const std::string& name,
+                     const AttributeValue& value) {
+  const std::string what = fmt::format("cannot write attribute '{}'", name);
+  Hid space = scalar_space(ctx, what);
+  if (const auto* d = std::get_if<double>(&value)) {
+    Hid attr = ctx.own(
+        H5Acreate2(loc, name.c_str(), H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+        H5Aclose, what);
+    ctx.check(H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, d), what);
+  } else if (const auto* i = std::get_if<std::int64_t>(&value)) {
+    Hid attr =
+        ctx.own(H5Acreate2(loc, name.c_str(), H5T_STD_I64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                H5Aclose, what);
+    ctx.check(H5Awrite(attr.get(), H5T_NATIVE_INT64, i), what);
+  } else {
+    // Variable-length UTF-8: what h5py and most tools read back as a str.
+    const std::string& s = std::get<std::string>(value);
+    if (s.find('\0') != std::string::npos) ctx.fail(what + ": string contains a NUL byte");
+    Hid type = ctx.own(H5Tcopy(H5T_C_S1), H5Tclose, what);
+    ctx.check(H5Tset_size(type.get(), H5T_VARIABLE), what);
+    ctx.check(H5Tset_cset(type.get(), H5T_CSET_UTF8), what);
+    Hid attr =
+        ctx.own(H5Acreate2(loc, name.c_str(), type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                H5Aclose, what);
+    const char* p = s.c_str();
+    ctx.check(H5Awrite(attr.get(), type.get(), &p), what);
+  }
+}
+
+void check_sample_sizes(const Context& ctx, const SampleState& s) {
+  const std::size_t n = s.size();
+  auto require = [&](std::size_t got, const char* name) {
+    if (got != n)
+      ctx.fail(fmt::format("inconsistent sample: {} has {} entries for {} grains", name, got, n));
+  };
+  require(s.x.size(), "x");
+  require(s.y.size(), "y");
+  require(s.vx.size(), "vx");
+  require(s.vy.size(), "vy");
+  require(s.omega.size(), "omega");
+  require(s.theta.size(), "theta");
+  const std::size_t m = s.contact_i.size();
+  if (s.contact_j.size() != m || s.contact_ft.size() != m)
+    ctx.fail(
+        fmt::format("inconsistent sample: contact_i, contact_j, contact_ft have {}, {}, {} entries",
+                    m, s.contact_j.size(), s.contact_ft.size()));
+  if (s.steps > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
+    ctx.fail(fmt::format("steps = {} does not fit the int64 attribute", s.steps));
+}
+
+void write_contents(const Context& ctx, const fs::path& tmp, const SampleState& s,
+                    const Attributes& attrs) {
+  Hid file = ctx.own(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+                     fmt::format("cannot create temporary file {}", tmp.filename().string()));
+  const hid_t f = file.get();
+  const hsize_t n = s.size(), m = s.contact_i.size();
+  const hsize_t dims_n2[] = {n, 2}, dims_n[] = {n}, dims_2[] = {2}, dims_m[] = {m};
+  write_doubles(ctx, f, "position", interleave(s.x, s.y), dims_n2);
+  write_doubles(ctx, f, "radius", s.radius, dims_n);
+  write_doubles(ctx, f, "velocity", interleave(s.vx, s.vy), dims_n2);
+  write_doubles(ctx, f, "omega", s.omega, dims_n);
+  write_doubles(ctx, f, "theta", s.theta, dims_n);
+  write_doubles(ctx, f, "cell_lengths", {s.lx, s.ly}, dims_2);
+  write_doubles(ctx, f, "cell_velocity", {s.vlx, s.vly}, dims_2);
+  write_dataset(ctx, f, "contact_i", H5T_STD_U32LE, H5T_NATIVE_UINT32, dims_m, s.contact_i.data());
+  write_dataset(ctx, f, "contact_j", H5T_STD_U32LE, H5T_NATIVE_UINT32, dims_m, s.contact_j.data());
+  write_doubles(ctx, f, "contact_ft", s.contact_ft, dims_m);
+
+  write_attribute(ctx, f, "time", s.time);
+  write_attribute(ctx, f, "steps", static_cast<std::int64_t>(s.steps));
+  write_attribute(ctx, f, "n", static_cast<std::int64_t>(n));
+  write_attribute(ctx, f, "format", std::string(kSampleFormat));
+  write_attribute(ctx, f, "format_version", kSampleFormatVersion);
+  for (const auto& [name, value] : attrs) write_attribute(ctx, f, name, value);
+
+  if (file.close() < 0)
+    ctx.fail_hdf5(fmt::format("cannot close temporary file {}", tmp.filename().string()));
+}
+
+bool is_reserved(const std::string& name) {
+  return std::any_of(std::begin(kReservedAttributes), std::end(kReservedAttributes),
+                     [&](const char* r) { return name == r; });
+}
+
+
+bool has_link(hid_t file, const char* name) { return H5Lexists(file, name, H5P_DEFAULT) > 0; }
+
+// Reads a whole numeric dataset converted to mem_type, after checking its shape.
+// expected: one entry per dimension, nullopt where any extent is accepted.
+template <class T>
+std::vector<T> read_dataset(const Context& ctx, hid_t file, const char* name, hid_t mem_type,
+                            std::vector<std::optional<hsize_t>> expected,
+                            std::vector<hsize_t>* dims_out = nullptr) {
+  const std::string what = fmt::format("cannot read dataset '{}'", name);
+  Hid dset = ctx.own(H5Dopen2(file, name, H5P_DEFAULT), H5Dclose, what);
+  Hid space = ctx.own(H5Dget_space(dset.get()), H5Sclose, what);
+  Hid type = ctx.own(H5Dget_type(dset.get()), H5Tclose, what);
+  const H5T_class_t cls = H5Tget_class(type.get());
+  const bool want_float = H5Tget_class(mem_type) == H5T_FLOAT;
+  if (!(cls == H5T_INTEGER || (want_float && cls == H5T_FLOAT)))
+    ctx.fail(fmt::format("dataset '{}' has type class {}, expected {}", name, static_cast<int>(cls),
+                         want_float ? "a number" : "an integer"));
+  const int rank = H5Sget_simple_extent_ndims(space.get());
+  if (rank < 0) ctx.fail_hdf5(what);
+  std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
+  if (rank > 0) ctx.check(H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr), what);
+  bool ok = dims.size() == expected.size();
+  for (std::size_t k = 0; ok && k < dims.size(); ++k) ok = !expected[k] || *expected[k] == dims[k];
+  if (!ok) {
+    auto show = [](const auto& v, auto f) {
+      std::string s = "(";
+      for (std::size_t k = 0; k < v.size(); ++k) s += (k ? ", " : "") + f(v[k]);
+      return s + ")";
+    };
+    ctx.fail(fmt::format("dataset '{}' has shape {}, expected {}", name,
+                         show(dims, [](hsize_t d) { return std::to_string(d); }),
+                         show(expected, [](const std::optional<hsize_t>& d) {
+                           return d ? std::to_string(*d) : std::string("any");
+                         })));
+  }
+  hsize_t count = 1;
+  for (hsize_t d : dims) count *= d;
+  std::vector<T> data(count);
+  if (count > 0)
+    ctx.check(H5Dread(dset.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()), what);
+  if (dims_out != nullptr) *dims_out = dims;
+  return data;
+}
+
+void split_pairs(const std::vector<double>& xy, std::vector<double>& a, std::vector<double>& b) {
+  a.resize(xy.size() / 2);
+  b.resize(xy.size() / 2);
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    a[k] = xy[2 * k];
+    b[k] = xy[2 * k + 1];
+  }
+}
+
+herr_t collect_name(hid_t, const char* name, const H5A_info_t*, void* data) {
+  static_cast<std::vector<std::string>*>(data)->emplace_back(name);
+  return 0;
+}
+
+// A scalar (or one-element) integer, float or string attribute; nullopt for
+// anything else, which other tools may have added and we do not interpret.
+std::optional<AttributeValue> read_attribute(const Context& ctx, hid_t loc,
+                                             const std::string& name) {
+  const std::string what = fmt::format("cannot read attribute '{}'", name);
+  Hid attr = ctx.own(H5Aopen(loc, name.c_str(), H5P_DEFAULT), H5Aclose, what);
+  Hid type = ctx.own(H5Aget_type(attr.get()), H5Tclose, what);
+  Hid space = ctx.own(H5Aget_space(attr.get()), H5Sclose, what);
+  if (H5Sget_simple_extent_npoints(space.get()) != 1) return std::nullopt;
+  switch (H5Tget_class(type.get())) {
+    case H5T_INTEGER: {
+      std::int64_t v = 0;
+      ctx.check(H5Aread(attr.get(), H5T_NATIVE_INT64, &v), what);
+      return v;
+    }
+    case H5T_FLOAT: {
+      double v = 0.0;
+      ctx.check(H5Aread(attr.get(), H5T_NATIVE_DOUBLE, &v), what);
+      return v;
+    }
+    case H5T_STRING: {
+      // Read with the file's own string type: no character-set conversion needed.
+      Hid mem = ctx.own(H5Tcopy(type.get()), H5Tclose, what);
+      const htri_t variable = H5Tis_variable_str(type.get());
+      if (variable < 0) ctx.fail_hdf5(what);
+      if (variable > 0) {
+        char* p = nullptr;
+        ctx.check(H5Aread(attr.get(), mem.get(), &p), what);
+        std::string v = p != nullptr ? p : "";
+        H5free_memory(p);
+        return v;
+      }
+      const std::size_t size = H5Tget_size(type.get());
+      std::string v(size, '\0');
+      ctx.check(H5Aread(attr.get(), mem.get(), v.data()), what);
+      if (H5Tget_strpad(type.get()) == H5T_STR_SPACEPAD)
+        v.erase(v.find_last_not_of(' ') + 1);
+      else
+        v.erase(std::min(v.find('\0'), v.size()));
+      return v;
+    }
+    default: return std::nullopt;
+  }
+}
+
+double as_double(const AttributeValue& v) {
+  if (const auto* d = std::get_if<double>(&v)) return *d;
+  if (const auto* i = std::get_if<std::int64_t>(&v)) return static_cast<double>(*i);
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+}  // namespace
+
+void write_sample_h5(const fs::path& path, const SampleState& s, const Attributes& attrs) {
+  const Context ctx(path);
+  check_sample_sizes(ctx, s);
+  for (const auto& entry : attrs)
+    if (is_reserved(entry.first))
+      ctx.fail(fmt::format("attribute name '{}' is reserved", entry.first));
+  init_hdf5();
+  const fs::path tmp = temporary_path(path);
+  try {
+    write_contents(ctx, tmp, s, attrs);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  commit_file(tmp, path);
+}
+
+SampleFile read_sample_h5(const fs::path& path) {
+  const Context ctx(path);
+  // HDF5's own message for a missing file is obscure; say it plainly first.
+  if (::access(path.c_str(), R_OK) != 0)
+    ctx.fail(fmt::format("cannot open: {}", std::strerror(errno)));
+  init_hdf5();
+  if (H5Fis_hdf5(path.c_str()) <= 0) {
+    H5Eclear2(H5E_DEFAULT);
+    ctx.fail("not an HDF5 file");
+  }
+  Hid file = ctx.own(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
+  const hid_t f = file.get();
+
+  SampleFile out;
+  std::vector<std::string> names;
+  ctx.check(H5Aiterate2(f, H5_INDEX_NAME, H5_ITER_INC, nullptr, collect_name, &names),
+            "cannot list the root attributes");
+  std::optional<AttributeValue> format, version, time, steps, count;
+  for (const std::string& name : names) {
+    std::optional<AttributeValue> v = read_attribute(ctx, f, name);
+    if (name == "format")
+      format = v;
+    else if (name == "format_version")
+      version = v;
+    else if (name == "time")
+      time = v;
+    else if (name == "steps")
+      steps = v;
+    else if (name == "n")
+      count = v;
+    else if (v)
+      out.attributes.emplace(name, std::move(*v));
+  }
+  // A file without the format attributes (written by hand, e.g. with h5py) is accepted.
+  if (format) {
+    const auto* name = std::get_if<std::string>(&*format);
+    if (name == nullptr || *name != kSampleFormat)
+      ctx.fail(fmt::format("attribute format is not '{}'", kSampleFormat));
+  }
+  if (version) {
+    const auto* v = std::get_if<std::int64_t>(&*version);
+    if (v == nullptr || *v < 1 || *v > kSampleFormatVersion)
+      ctx.fail(fmt::format("unsupported format_version (this build reads 1 to {})",
+                           kSampleFormatVersion));
+  }
+
+  for (const char* name : {"position", "radius", "cell_lengths"})
+    if (!has_link(f, name)) ctx.fail(fmt::format("required dataset '{}' is missing", name));
+  SampleState& s = out.state;
+  s.radius = read_dataset<double>(ctx, f, "radius", H5T_NATIVE_DOUBLE, {std::nullopt});
+  const hsize_t n = s.radius.size();
+  s.resize(n);
+  split_pairs(read_dataset<double>(ctx, f, "position", H5T_NATIVE_DOUBLE, {n, 2}), s.x, s.y);
+  const auto cell = read_dataset<double>(ctx, f, "cell_lengths", H5T_NATIVE_DOUBLE, {2});
+  s.lx = cell[0];
+  s.ly = cell[1];
+  if (has_link(f, "velocity"))
+    split_pairs(read_dataset<double>(ctx, f, "velocity", H5T_NATIVE_DOUBLE, {n, 2}), s.vx, s.vy);
+  if (has_link(f, "omega")) s.omega = read_dataset<double>(ctx, f, "omega", H5T_NATIVE_DOUBLE, {n});
+  if (has_link(f, "theta")) s.theta = read_dataset<double>(ctx, f, "theta", H5T_NATIVE_DOUBLE, {n});
+  if (has_link(f, "cell_velocity")) {
+    const auto v = read_dataset<double>(ctx, f, "cell_velocity", H5T_NATIVE_DOUBLE, {2});
+    s.vlx = v[0];
+    s.vly = v[1];
+  }
+  const int contact_sets =
+      has_link(f, "contact_i") + has_link(f, "contact_j") + has_link(f, "contact_ft");
+  if (contact_sets == 3) {
+    s.contact_i =
+        read_dataset<std::uint32_t>(ctx, f, "contact_i", H5T_NATIVE_UINT32, {std::nullopt});
+    const hsize_t m = s.contact_i.size();
+    s.contact_j = read_dataset<std::uint32_t>(ctx, f, "contact_j", H5T_NATIVE_UINT32, {m});
+    s.contact_ft = read_dataset<double>(ctx, f, "contact_ft", H5T_NATIVE_DOUBLE, {m});
+  } else if (contact_sets != 0) {
+    ctx.fail("datasets contact_i, contact_j, contact_ft must be present together");
+  }
+
+  if (time) {
+    s.time = as_double(*time);
+    if (!std::isfinite(s.time)) ctx.fail("attribute time is not a finite number");
+  }
+  if (steps) {
+    const auto* v = std::get_if<std::int64_t>(&*steps);
+    if (v == nullptr || *v < 0) ctx.fail("attribute steps is not a non-negative integer");
+    s.steps = static_cast<std::uint64_t>(*v);
+  }
+  if (count) {
+    const auto* v = std::get_if<std::int64_t>(&*count);
+    if (v == nullptr || *v != static_cast<std::int64_t>(n))
+      ctx.fail(fmt::format("attribute n does not match the {} grains of dataset 'radius'", n));
+  }
+  if (file.close() < 0) ctx.fail_hdf5("cannot close");
+  try {
+    s.validate();
+  } catch (const ParameterError& e) {
+    ctx.fail(fmt::format("invalid sample: {}", e.what()));
+  }
+  return out;
+}
+
+bool is_hdf5_file(const fs::path& path) {
+  init_hdf5();
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return false;
+  const htri_t r = H5Fis_hdf5(path.c_str());
+  H5Eclear2(H5E_DEFAULT);
+  return r > 0;
+}
+
+}  // namespace grains::io

@@ -1,0 +1,51 @@
+// HDF5 sample files: one sample (cell, grains, contacts with their tangential
+// history) plus free-form root attributes. The same layout serves snapshots and
+// checkpoints. Schema: docs/file-formats.md ("sample.h5").
+//
+// The HDF5 library used here is the serial build: calls into this module must
+// not run concurrently from several threads.
+#pragma once
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <variant>
+
+#include "grains/sample.hpp"
+#include "io/output.hpp"
+
+namespace grains::io {
+
+using AttributeValue = std::variant<double, std::int64_t, std::string>;
+using Attributes = std::map<std::string, AttributeValue>;
+
+struct SampleFile {
+  SampleState state;
+  Attributes attributes;  // root attributes other than the reserved ones
+};
+
+// Root attributes written by write_sample_h5 itself; an Attributes map given to
+// it must not use these names.
+inline constexpr const char* kReservedAttributes[] = {"time", "steps", "n", "format",
+                                                      "format_version"};
+inline constexpr const char* kSampleFormat = "grains-sample";
+inline constexpr std::int64_t kSampleFormatVersion = 1;
+
+// Writes s and attrs to path atomically (temporary file beside it, then rename).
+// Throws IoError if the sample's arrays have inconsistent sizes, an attribute
+// name is reserved, or HDF5 fails.
+void write_sample_h5(const std::filesystem::path& path, const SampleState& s,
+                     const Attributes& attrs);
+
+// Reads a sample file. Missing optional datasets (velocity, omega, theta,
+// cell_velocity, the contact table) read as zeros or empty; values are returned
+// bit-exact, positions not wrapped. Throws IoError naming the path (and the
+// dataset) if the file is missing or not HDF5, a required dataset is missing, a
+// shape is wrong, the format is another one or newer, or the sample fails
+// SampleState::validate().
+SampleFile read_sample_h5(const std::filesystem::path& path);
+
+// True if path exists and is an HDF5 file (H5Fis_hdf5); false otherwise.
+bool is_hdf5_file(const std::filesystem::path& path);
+
+}  // namespace grains::io

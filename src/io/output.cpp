@@ -1,0 +1,283 @@
+// Atomic file writes, the CSV writer and the JSON object writer (output.hpp).
+#include "io/output.hpp"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <iterator>
+#include <system_error>
+#include <type_traits>
+
+namespace grains::io {
+namespace fs = std::filesystem;
+
+namespace {
+
+[[noreturn]] void fail(const fs::path& path, const std::string& what, int err) {
+  throw IoError(fmt::format("{}: {}: {}", path.string(), what, std::strerror(err)));
+}
+
+void remove_quietly(const fs::path& path) {
+  std::error_code ec;
+  fs::remove(path, ec);
+}
+
+// fsync through a fresh descriptor: works for files written by other libraries.
+int sync_file(const fs::path& path) {
+  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return errno;
+  int err = ::fsync(fd) == 0 ? 0 : errno;
+  ::close(fd);
+  return err;
+}
+
+void rename_or_remove(const fs::path& tmp, const fs::path& path) {
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    int err = errno;
+    remove_quietly(tmp);
+    fail(path, fmt::format("cannot rename {} onto it", tmp.filename().string()), err);
+  }
+}
+
+}  // namespace
+
+fs::path temporary_path(const fs::path& path) {
+  fs::path tmp = path;
+  tmp += fmt::format(".tmp-{}", static_cast<long>(::getpid()));
+  return tmp;
+}
+
+void commit_file(const fs::path& tmp, const fs::path& path) {
+  if (int err = sync_file(tmp); err != 0) {
+    remove_quietly(tmp);
+    fail(tmp, "cannot flush to disk", err);
+  }
+  rename_or_remove(tmp, path);
+}
+
+void write_file_atomic(const fs::path& path, std::string_view content) {
+  const fs::path tmp = temporary_path(path);
+  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+  if (fd < 0) fail(path, fmt::format("cannot create {}", tmp.filename().string()), errno);
+  const char* p = content.data();
+  std::size_t left = content.size();
+  int err = 0;
+  while (left > 0 && err == 0) {
+    ssize_t n = ::write(fd, p, left);
+    if (n < 0) {
+      if (errno != EINTR) err = errno;
+    } else {
+      p += n;
+      left -= static_cast<std::size_t>(n);
+    }
+  }
+  if (err == 0 && ::fsync(fd) != 0) err = errno;
+  if (::close(fd) != 0 && err == 0) err = errno;
+  if (err != 0) {
+    remove_quietly(tmp);
+    fail(path, "cannot write", err);
+  }
+  rename_or_remove(tmp, path);
+}
+
+CsvWriter::CsvWriter(fs::path path, std::vector<std::string> columns)
+    : path_(std::move(path)), columns_(std::move(columns)) {
+  if (columns_.empty()) throw IoError(fmt::format("{}: CSV file without columns", path_.string()));
+  std::string header;
+  for (const std::string& c : columns_) {
+    // No quoting is ever needed if names are plain: keep the header trivially parsable.
+    if (c.empty() || c.find_first_of(",\"\r\n") != std::string::npos)
+      throw IoError(fmt::format("{}: invalid CSV column name '{}'", path_.string(), c));
+    if (!header.empty()) header += ',';
+    header += c;
+  }
+  header += '\n';
+  const fs::path partial = partial_path();
+  file_ = std::fopen(partial.c_str(), "w");
+  if (file_ == nullptr) fail(partial, "cannot create", errno);
+  if (std::fwrite(header.data(), 1, header.size(), file_) != header.size()) {
+    int err = errno;
+    std::fclose(file_);
+    file_ = nullptr;
+    remove_quietly(partial);
+    fail(partial, "cannot write", err);
+  }
+}
+
+CsvWriter::CsvWriter(CsvWriter&& other) noexcept
+    : path_(std::move(other.path_)),
+      columns_(std::move(other.columns_)),
+      file_(std::exchange(other.file_, nullptr)),
+      line_(std::move(other.line_)) {}
+
+CsvWriter& CsvWriter::operator=(CsvWriter&& other) noexcept {
+  if (this != &other) {
+    try {
+      close();
+    } catch (const std::exception&) {
+    }
+    path_ = std::move(other.path_);
+    columns_ = std::move(other.columns_);
+    file_ = std::exchange(other.file_, nullptr);
+    line_ = std::move(other.line_);
+  }
+  return *this;
+}
+
+CsvWriter::~CsvWriter() {
+  try {
+    close();
+  } catch (const std::exception&) {
+    // Destructors must not throw; a caller who cares calls close() itself.
+  }
+}
+
+fs::path CsvWriter::partial_path() const {
+  fs::path p = path_;
+  p += ".partial";
+  return p;
+}
+
+void CsvWriter::row(std::span<const double> values) {
+  if (file_ == nullptr) throw IoError(fmt::format("{}: row after close()", path_.string()));
+  if (values.size() != columns_.size())
+    throw IoError(fmt::format("{}: row of {} values for {} columns", path_.string(), values.size(),
+                              columns_.size()));
+  line_.clear();
+  auto out = std::back_inserter(line_);
+  for (std::size_t k = 0; k < values.size(); ++k) {
+    if (k > 0) line_ += ',';
+    fmt::format_to(out, "{}", values[k]);
+  }
+  line_ += '\n';
+  if (std::fwrite(line_.data(), 1, line_.size(), file_) != line_.size())
+    fail(partial_path(), "cannot write", errno);
+}
+
+void CsvWriter::flush() {
+  if (file_ != nullptr && std::fflush(file_) != 0) fail(partial_path(), "cannot write", errno);
+}
+
+void CsvWriter::close() {
+  if (file_ == nullptr) return;
+  std::FILE* f = std::exchange(file_, nullptr);
+  int err = std::fflush(f) == 0 ? 0 : errno;
+  if (err == 0 && ::fsync(::fileno(f)) != 0) err = errno;
+  if (std::fclose(f) != 0 && err == 0) err = errno;
+  const fs::path partial = partial_path();
+  if (err != 0) fail(partial, "cannot write", err);
+  // The .partial file is kept on a failed rename: it holds the data of the run.
+  if (std::rename(partial.c_str(), path_.c_str()) != 0)
+    fail(path_, fmt::format("cannot rename {} onto it", partial.filename().string()), errno);
+}
+
+std::string json_quote(std::string_view s) {
+  std::string out;
+  out.reserve(s.size() + 2);
+  out += '"';
+  for (char ch : s) {
+    const auto c = static_cast<unsigned char>(ch);
+    switch (c) {
+      case '"': out += "\\\""; break;
+      case '\\': out += "\\\\"; break;
+      case '\b': out += "\\b"; break;
+      case '\f': out += "\\f"; break;
+      case '\n': out += "\\n"; break;
+      case '\r': out += "\\r"; break;
+      case '\t': out += "\\t"; break;
+      default:
+        // RFC 8259 §7: the other control characters U+0000..U+001F need \u escapes.
+        if (c < 0x20)
+          fmt::format_to(std::back_inserter(out), "\\u{:04x}", static_cast<unsigned>(c));
+        else
+          out += ch;
+    }
+  }
+  out += '"';
+  return out;
+}
+
+JsonObject& JsonObject::set(std::string key, JsonObject v) {
+  return put(std::move(key), std::make_shared<const JsonObject>(std::move(v)));
+}
+
+JsonObject& JsonObject::put(std::string key, Value v) {
+  for (auto& [k, value] : members_) {
+    if (k == key) {
+      value = std::move(v);
+      return *this;
+    }
+  }
+  members_.emplace_back(std::move(key), std::move(v));
+  return *this;
+}
+
+namespace {
+
+// Shortest round-trip digits; a ".0" is added to integral values so that readers
+// (Python's json) keep them as floats.
+void append_double(std::string& out, double v) {
+  if (!std::isfinite(v)) {
+    out += "null";
+    return;
+  }
+  const std::size_t start = out.size();
+  fmt::format_to(std::back_inserter(out), "{}", v);
+  if (out.find_first_of(".e", start) == std::string::npos) out += ".0";
+}
+
+}  // namespace
+
+void JsonObject::dump_to(std::string& out, int indent, int level) const {
+  if (members_.empty()) {
+    out += "{}";
+    return;
+  }
+  const bool pretty = indent > 0;
+  const std::string pad =
+      pretty ? std::string(static_cast<std::size_t>(indent) * (level + 1), ' ') : "";
+  out += '{';
+  bool first = true;
+  for (const auto& [key, value] : members_) {
+    if (!first) out += ',';
+    first = false;
+    if (pretty) {
+      out += '\n';
+      out += pad;
+    }
+    out += json_quote(key);
+    out += pretty ? ": " : ":";
+    std::visit(
+        [&](const auto& v) {
+          using T = std::decay_t<decltype(v)>;
+          if constexpr (std::is_same_v<T, bool>)
+            out += v ? "true" : "false";
+          else if constexpr (std::is_same_v<T, std::int64_t> || std::is_same_v<T, std::uint64_t>)
+            fmt::format_to(std::back_inserter(out), "{}", v);
+          else if constexpr (std::is_same_v<T, double>)
+            append_double(out, v);
+          else if constexpr (std::is_same_v<T, std::string>)
+            out += json_quote(v);
+          else
+            v->dump_to(out, indent, level + 1);
+        },
+        value);
+  }
+  if (pretty) {
+    out += '\n';
+    out.append(static_cast<std::size_t>(indent) * level, ' ');
+  }
+  out += '}';
+}
+
+std::string JsonObject::dump(int indent) const {
+  std::string out;
+  dump_to(out, indent, 0);
+  return out;
+}
+
+}  // namespace grains::io

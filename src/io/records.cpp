@@ -1,0 +1,37 @@
+#include "io/records.hpp"
+
+namespace grains::io {
+
+const std::vector<std::string>& measurement_columns() {
+  static const std::vector<std::string> cols = {
+      "step", "t", "l1", "l2", "phi", "sigma1", "sigma2", "q", "p", "sigma12",
+      "sigma1_dyn", "sigma2_dyn", "p_dyn", "z", "x0", "xs", "ec", "f2", "fmax",
+      "torque_max", "contacts", "sliding"};
+  return cols;
+}
+
+std::vector<double> measurement_row(const Measurements& m) {
+  return {static_cast<double>(m.step), m.time, m.l1, m.l2, m.phi, m.sigma1, m.sigma2, m.q, m.p,
+          m.sigma12, m.sigma1_dyn, m.sigma2_dyn, m.p_dyn, m.z, m.x0, m.xs, m.ec, m.f2, m.fmax,
+          m.torque_max, static_cast<double>(m.contacts), static_cast<double>(m.sliding)};
+}
+
+void add_measurements(JsonObject& json, const Measurements& m) {
+  json.set("phi", m.phi)
+      .set("z", m.z)
+      .set("x0", m.x0)
+      .set("xs", m.xs)
+      .set("ec", m.ec)
+      .set("f2", m.f2)
+      .set("fmax", m.fmax)
+      .set("torque_max", m.torque_max)
+      .set("pressure", m.p)
+      .set("sigma1", m.sigma1)
+      .set("sigma2", m.sigma2)
+      .set("q", m.q)
+      .set("stress_error", m.stress_error)
+      .set("contacts", static_cast<std::int64_t>(m.contacts))
+      .set("time", m.time);
+}
+
+}  // namespace grains::io

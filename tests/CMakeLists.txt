@@ -1,0 +1,38 @@
+# Three tiers (STYLE.md): unit/, physics/ (closed-form checks), regression/.
+# Every test binary is a GoogleTest executable registered with ctest.
+include(GoogleTest)
+
+function(grains_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE grains_io GTest::gtest GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE
+    GRAINS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    GRAINS_BINARY="$<TARGET_FILE:grains>")
+  add_dependencies(${name} grains)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+grains_test(unit_tests
+  unit/test_config.cpp
+  unit/test_io.cpp
+  unit/test_neighbor.cpp
+  unit/test_analysis.cpp
+  unit/test_sample.cpp
+)
+
+grains_test(physics_tests
+  physics/test_collision.cpp
+  physics/test_energy.cpp
+  physics/test_coulomb.cpp
+  physics/test_objectivity.cpp
+  physics/test_momentum.cpp
+  physics/test_periodic.cpp
+  physics/test_stress.cpp
+)
+
+grains_test(regression_tests
+  regression/test_preparation.cpp
+  regression/test_determinism.cpp
+  regression/test_cli.cpp
+)

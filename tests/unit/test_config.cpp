@@ -1,0 +1,438 @@
+// Unit tests of the study file: defaults, parsing, overrides, round trip
+// through to_toml, and the exact text of every kind of error (src/io/config.*).
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "io/config.hpp"
+
+namespace grains::io {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+
+// Message of the ConfigError thrown by f; fails the test if none is thrown.
+template <class F>
+std::string error_of(F&& f) {
+  try {
+    f();
+  } catch (const ConfigError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "not a ConfigError: " << e.what();
+    return {};
+  }
+  ADD_FAILURE() << "no ConfigError thrown";
+  return {};
+}
+
+std::string parse_error(const std::string& text, const std::vector<std::string>& overrides = {}) {
+  return error_of([&] { parse_study(text, overrides); });
+}
+
+// Field-by-field comparison, so a failure names the field (operator== is checked too).
+void expect_same(const Study& a, const Study& b) {
+  EXPECT_EQ(a.sample.n, b.sample.n);
+  EXPECT_EQ(a.sample.seed, b.sample.seed);
+  EXPECT_EQ(a.sample.from, b.sample.from);
+  EXPECT_EQ(a.contact.kappa, b.contact.kappa);
+  EXPECT_EQ(a.contact.kt_ratio, b.contact.kt_ratio);
+  EXPECT_EQ(a.contact.mu, b.contact.mu);
+  EXPECT_EQ(a.contact.zeta, b.contact.zeta);
+  EXPECT_EQ(a.contact.lever_arm, b.contact.lever_arm);
+  EXPECT_EQ(a.integration.dt_factor, b.integration.dt_factor);
+  EXPECT_EQ(a.integration.threads, b.integration.threads);
+  EXPECT_EQ(a.integration.skin, b.integration.skin);
+  EXPECT_EQ(a.cell.mass_factor, b.cell.mass_factor);
+  EXPECT_EQ(a.preparation.mu, b.preparation.mu);
+  EXPECT_EQ(a.preparation.phi_gas, b.preparation.phi_gas);
+  EXPECT_EQ(a.preparation.pressure, b.preparation.pressure);
+  EXPECT_EQ(a.preparation.tol_force, b.preparation.tol_force);
+  EXPECT_EQ(a.preparation.tol_torque, b.preparation.tol_torque);
+  EXPECT_EQ(a.preparation.tol_stress, b.preparation.tol_stress);
+  EXPECT_EQ(a.preparation.max_steps, b.preparation.max_steps);
+  EXPECT_EQ(a.preparation.check_every, b.preparation.check_every);
+  EXPECT_EQ(a.preparation.record_every, b.preparation.record_every);
+  EXPECT_TRUE(a == b);
+}
+
+TEST(ConfigDefaults, EqualDocumentedValues) {
+  const Study s = default_study();
+  EXPECT_EQ(s.sample.n, 1400);
+  EXPECT_EQ(s.sample.seed, 1);
+  EXPECT_EQ(s.sample.from, "");
+  EXPECT_EQ(s.contact.kappa, 1e4);
+  EXPECT_EQ(s.contact.kt_ratio, 1.0);
+  EXPECT_EQ(s.contact.mu, 0.5);
+  EXPECT_EQ(s.contact.zeta, 1.0);
+  EXPECT_EQ(s.contact.lever_arm, "radius");
+  EXPECT_EQ(s.integration.dt_factor, 0.02);
+  EXPECT_EQ(s.integration.threads, 0);
+  EXPECT_EQ(s.integration.skin, 0.1);
+  EXPECT_EQ(s.cell.mass_factor, 1.0);
+  EXPECT_EQ(s.preparation.mu, 0.15);
+  EXPECT_EQ(s.preparation.phi_gas, 0.2);
+  EXPECT_EQ(s.preparation.pressure, 1.0);
+  EXPECT_EQ(s.preparation.tol_force, 1e-4);
+  EXPECT_EQ(s.preparation.tol_torque, 1e-4);
+  EXPECT_EQ(s.preparation.tol_stress, 1e-4);
+  EXPECT_EQ(s.preparation.max_steps, 20000000);
+  EXPECT_EQ(s.preparation.check_every, 200);
+  EXPECT_EQ(s.preparation.record_every, 2000);
+  EXPECT_NO_THROW(validate(s));
+}
+
+TEST(ConfigParse, EmptyTextGivesDefaults) {
+  expect_same(parse_study(""), default_study());
+  expect_same(parse_study("[contact]\n"), default_study());
+}
+
+TEST(ConfigParse, FullStudy) {
+  const Study s = parse_study(R"(
+[sample]
+n = 5600
+seed = 42
+from = "samples/dense.h5"
+
+[contact]
+kappa = 1e5
+kt_ratio = 0.5
+mu = 0.25
+zeta = 0.0
+lever_arm = "contact_point"
+
+[integration]
+dt_factor = 0.01
+threads = 8
+skin = 0.2
+
+[cell]
+mass_factor = 0.5
+
+[preparation]
+mu = 0.0
+phi_gas = 0.3
+pressure = 2.5
+tol_force = 1e-5
+tol_torque = 2e-5
+tol_stress = 3e-5
+max_steps = 1_000_000
+check_every = 100
+record_every = 500
+)");
+  EXPECT_EQ(s.sample.n, 5600);
+  EXPECT_EQ(s.sample.seed, 42);
+  EXPECT_EQ(s.sample.from, "samples/dense.h5");
+  EXPECT_EQ(s.contact.kappa, 1e5);
+  EXPECT_EQ(s.contact.kt_ratio, 0.5);
+  EXPECT_EQ(s.contact.mu, 0.25);
+  EXPECT_EQ(s.contact.zeta, 0.0);
+  EXPECT_EQ(s.contact.lever_arm, "contact_point");
+  EXPECT_EQ(s.integration.dt_factor, 0.01);
+  EXPECT_EQ(s.integration.threads, 8);
+  EXPECT_EQ(s.integration.skin, 0.2);
+  EXPECT_EQ(s.cell.mass_factor, 0.5);
+  EXPECT_EQ(s.preparation.mu, 0.0);
+  EXPECT_EQ(s.preparation.phi_gas, 0.3);
+  EXPECT_EQ(s.preparation.pressure, 2.5);
+  EXPECT_EQ(s.preparation.tol_force, 1e-5);
+  EXPECT_EQ(s.preparation.tol_torque, 2e-5);
+  EXPECT_EQ(s.preparation.tol_stress, 3e-5);
+  EXPECT_EQ(s.preparation.max_steps, 1000000);
+  EXPECT_EQ(s.preparation.check_every, 100);
+  EXPECT_EQ(s.preparation.record_every, 500);
+}
+
+TEST(ConfigParse, IntegerAcceptedForFloatKey) {
+  const Study s = parse_study("[contact]\nkappa = 10000\nzeta = 0\n");
+  EXPECT_EQ(s.contact.kappa, 10000.0);
+  EXPECT_EQ(s.contact.zeta, 0.0);
+}
+
+TEST(ConfigParse, InlineTableAndTextSampleAccepted) {
+  const Study s = parse_study("sample = { n = 64, from = \"gas.txt\" }\n");
+  EXPECT_EQ(s.sample.n, 64);
+  EXPECT_EQ(s.sample.from, "gas.txt");
+}
+
+TEST(ConfigRoundTrip, DefaultStudy) {
+  const Study s = default_study();
+  expect_same(parse_study(to_toml(s, "0.1.0")), s);
+}
+
+TEST(ConfigRoundTrip, EveryFieldChanged) {
+  Study s;
+  s.sample.n = 99999999;
+  s.sample.seed = 9007199254740993;  // not representable as a double
+  s.sample.from = "dir with \"quotes\"\\and\ttab #not a comment.h5";
+  s.contact.kappa = 123456.789;
+  s.contact.kt_ratio = 1.0 / 3.0;
+  s.contact.mu = 0.1 + 0.2;  // 0.30000000000000004
+  s.contact.zeta = 0.7071067811865476;
+  s.contact.lever_arm = "contact_point";
+  s.integration.dt_factor = 1e-7;
+  s.integration.threads = 1024;
+  s.integration.skin = std::nextafter(0.25, 1.0);
+  s.cell.mass_factor = 1e6;
+  s.preparation.mu = 100.0;
+  s.preparation.phi_gas = 0.5;
+  s.preparation.pressure = 5e-324;  // smallest subnormal
+  s.preparation.tol_force = 2.2250738585072014e-308;
+  s.preparation.tol_torque = 0.123456789012345678;
+  s.preparation.tol_stress = 1.0;
+  s.preparation.max_steps = 1000000000000;
+  s.preparation.check_every = 7;
+  s.preparation.record_every = 1000000000;
+  ASSERT_NO_THROW(validate(s));
+  ASSERT_FALSE(s == default_study());
+  const std::string text = to_toml(s, "0.1.0");
+  expect_same(parse_study(text), s);
+}
+
+TEST(ConfigToToml, HeaderGivesVersionAndSeedAndEveryKeyIsWritten) {
+  Study s;
+  s.sample.seed = 31337;
+  const std::string text = to_toml(s, "9.8.7");
+  std::istringstream lines(text);
+  std::string first, second;
+  std::getline(lines, first);
+  std::getline(lines, second);
+  EXPECT_THAT(first, StartsWith("#"));
+  EXPECT_THAT(first, HasSubstr("9.8.7"));
+  EXPECT_EQ(second, "# seed = 31337");
+  EXPECT_THAT(text, HasSubstr("[contact]\n"));
+  EXPECT_THAT(text, HasSubstr("kappa = 10000.0 "));  // a TOML float, not an integer
+  EXPECT_THAT(text, HasSubstr("lever_arm = \"radius\""));
+  EXPECT_THAT(text, HasSubstr("from = \"\""));
+  for (const KeyInfo& key : study_keys()) {
+    EXPECT_THAT(text, HasSubstr("\n" + key.name + " = ")) << key.section << "." << key.name;
+  }
+}
+
+TEST(ConfigErrors, NegativeKappa) {
+  EXPECT_EQ(parse_error("[contact]\nkappa = -1\n"), "contact.kappa = -1: must be in [1, 1e+09]");
+}
+
+TEST(ConfigErrors, ZetaAboveOne) {
+  const std::string msg = parse_error("[contact]\nzeta = 1.5\n");
+  EXPECT_EQ(msg, "contact.zeta = 1.5: must be in [0, 1]");
+}
+
+TEST(ConfigErrors, NegativeMu) {
+  EXPECT_EQ(parse_error("[contact]\nmu = -0.1\n"), "contact.mu = -0.1: must be in [0, 100]");
+  EXPECT_EQ(parse_error("[preparation]\nmu = -0.1\n"),
+            "preparation.mu = -0.1: must be in [0, 100]");
+}
+
+TEST(ConfigErrors, TooFewDisks) {
+  EXPECT_EQ(parse_error("[sample]\nn = 1\n"), "sample.n = 1: must be in [2, 100000000]");
+}
+
+TEST(ConfigErrors, NonIntegerDiskCount) {
+  EXPECT_EQ(parse_error("[sample]\nn = 2.5\n"),
+            "sample.n = 2.5: must be an integer in [2, 100000000]");
+  // A float that happens to be whole is still not a TOML integer, and says so.
+  EXPECT_EQ(parse_error("[sample]\nn = 100.0\n"),
+            "sample.n = 100.0: must be an integer in [2, 100000000]");
+}
+
+TEST(ConfigErrors, WrongTypes) {
+  EXPECT_EQ(parse_error("[contact]\nkappa = \"stiff\"\n"),
+            "contact.kappa = \"stiff\": must be a number in [1, 1e+09]");
+  EXPECT_EQ(parse_error("[contact]\nlever_arm = 3\n"),
+            "contact.lever_arm = 3: must be a string, one of \"radius\", \"contact_point\"");
+  EXPECT_EQ(parse_error("[sample]\nseed = -1\n"), "sample.seed = -1: must be >= 0");
+  EXPECT_EQ(parse_error("contact = 3\n"), "[contact] must be a table, got contact = 3");
+}
+
+TEST(ConfigErrors, OpenBounds) {
+  EXPECT_EQ(parse_error("[integration]\ndt_factor = 0\n"),
+            "integration.dt_factor = 0: must be in (0, 0.2]");
+  EXPECT_EQ(parse_error("[preparation]\nphi_gas = 0.6\n"),
+            "preparation.phi_gas = 0.6: must be in (0, 0.5]");
+  EXPECT_EQ(parse_error("[cell]\nmass_factor = 0.0\n"),
+            "cell.mass_factor = 0: must be in (0, 1e+06]");
+}
+
+TEST(ConfigErrors, NotANumberIsOutOfRange) {
+  EXPECT_EQ(parse_error("[contact]\nmu = nan\n"), "contact.mu = nan: must be in [0, 100]");
+  EXPECT_EQ(parse_error("[contact]\nkappa = inf\n"), "contact.kappa = inf: must be in [1, 1e+09]");
+}
+
+TEST(ConfigErrors, UnknownKey) {
+  EXPECT_EQ(
+      parse_error("[contact]\nkapa = 1e4\n"),
+      "unknown key 'contact.kapa' (allowed in [contact]: kappa, kt_ratio, mu, zeta, lever_arm)");
+}
+
+TEST(ConfigErrors, UnknownSection) {
+  EXPECT_EQ(parse_error("[foo]\nx = 1\n"),
+            "unknown section [foo] (allowed: sample, contact, integration, cell, preparation)");
+  EXPECT_THAT(parse_error("n = 5\n"), HasSubstr("unknown section [n]"));
+}
+
+TEST(ConfigErrors, MalformedTomlGivesLineAndColumn) {
+  const std::string msg =
+      error_of([] { parse_study("[sample]\nn = 10\nseed = = 3\n", {}, "bad.toml"); });
+  EXPECT_THAT(msg, StartsWith("bad.toml:3:"));
+  EXPECT_GT(msg.size(), std::string("bad.toml:3:8: ").size());
+}
+
+TEST(ConfigErrors, BadLeverArm) {
+  EXPECT_EQ(parse_error("[contact]\nlever_arm = \"foo\"\n"),
+            "contact.lever_arm = \"foo\": must be one of \"radius\", \"contact_point\"");
+}
+
+TEST(ConfigErrors, BadSampleFile) {
+  EXPECT_EQ(parse_error("[sample]\nfrom = \"dense.csv\"\n"),
+            "sample.from = \"dense.csv\": must be empty or a path ending in .h5 or .txt");
+  EXPECT_THAT(parse_error("[sample]\nfrom = \".h5\"\n"), HasSubstr("sample.from = \".h5\""));
+}
+
+TEST(ConfigErrors, OverrideWithoutEquals) {
+  EXPECT_EQ(parse_error("", {"contact.kappa"}),
+            "override 'contact.kappa': expected section.key=value");
+  EXPECT_EQ(parse_error("", {"kappa=3"}), "override 'kappa=3': key 'kappa' must be section.key");
+}
+
+TEST(ConfigErrors, OverrideOfUnknownKey) {
+  EXPECT_EQ(parse_error("", {"contact.kapa=1e5"}),
+            "override 'contact.kapa=1e5': unknown key 'contact.kapa' "
+            "(allowed in [contact]: kappa, kt_ratio, mu, zeta, lever_arm)");
+  EXPECT_EQ(parse_error("", {"foo.x=1"}),
+            "override 'foo.x=1': unknown section [foo] "
+            "(allowed: sample, contact, integration, cell, preparation)");
+}
+
+TEST(ConfigErrors, OverrideValuesAreChecked) {
+  EXPECT_EQ(parse_error("", {"contact.zeta=2"}), "contact.zeta = 2: must be in [0, 1]");
+  EXPECT_EQ(parse_error("", {"sample.n=2.5"}),
+            "sample.n = 2.5: must be an integer in [2, 100000000]");
+  EXPECT_EQ(parse_error("", {"contact.kappa=stiff"}),
+            "contact.kappa = \"stiff\": must be a number in [1, 1e+09]");
+  EXPECT_EQ(parse_error("", {"contact.lever_arm=true"}),
+            "contact.lever_arm = \"true\": must be one of \"radius\", \"contact_point\"");
+}
+
+TEST(ConfigErrors, AreParameterErrors) {
+  EXPECT_THROW(parse_study("[contact]\nkappa = 0\n"), grains::ParameterError);
+  EXPECT_THROW(parse_study("[contact]\nkappa = 0\n"), std::invalid_argument);
+}
+
+TEST(ConfigOverrides, Apply) {
+  const Study s =
+      parse_study("", {"contact.kappa=1e5", "contact.lever_arm=contact_point", "sample.n=100"});
+  EXPECT_EQ(s.contact.kappa, 1e5);
+  EXPECT_EQ(s.contact.lever_arm, "contact_point");
+  EXPECT_EQ(s.sample.n, 100);
+  EXPECT_EQ(s.contact.mu, 0.5);  // untouched keys keep their defaults
+}
+
+TEST(ConfigOverrides, BeatFileValues) {
+  const std::string file = "[sample]\nn = 5600\n[contact]\nkappa = 1e3\nlever_arm = \"radius\"\n";
+  const Study s = parse_study(file, {"sample.n=100", "contact.lever_arm=\"contact_point\""});
+  EXPECT_EQ(s.sample.n, 100);
+  EXPECT_EQ(s.contact.lever_arm, "contact_point");
+  EXPECT_EQ(s.contact.kappa, 1e3);
+}
+
+TEST(ConfigOverrides, LaterOverrideWinsAndSpacesAreTrimmed) {
+  const Study s =
+      parse_study("", {"contact.mu=0.1", " contact.mu = 0.3 ", "sample.from=run/a b.h5"});
+  EXPECT_EQ(s.contact.mu, 0.3);
+  EXPECT_EQ(s.sample.from, "run/a b.h5");
+}
+
+TEST(ConfigOverrides, CreateMissingSection) {
+  const Study s = parse_study("[sample]\nn = 10\n", {"preparation.max_steps=1000"});
+  EXPECT_EQ(s.sample.n, 10);
+  EXPECT_EQ(s.preparation.max_steps, 1000);
+}
+
+TEST(ConfigValidate, NamesTheFirstBadField) {
+  Study s;
+  s.integration.skin = 0.0;
+  s.preparation.tol_force = 2.0;
+  EXPECT_EQ(error_of([&] { validate(s); }), "integration.skin = 0: must be in (0, 1]");
+  s.integration.skin = 0.1;
+  EXPECT_EQ(error_of([&] { validate(s); }), "preparation.tol_force = 2: must be in (0, 1]");
+  s.preparation.tol_force = 1e-4;
+  s.integration.threads = 2000;
+  EXPECT_EQ(error_of([&] { validate(s); }), "integration.threads = 2000: must be in [0, 1024]");
+  s.integration.threads = 0;
+  s.contact.zeta = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(error_of([&] { validate(s); }), "contact.zeta = nan: must be in [0, 1]");
+}
+
+TEST(ConfigLoad, MissingFileNamesThePath) {
+  const std::filesystem::path path = "/nonexistent/dir/study_that_is_not_there.toml";
+  const std::string msg = error_of([&] { load_study(path); });
+  EXPECT_THAT(msg, HasSubstr("/nonexistent/dir/study_that_is_not_there.toml"));
+  EXPECT_THAT(msg, HasSubstr("no such file"));
+}
+
+TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
+  const auto dir = std::filesystem::temp_directory_path() / "grains_test_config";
+  std::filesystem::create_directories(dir);
+  const auto good = dir / "good.toml";
+  const auto bad = dir / "bad.toml";
+  std::ofstream(good) << "[sample]\nn = 300\nseed = 7\n";
+  std::ofstream(bad) << "[sample]\nn = \n";
+  const Study s = load_study(good, {"sample.seed=8"});
+  EXPECT_EQ(s.sample.n, 300);
+  EXPECT_EQ(s.sample.seed, 8);
+  EXPECT_THAT(error_of([&] { load_study(bad); }), StartsWith(bad.string() + ":2:"));
+  EXPECT_THAT(error_of([&] { load_study(dir); }), HasSubstr("not a regular file"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST(ConfigKeys, TableDescribesEveryKey) {
+  const std::vector<KeyInfo> keys = study_keys();
+  ASSERT_EQ(keys.size(), 21u);
+  EXPECT_EQ(keys[0].section, "sample");
+  EXPECT_EQ(keys[0].name, "n");
+  EXPECT_EQ(keys[0].type, "integer");
+  EXPECT_EQ(keys[0].default_value, "1400");
+  EXPECT_EQ(keys[0].allowed, "[2, 100000000]");
+  EXPECT_EQ(keys[3].name, "kappa");
+  EXPECT_EQ(keys[3].type, "float");
+  EXPECT_EQ(keys[3].default_value, "10000.0");
+  EXPECT_EQ(keys[3].allowed, "[1, 1e+09]");
+  EXPECT_EQ(keys[7].name, "lever_arm");
+  EXPECT_EQ(keys[7].type, "string");
+  EXPECT_EQ(keys[7].default_value, "\"radius\"");
+}
+
+#ifdef GRAINS_SOURCE_DIR
+// docs/config.md must keep a row for every key with its type, default and range.
+TEST(ConfigKeys, DocumentedInConfigMd) {
+  std::ifstream in(std::filesystem::path(GRAINS_SOURCE_DIR) / "docs" / "config.md");
+  ASSERT_TRUE(in) << "docs/config.md not found";
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  const std::string doc = buffer.str();
+  for (const KeyInfo& key : study_keys()) {
+    const auto begin = doc.find("## [" + key.section + "]");
+    ASSERT_NE(begin, std::string::npos) << "no section " << key.section;
+    const auto end = doc.find("\n## ", begin + 1);
+    const std::string section = doc.substr(begin, end == std::string::npos ? end : end - begin);
+    const auto row_begin = section.find("| `" + key.name + "` |");
+    ASSERT_NE(row_begin, std::string::npos) << key.section << "." << key.name;
+    const std::string row = section.substr(row_begin, section.find('\n', row_begin) - row_begin);
+    EXPECT_THAT(row, HasSubstr("| " + key.type + " |")) << row;
+    EXPECT_THAT(row, HasSubstr("`" + key.default_value + "`")) << row;
+    EXPECT_THAT(row, HasSubstr(key.allowed)) << row;
+  }
+}
+#endif
+
+}  // namespace
+}  // namespace grains::io
