@@ -51,34 +51,17 @@ struct PairForce {
   bool sliding = false;
 };
 
-// One contact evaluation. rij: branch vector; dv_half, dv_pred: relative
-// translational velocity v_j - v_i (affine part included) at the half step and
-// predicted; wi, wj: half-step angular velocities; c: damping coefficient;
-// ft: tangential history, updated in place (reset to 0 when the pair is apart).
+// One contact evaluation of a touching pair (precondition |rij| < ri + rj).
+// rij: branch vector; dv_half, dv_pred: relative translational velocity v_j - v_i
+// (affine part included) at the half step and predicted; wi, wj: half-step
+// angular velocities; c: damping coefficient; ft: tangential history, updated
+// in place.
 template <LeverArm Lever>
-inline PairForce contact_force(Vec2 rij, double ri, double rj, Vec2 dv_half, Vec2 dv_pred,
-                               double wi, double wj, double kn, double kt, double mu, double c,
-                               double dt, double& ft) {
+inline PairForce contact_force(Vec2 rij, double d2, double ri, double rj, Vec2 dv_half,
+                               Vec2 dv_pred, double wi, double wj, double kn, double kt, double mu,
+                               double c, double dt, double& ft) {
   PairForce f;
-  const double d2 = dot(rij, rij);
   const double rsum = ri + rj;
-  if (d2 >= rsum * rsum) {
-    ft = 0.0;
-    // Cheap necessary test for gap < |dv| dt / 2: (d^2 - rsum^2) < 2 d |dv| dt / 2.
-    const double g2 = d2 - rsum * rsum;
-    if (c > 0.0 && g2 * g2 < d2 * dt * dt * dot(dv_pred, dv_pred)) {
-      const double d = std::sqrt(d2);
-      const Vec2 n = (1.0 / d) * rij;
-      const double vn = dot(dv_pred, n);
-      const double w = 0.5 + (rsum - d) / (std::abs(vn) * dt);
-      if (w > 0.0) {
-        f.n = n;
-        f.h = rsum - d;
-        f.fn_v = -w * c * vn;
-      }
-    }
-    return f;
-  }
   const double d = std::sqrt(d2);
   const double inv_d = 1.0 / d;
   f.n = inv_d * rij;
@@ -96,7 +79,7 @@ inline PairForce contact_force(Vec2 rij, double ri, double rj, Vec2 dv_half, Vec
   const double vn = dot(dv_pred, f.n);
   f.fn_v = -c * vn;
   const double avn = std::abs(vn) * dt;
-  if (f.h < 0.5 * avn) f.fn_v *= 0.5 + f.h / avn;
+  if (f.h < 0.5 * avn) f.fn_v *= 0.5 + f.h / avn;  // contact formed or ends within the step
   const double vt = dot(dv_half, t) - (wi * f.li + wj * f.lj);
   double trial = ft - kt * vt * dt;
   const double limit = mu * f.fn_el;
@@ -107,6 +90,27 @@ inline PairForce contact_force(Vec2 rij, double ri, double rj, Vec2 dv_half, Vec
   ft = trial;
   f.ft = trial;
   return f;
+}
+
+// Necessary condition for a pair that is apart (gap = |rij| - rsum >= 0) to be
+// within |dv| dt / 2 of touching: (d^2 - rsum^2) < 2 d |dv| dt / 2, squared.
+// vbound2 is an upper bound of |dv|^2.
+inline bool may_touch_within_step(double d2, double rsum, double vbound2, double dt) {
+  const double g2 = d2 - rsum * rsum;
+  return g2 * g2 < d2 * dt * dt * vbound2;
+}
+
+// Viscous force share of a pair that is apart but touched during part of the
+// interval [t - dt/2, t + dt/2] (see "Contact boundaries" above). Returns F_N^v
+// (0 if none) and the unit normal.
+inline double boundary_viscous_force(Vec2 rij, double d2, double rsum, Vec2 dv_pred, double c,
+                                     double dt, Vec2& n) {
+  if (!may_touch_within_step(d2, rsum, dot(dv_pred, dv_pred), dt)) return 0.0;
+  const double d = std::sqrt(d2);
+  n = (1.0 / d) * rij;
+  const double vn = dot(dv_pred, n);
+  const double w = 0.5 + (rsum - d) / (std::abs(vn) * dt);
+  return w > 0.0 ? -w * c * vn : 0.0;
 }
 
 }  // namespace grains

@@ -18,8 +18,6 @@
 namespace grains {
 
 namespace {
-constexpr std::size_t kRowBlock = 64;  // must match system.cpp
-
 template <class T>
 void permute(std::vector<T>& v, const std::vector<std::uint32_t>& order, std::vector<T>& tmp) {
   tmp.resize(v.size());
@@ -68,6 +66,10 @@ void System::rebuild_neighbors() {
     }
   }
   for (std::size_t k = 0; k < n; ++k) {
+    if (!std::isfinite(g_.sx[k]) || !std::isfinite(g_.sy[k])) {
+      flags_ |= kFlagNonFinite;  // the driver stops the run; keep the binning defined
+      g_.sx[k] = g_.sy[k] = 0.0;
+    }
     g_.sx[k] -= std::floor(g_.sx[k]);
     g_.sy[k] -= std::floor(g_.sy[k]);
     if (g_.sx[k] >= 1.0) g_.sx[k] = 0.0;  // -tiny - floor(-tiny) rounds to 1
@@ -174,9 +176,7 @@ void System::rebuild_neighbors() {
   pl.ft.assign(np, 0.0);
   pl.sliding.assign(np, 0);
   pl.damp.resize(np);
-  pl.pfx.assign(np, 0.0);
-  pl.pfy.assign(np, 0.0);
-  pl.ptq_j.assign(np, 0.0);
+  pl.pforce.assign(4 * np, 0.0);
   // Merge the carried histories (both sequences sorted by (i, j)).
   std::size_t c = 0;
   for (std::uint32_t i = 0; i < n && c < carry_.size(); ++i) {
@@ -203,6 +203,7 @@ void System::rebuild_neighbors() {
   const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;
   block_stress_.resize(3 * nrb);
   block_flags_.resize(nrb);
+  block_kinetic_.assign(4 * nrb, 0.0);
   g_.sx0 = g_.sx;
   g_.sy0 = g_.sy;
   build_length_[0] = l0;

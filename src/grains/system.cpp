@@ -19,9 +19,6 @@
 namespace grains {
 
 namespace {
-constexpr std::size_t kRowBlock = 64;    // rows per stress partial sum
-constexpr std::size_t kGrainBlock = 256; // grains per partial sum in the kicks
-
 std::size_t blocks_of(std::size_t n, std::size_t b) { return (n + b - 1) / b; }
 }  // namespace
 
@@ -161,7 +158,7 @@ void System::compute_forces() {
   // dt = 0: evaluate without advancing the tangential springs (Coulomb still applies).
   dt_ = 0.0;
 #pragma omp parallel num_threads(threads_) if (threads_ > 1)
-  { evaluate_forces(); }
+  { evaluate_forces(); }  // dt = 0: the closing kick only sums the kinetic stress
   dt_ = saved;
   g_.fx_prev = g_.fx;  // no earlier force: the predictor starts at first order
   g_.fy_prev = g_.fy;
@@ -176,11 +173,12 @@ void System::step() {
 #pragma omp single
     {
       max_disp_ = 0.0;
+      vmax_ = 0.0;
       for (double d : block_disp_) max_disp_ = std::max(max_disp_, d);
+      for (double v : block_vmax_) vmax_ = std::max(vmax_, v);
       if (force_rebuild_ || needs_rebuild()) rebuild_neighbors();
     }
-    evaluate_forces();
-    kick();
+    evaluate_forces();  // ends with the second half kick of every grain
   }
   kinetic_stress();
   integrate_cell(true);
@@ -204,6 +202,7 @@ void System::kick_drift() {
       cell_.length[a] += dt * cell_.velocity[a];
     }
     block_disp_.assign(blocks_of(g_.size(), kGrainBlock), 0.0);
+    block_vmax_.assign(blocks_of(g_.size(), kGrainBlock), 0.0);
   }
   const double inv_l0 = 1.0 / mid_length_[0], inv_l1 = 1.0 / mid_length_[1];
   const double l0 = cell_.length[0], l1 = cell_.length[1];
@@ -219,8 +218,8 @@ void System::kick_drift() {
   double* __restrict vpy = g_.vpy.data();
   const double* __restrict fx = g_.fx.data();
   const double* __restrict fy = g_.fy.data();
-  double* __restrict fxp = g_.fx_prev.data();
-  double* __restrict fyp = g_.fy_prev.data();
+  const double* __restrict fxp = g_.fx_prev.data();
+  const double* __restrict fyp = g_.fy_prev.data();
   const double* __restrict tq = g_.torque.data();
   const double* __restrict im = g_.inv_mass.data();
   const double* __restrict ii = g_.inv_inertia.data();
@@ -230,14 +229,12 @@ void System::kick_drift() {
   for (long b = 0; b < nb; ++b) {
     const std::size_t lo = static_cast<std::size_t>(b) * kGrainBlock;
     const std::size_t hi = std::min(n, lo + kGrainBlock);
-    double dmax = 0.0;
+    double dmax = 0.0, vmax2 = 0.0;
     for (std::size_t k = lo; k < hi; ++k) {
       const double ax = fx[k] * im[k], ay = fy[k] * im[k];
       // a over [t + dt/2, t + dt] extrapolated from a(t) and a(t - dt): a(t + 3dt/4).
       const double px = (1.75 * fx[k] - 0.75 * fxp[k]) * im[k];
       const double py = (1.75 * fy[k] - 0.75 * fyp[k]) * im[k];
-      fxp[k] = fx[k];
-      fyp[k] = fy[k];
       ux[k] += hdt * ax;
       uy[k] += hdt * ay;
       w[k] += hdt * tq[k] * ii[k];
@@ -248,20 +245,39 @@ void System::kick_drift() {
       vpy[k] = uy[k] + hdt * py;
       const double dx = l0 * (sx[k] - sx0[k]), dy = l1 * (sy[k] - sy0[k]);
       dmax = std::max(dmax, dx * dx + dy * dy);
+      vmax2 = std::max(vmax2, vpx[k] * vpx[k] + vpy[k] * vpy[k]);
     }
     block_disp_[b] = std::sqrt(dmax);
+    block_vmax_[b] = std::sqrt(vmax2);
+  }
+  // F(t) becomes the previous force; the force stage overwrites every entry of fx, fy.
+#pragma omp single
+  {
+    g_.fx.swap(g_.fx_prev);
+    g_.fy.swap(g_.fy_prev);
   }
 }
 
-// Stage 3: contact forces, Love-Weber contact stress, fixed-order gather.
+// Stage 3: contact forces, Love-Weber contact stress.
+// One thread: direct scatter, grain k receives ext + incoming pairs (rows i < k,
+// ascending) + its own row (ascending j). Several threads: pair forces go to
+// per-pair buffers, then each grain gathers them in that same order, so the
+// sums, hence the bits, do not depend on the number of threads.
 void System::evaluate_forces() {
+  const bool scatter = omp_get_num_threads() == 1;
   switch (contact_.lever_arm) {
-    case LeverArm::radius: evaluate_forces_impl<LeverArm::radius>(); break;
-    case LeverArm::contact_point: evaluate_forces_impl<LeverArm::contact_point>(); break;
+    case LeverArm::radius:
+      scatter ? evaluate_forces_impl<LeverArm::radius, true>()
+              : evaluate_forces_impl<LeverArm::radius, false>();
+      break;
+    case LeverArm::contact_point:
+      scatter ? evaluate_forces_impl<LeverArm::contact_point, true>()
+              : evaluate_forces_impl<LeverArm::contact_point, false>();
+      break;
   }
 }
 
-template <LeverArm Lever>
+template <LeverArm Lever, bool Scatter>
 void System::evaluate_forces_impl() {
   const std::size_t n = g_.size();
   const double l0 = cell_.length[0], l1 = cell_.length[1];
@@ -270,6 +286,10 @@ void System::evaluate_forces_impl() {
   const double dp0 = vpred_cell_[0] / l0, dp1 = vpred_cell_[1] / l1;
   const double kn = contact_.kn, kt = contact_.kt, mu = contact_.mu, dt = dt_;
   const double max_overlap = integ_.max_overlap;
+  // Bound of |dv_pred|^2 over listed pairs, to skip velocity loads of pairs apart.
+  const double reach = 4.0 * rmax_ + 2.0 * integ_.skin;
+  const double vb = 2.0 * vmax_ + std::max(std::abs(dp0), std::abs(dp1)) * reach;
+  const double vbound2 = contact_.zeta > 0.0 ? vb * vb : 0.0;
   const double* __restrict sx = g_.sx.data();
   const double* __restrict sy = g_.sy.data();
   const double* __restrict ux = g_.ux.data();
@@ -290,84 +310,128 @@ void System::evaluate_forces_impl() {
   const double* __restrict damp = pairs_.damp.data();
   double* __restrict ft = pairs_.ft.data();
   std::uint8_t* __restrict sliding = pairs_.sliding.data();
-  double* __restrict pfx = pairs_.pfx.data();
-  double* __restrict pfy = pairs_.pfy.data();
-  double* __restrict ptj = pairs_.ptq_j.data();
+  double* __restrict pf = pairs_.pforce.data();
   double* __restrict bs = block_stress_.data();
   unsigned* __restrict bflag = block_flags_.data();
   const long nrb = static_cast<long>(blocks_of(n, kRowBlock));
+
+  if constexpr (Scatter) {
+    for (std::size_t k = 0; k < n; ++k) {
+      fx[k] = efx[k];
+      fy[k] = efy[k];
+      tq[k] = 0.0;
+    }
+  }
 
 #pragma omp for schedule(static)
   for (long b = 0; b < nrb; ++b) {
     const std::size_t lo = static_cast<std::size_t>(b) * kRowBlock;
     const std::size_t hi = std::min(n, lo + kRowBlock);
     double sxx = 0.0, syy = 0.0, sxy = 0.0;
+    Kinetic kin;
     unsigned flags = 0;
     for (std::size_t i = lo; i < hi; ++i) {
-      double fxi = efx[i], fyi = efy[i], tqi = 0.0;
+      double fxi = 0.0, fyi = 0.0, tqi = 0.0;
+      if constexpr (Scatter) {
+        fxi = fx[i];
+        fyi = fy[i];
+        tqi = tq[i];
+      }
       const double sxi = sx[i], syi = sy[i], ri = rad[i];
       const double uxi = ux[i], uyi = uy[i], vxi = vpx[i], vyi = vpy[i], wi = w[i];
       for (std::uint32_t p = start[i]; p < start[i + 1]; ++p) {
         const std::uint32_t j = pj[p];
         const Vec2 r{l0 * (sx[j] + shx[p] - sxi), l1 * (sy[j] + shy[p] - syi)};
         const double rj = rad[j];
-        const Vec2 dvh{ux[j] - uxi + dh0 * r.x, uy[j] - uyi + dh1 * r.y};
-        const Vec2 dvp{vpx[j] - vxi + dp0 * r.x, vpy[j] - vyi + dp1 * r.y};
-        const PairForce f =
-            contact_force<Lever>(r, ri, rj, dvh, dvp, wi, w[j], kn, kt, mu, damp[p], dt, ft[p]);
-        if (!f.touching) {
-          // Apart, or only the pre-contact share of the viscous force (contact.hpp).
+        const double rs = ri + rj;
+        const double d2 = dot(r, r);
+        double fxj = 0.0, fyj = 0.0, ti = 0.0, tj = 0.0;
+        if (d2 < rs * rs) {
+          const Vec2 dvh{ux[j] - uxi + dh0 * r.x, uy[j] - uyi + dh1 * r.y};
+          const Vec2 dvp{vpx[j] - vxi + dp0 * r.x, vpy[j] - vyi + dp1 * r.y};
+          const PairForce f = contact_force<Lever>(r, d2, ri, rj, dvh, dvp, wi, w[j], kn, kt, mu,
+                                                   damp[p], dt, ft[p]);
+          const Vec2 t = perp(f.n);
+          const double fn = f.fn_el + f.fn_v;
+          fxj = fn * f.n.x + f.ft * t.x;
+          fyj = fn * f.n.y + f.ft * t.y;
+          ti = -f.li * f.ft;
+          tj = -f.lj * f.ft;
+          sliding[p] = f.sliding;
+          if (f.h > max_overlap * std::min(ri, rj)) flags |= kFlagOverlap;
+        } else {
+          ft[p] = 0.0;
           sliding[p] = 0;
-          pfx[p] = f.fn_v * f.n.x;
-          pfy[p] = f.fn_v * f.n.y;
-          ptj[p] = 0.0;
-          fxi -= pfx[p];
-          fyi -= pfy[p];
-          sxx += pfx[p] * r.x;
-          syy += pfy[p] * r.y;
-          sxy += 0.5 * (pfx[p] * r.y + pfy[p] * r.x);
-          continue;
+          // Pre-contact / post-contact share of the viscous force (contact.hpp).
+          if (may_touch_within_step(d2, rs, vbound2, dt)) {
+            const Vec2 dvp{vpx[j] - vxi + dp0 * r.x, vpy[j] - vyi + dp1 * r.y};
+            Vec2 nn;
+            const double fv = boundary_viscous_force(r, d2, rs, dvp, damp[p], dt, nn);
+            fxj = fv * nn.x;
+            fyj = fv * nn.y;
+          }
         }
-        const Vec2 t = perp(f.n);
-        const double fn = f.fn_el + f.fn_v;
-        const double fxj = fn * f.n.x + f.ft * t.x;
-        const double fyj = fn * f.n.y + f.ft * t.y;
-        pfx[p] = fxj;
-        pfy[p] = fyj;
-        ptj[p] = -f.lj * f.ft;
-        sliding[p] = f.sliding;
+        if constexpr (Scatter) {
+          fx[j] += fxj;
+          fy[j] += fyj;
+          tq[j] += tj;
+        } else {
+          pf[4 * p] = fxj;
+          pf[4 * p + 1] = fyj;
+          pf[4 * p + 2] = ti;
+          pf[4 * p + 3] = tj;
+        }
         fxi -= fxj;
         fyi -= fyj;
-        tqi -= f.li * f.ft;
+        tqi += ti;
         sxx += fxj * r.x;
         syy += fyj * r.y;
         sxy += 0.5 * (fxj * r.y + fyj * r.x);
-        if (f.h > max_overlap * std::min(ri, rj)) flags |= kFlagOverlap;
       }
-      fx[i] = fxi;
-      fy[i] = fyi;
-      tq[i] = tqi;
+      if constexpr (Scatter) {
+        // Rows k > i only add to grains after i: the force on i is complete.
+        fx[i] = fxi;
+        fy[i] = fyi;
+        tq[i] = tqi;
+        closing_kick(i, fxi, fyi, tqi, kin);
+      }
     }
+    if constexpr (Scatter) store_kinetic(b, kin);
     bs[3 * b] = sxx;
     bs[3 * b + 1] = syy;
     bs[3 * b + 2] = sxy;
     bflag[b] = flags;
   }
 
-  const std::uint32_t* __restrict in_start = pairs_.in_start.data();
-  const std::uint32_t* __restrict in_pair = pairs_.in_pair.data();
+  if constexpr (!Scatter) {
+    const std::uint32_t* __restrict in_start = pairs_.in_start.data();
+    const std::uint32_t* __restrict in_pair = pairs_.in_pair.data();
 #pragma omp for schedule(static)
-  for (long k = 0; k < static_cast<long>(n); ++k) {
-    double a = fx[k], c = fy[k], t = tq[k];
-    for (std::uint32_t q = in_start[k]; q < in_start[k + 1]; ++q) {
-      const std::uint32_t p = in_pair[q];
-      a += pfx[p];
-      c += pfy[p];
-      t += ptj[p];
+    for (long b = 0; b < nrb; ++b) {
+      const std::size_t lo = static_cast<std::size_t>(b) * kRowBlock;
+      const std::size_t hi = std::min(n, lo + kRowBlock);
+      Kinetic kin;
+      for (std::size_t k = lo; k < hi; ++k) {
+        double a = efx[k], c = efy[k], t = 0.0;
+        for (std::uint32_t q = in_start[k]; q < in_start[k + 1]; ++q) {
+          const double* f = pf + 4 * in_pair[q];
+          a += f[0];
+          c += f[1];
+          t += f[3];
+        }
+        for (std::uint32_t p = start[k]; p < start[k + 1]; ++p) {
+          const double* f = pf + 4 * p;
+          a -= f[0];
+          c -= f[1];
+          t += f[2];
+        }
+        fx[k] = a;
+        fy[k] = c;
+        tq[k] = t;
+        closing_kick(k, a, c, t, kin);
+      }
+      store_kinetic(b, kin);
     }
-    fx[k] = a;
-    fy[k] = c;
-    tq[k] = t;
   }
 
 #pragma omp single
@@ -386,38 +450,42 @@ void System::evaluate_forces_impl() {
   }
 }
 
-// Stage 4: second half kick.
-void System::kick() {
+// Stage 4 (inside the force stage): u += dt/2 F/m, omega += dt/2 T/I for grain k
+// once its force is complete, and its share of the kinetic stress sum m u_a u_b.
+inline void System::closing_kick(std::size_t k, double fx, double fy, double tq, Kinetic& kin) {
   const double hdt = 0.5 * dt_;
-  const long n = static_cast<long>(g_.size());
-  double* __restrict ux = g_.ux.data();
-  double* __restrict uy = g_.uy.data();
-  double* __restrict w = g_.omega.data();
-  const double* __restrict fx = g_.fx.data();
-  const double* __restrict fy = g_.fy.data();
-  const double* __restrict tq = g_.torque.data();
-  const double* __restrict im = g_.inv_mass.data();
-  const double* __restrict ii = g_.inv_inertia.data();
-#pragma omp for schedule(static)
-  for (long k = 0; k < n; ++k) {
-    ux[k] += hdt * fx[k] * im[k];
-    uy[k] += hdt * fy[k] * im[k];
-    w[k] += hdt * tq[k] * ii[k];
-  }
+  const double ux = g_.ux[k] + hdt * fx * g_.inv_mass[k];
+  const double uy = g_.uy[k] + hdt * fy * g_.inv_mass[k];
+  g_.ux[k] = ux;
+  g_.uy[k] = uy;
+  g_.omega[k] += hdt * tq * g_.inv_inertia[k];
+  const double m = g_.mass[k];
+  kin.xx += m * ux * ux;
+  kin.yy += m * uy * uy;
+  kin.xy += m * ux * uy;
+  kin.probe += g_.omega[k];  // NaN or inf anywhere propagates into the sums
 }
 
-// Kinetic part of the Love-Weber stress, sum of m u_a u_b, serial in index order.
+inline void System::store_kinetic(long b, const Kinetic& kin) {
+  double* bk = block_kinetic_.data() + 4 * b;
+  bk[0] = kin.xx;
+  bk[1] = kin.yy;
+  bk[2] = kin.xy;
+  bk[3] = kin.probe;
+}
+
+// Total stress = contact + kinetic part, from the block sums of kick().
 void System::kinetic_stress() {
-  double kxx = 0.0, kyy = 0.0, kxy = 0.0;
-  bool finite = true;
-  for (std::size_t k = 0; k < g_.size(); ++k) {
-    const double m = g_.mass[k];
-    kxx += m * g_.ux[k] * g_.ux[k];
-    kyy += m * g_.uy[k] * g_.uy[k];
-    kxy += m * g_.ux[k] * g_.uy[k];
-    finite = finite && std::isfinite(g_.fx[k] + g_.fy[k] + g_.torque[k] + g_.omega[k]);
+  double kxx = 0.0, kyy = 0.0, kxy = 0.0, check = 0.0;
+  for (std::size_t b = 0; b < block_kinetic_.size() / 4; ++b) {
+    kxx += block_kinetic_[4 * b];
+    kyy += block_kinetic_[4 * b + 1];
+    kxy += block_kinetic_[4 * b + 2];
+    check += block_kinetic_[4 * b + 3];
   }
-  if (!finite) flags_ |= kFlagNonFinite;
+  if (!std::isfinite(kxx + kyy + kxy + check + contact_stress_.xx + contact_stress_.yy)) {
+    flags_ |= kFlagNonFinite;
+  }
   const double inv_a = 1.0 / cell_.area();
   stress_ = {contact_stress_.xx + kxx * inv_a, contact_stress_.yy + kyy * inv_a,
              contact_stress_.xy + kxy * inv_a};

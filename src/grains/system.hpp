@@ -7,7 +7,9 @@
 //   2. neighbors      rebuild the Verlet list when the skin criterion (with the
 //                     affine motion of the cell) says so
 //   3. forces         contact law on every listed pair, fixed-order gather
-//   4. kick           u += dt/2 F/m, omega += dt/2 T/I; kinetic stress
+//   4. kick           u += dt/2 F/m, omega += dt/2 T/I; kinetic stress (fused into
+//                     the force stage: done for each grain as soon as its force is
+//                     complete)
 //   5. cell           Love-Weber stress, L'' of stress-controlled sides, L' += dt/2 L''
 // Protocols act between steps (setting cell controls, external forces, mu).
 #pragma once
@@ -34,6 +36,10 @@ struct StressTensor {
 
 class System {
  public:
+  // Fixed block sizes of the partial sums: they fix the summation order.
+  static constexpr std::size_t kRowBlock = 64;     // rows of the half list per stress sum
+  static constexpr std::size_t kGrainBlock = 256;  // grains per sum in the kicks
+
   // Takes the sample and the parameters; dt is resolved from dt_factor if 0.
   System(const SampleState& sample, const ContactParams& contact,
          const IntegrationParams& integration);
@@ -90,9 +96,13 @@ class System {
   void rebuild_neighbors();
   void sort_grains(const std::vector<std::uint32_t>& order);
   void evaluate_forces();
-  template <LeverArm Lever>
+  template <LeverArm Lever, bool Scatter>
   void evaluate_forces_impl();
-  void kick();
+  struct Kinetic {  // partial sums of m u_a u_b of a block of grains
+    double xx = 0.0, yy = 0.0, xy = 0.0, probe = 0.0;
+  };
+  void closing_kick(std::size_t k, double fx, double fy, double tq, Kinetic& kin);
+  void store_kinetic(long block, const Kinetic& kin);
   void kinetic_stress();
   void integrate_cell(bool second_half_kick);
 
@@ -118,6 +128,9 @@ class System {
   std::vector<double> block_stress_;   // per row-block partial sums (xx, yy, xy)
   std::vector<unsigned> block_flags_;
   std::vector<double> block_disp_;
+  std::vector<double> block_vmax_;
+  std::vector<double> block_kinetic_;  // per row block (xx, yy, xy, finiteness probe)
+  double vmax_ = 0.0;                  // largest |predicted velocity| of this step
   std::vector<Carry> carry_;
   // Reused buffers of the rebuild (no allocation once warm).
   std::vector<std::uint32_t> bin_of_, bin_start_, bin_members_, row_buf_;
