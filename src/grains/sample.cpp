@@ -41,8 +41,10 @@ void SampleState::validate() const {
   for (std::size_t k = 0; k < n; ++k) {
     require(std::isfinite(radius[k]) && radius[k] > 0.0, "sample.radius[" + std::to_string(k) + "]",
             radius[k], "> 0");
-    require(std::isfinite(x[k]) && std::isfinite(y[k]), "sample.position[" + std::to_string(k) + "]",
-            x[k], "finite");
+    require(x[k] >= 0.0 && x[k] < lx, "sample.position[" + std::to_string(k) + "].x", x[k],
+            "in [0, L_1) = [0, " + format_value(lx) + ")");
+    require(y[k] >= 0.0 && y[k] < ly, "sample.position[" + std::to_string(k) + "].y", y[k],
+            "in [0, L_2) = [0, " + format_value(ly) + ")");
     rmax = std::max(rmax, radius[k]);
   }
   for (std::size_t c = 0; c < contact_i.size(); ++c) {

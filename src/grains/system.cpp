@@ -113,8 +113,10 @@ SampleState System::export_state() const {
     const std::uint32_t o = g_.id[k];
     const double fx = g_.sx[k] - std::floor(g_.sx[k]);
     const double fy = g_.sy[k] - std::floor(g_.sy[k]);
-    s.x[o] = fx < 1.0 ? s.lx * fx : 0.0;
-    s.y[o] = fy < 1.0 ? s.ly * fy : 0.0;
+    // L s may round up to L for s just below 1: that is the image at 0.
+    const double x = s.lx * fx, y = s.ly * fy;
+    s.x[o] = x < s.lx ? x : 0.0;
+    s.y[o] = y < s.ly ? y : 0.0;
     s.radius[o] = g_.radius[k];
     s.vx[o] = g_.ux[k];
     s.vy[o] = g_.uy[k];

@@ -3,9 +3,11 @@
 // GRAINS_ASSERT: internal invariant, compiled out unless GRAINS_HEAVY_CHECKS or
 // a debug build; hot loops never throw, they raise StepStatus flags instead.
 #pragma once
+#include <charconv>
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 namespace grains {
 
@@ -21,14 +23,24 @@ class SimulationError : public std::runtime_error {
 };
 
 // Throws ParameterError "key = value: must be RANGE" unless ok.
+// A value as the user wrote it: shortest round-trip digits for doubles (0.6, not
+// 0.59999999999999998).
+template <class T>
+std::string format_value(const T& value) {
+  if constexpr (std::is_floating_point_v<T>) {
+    char buf[64];
+    const auto res = std::to_chars(buf, buf + sizeof buf, value);
+    return std::string(buf, res.ptr);
+  } else {
+    std::ostringstream s;
+    s << value;
+    return s.str();
+  }
+}
+
 template <class T>
 void require(bool ok, const std::string& key, const T& value, const std::string& range) {
-  if (!ok) {
-    std::ostringstream s;
-    s.precision(17);
-    s << key << " = " << value << ": must be " << range;
-    throw ParameterError(s.str());
-  }
+  if (!ok) throw ParameterError(key + " = " + format_value(value) + ": must be " + range);
 }
 
 }  // namespace grains
