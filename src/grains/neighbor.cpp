@@ -7,8 +7,8 @@
 // per axis the 3x3 neighbourhood holds distinct bins and the periodic image of
 // every pair is unique. Smaller cells fall back to the all-pairs minimum image
 // search. The rebuild criterion (System::needs_rebuild) accounts for the
-// largest fluctuating displacement since the build and for the affine
-// contraction of the cell.
+// largest fluctuating displacement since the build (bounded by the sum over
+// steps of dt max|u|) and for the affine contraction of the cell.
 #include <algorithm>
 #include <cmath>
 
@@ -36,7 +36,7 @@ void System::sort_grains(const std::vector<std::uint32_t>& order) {
   std::vector<double> tmp;
   for (auto* v : {&g_.sx, &g_.sy, &g_.ux, &g_.uy, &g_.vpx, &g_.vpy, &g_.omega, &g_.theta, &g_.fx,
                   &g_.fy, &g_.torque, &g_.ext_fx, &g_.ext_fy, &g_.fx_prev, &g_.fy_prev, &g_.radius, &g_.mass, &g_.inv_mass,
-                  &g_.inv_inertia, &g_.sx0, &g_.sy0}) {
+                  &g_.inv_inertia}) {
     permute(*v, order, tmp);
   }
   std::vector<std::uint32_t> itmp;
@@ -204,11 +204,10 @@ void System::rebuild_neighbors() {
   block_stress_.resize(3 * nrb);
   block_flags_.resize(nrb);
   block_kinetic_.assign(4 * nrb, 0.0);
-  g_.sx0 = g_.sx;
-  g_.sy0 = g_.sy;
   build_length_[0] = l0;
   build_length_[1] = l1;
   max_disp_ = 0.0;
+  drift_bound_[0] = drift_bound_[1] = 0.0;
   force_rebuild_ = false;
   ++rebuilds_;
 }

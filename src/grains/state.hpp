@@ -23,7 +23,6 @@ struct Grains {
   std::vector<double> fx_prev, fy_prev;  // net force of the step before (velocity predictor)
   std::vector<double> ext_fx, ext_fy;  // constant external forces (perturbation tests)
   std::vector<double> radius, mass, inv_mass, inv_inertia;
-  std::vector<double> sx0, sy0;        // fractional position at the last list build
   std::vector<std::uint32_t> id;       // stable id: index in the input order
 
   std::size_t size() const { return radius.size(); }

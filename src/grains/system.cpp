@@ -28,7 +28,7 @@ double contact_period(double kn, double min_mass) {
 
 void Grains::resize(std::size_t n) {
   for (auto* v : {&sx, &sy, &ux, &uy, &vpx, &vpy, &omega, &theta, &fx, &fy, &torque, &ext_fx,
-                  &ext_fy, &fx_prev, &fy_prev, &radius, &mass, &inv_mass, &inv_inertia, &sx0, &sy0}) {
+                  &ext_fy, &fx_prev, &fy_prev, &radius, &mass, &inv_mass, &inv_inertia}) {
     v->assign(n, 0.0);
   }
   id.resize(n);
@@ -174,10 +174,14 @@ void System::step() {
     kick_drift();
 #pragma omp single
     {
-      max_disp_ = 0.0;
+      double umax = 0.0;
       vmax_ = 0.0;
-      for (double d : block_disp_) max_disp_ = std::max(max_disp_, d);
+      for (double u : block_umax_) umax = std::max(umax, u);
       for (double v : block_vmax_) vmax_ = std::max(vmax_, v);
+      // |Delta s_a| <= sum over steps of dt max|u| / L_a: a bound of every grain's
+      // fluctuating displacement since the build, in the current cell.
+      for (int a = 0; a < 2; ++a) drift_bound_[a] += dt_ * umax / mid_length_[a];
+      max_disp_ = std::hypot(cell_.length[0] * drift_bound_[0], cell_.length[1] * drift_bound_[1]);
       if (force_rebuild_ || needs_rebuild()) rebuild_neighbors();
     }
     evaluate_forces();  // ends with the second half kick of every grain
@@ -203,11 +207,10 @@ void System::kick_drift() {
       mid_length_[a] = cell_.length[a] + 0.5 * dt * cell_.velocity[a];
       cell_.length[a] += dt * cell_.velocity[a];
     }
-    block_disp_.assign(blocks_of(g_.size(), kGrainBlock), 0.0);
+    block_umax_.assign(blocks_of(g_.size(), kGrainBlock), 0.0);
     block_vmax_.assign(blocks_of(g_.size(), kGrainBlock), 0.0);
   }
   const double inv_l0 = 1.0 / mid_length_[0], inv_l1 = 1.0 / mid_length_[1];
-  const double l0 = cell_.length[0], l1 = cell_.length[1];
   const std::size_t n = g_.size();
   const long nb = static_cast<long>(blocks_of(n, kGrainBlock));
   double* __restrict sx = g_.sx.data();
@@ -225,13 +228,11 @@ void System::kick_drift() {
   const double* __restrict tq = g_.torque.data();
   const double* __restrict im = g_.inv_mass.data();
   const double* __restrict ii = g_.inv_inertia.data();
-  const double* __restrict sx0 = g_.sx0.data();
-  const double* __restrict sy0 = g_.sy0.data();
 #pragma omp for schedule(static)
   for (long b = 0; b < nb; ++b) {
     const std::size_t lo = static_cast<std::size_t>(b) * kGrainBlock;
     const std::size_t hi = std::min(n, lo + kGrainBlock);
-    double dmax = 0.0, vmax2 = 0.0;
+    double umax2 = 0.0, vmax2 = 0.0;
     for (std::size_t k = lo; k < hi; ++k) {
       const double ax = fx[k] * im[k], ay = fy[k] * im[k];
       // a over [t + dt/2, t + dt] extrapolated from a(t) and a(t - dt): a(t + 3dt/4).
@@ -245,11 +246,10 @@ void System::kick_drift() {
       th[k] += dt * w[k];
       vpx[k] = ux[k] + hdt * px;
       vpy[k] = uy[k] + hdt * py;
-      const double dx = l0 * (sx[k] - sx0[k]), dy = l1 * (sy[k] - sy0[k]);
-      dmax = std::max(dmax, dx * dx + dy * dy);
+      umax2 = std::max(umax2, ux[k] * ux[k] + uy[k] * uy[k]);
       vmax2 = std::max(vmax2, vpx[k] * vpx[k] + vpy[k] * vpy[k]);
     }
-    block_disp_[b] = std::sqrt(dmax);
+    block_umax_[b] = std::sqrt(umax2);
     block_vmax_[b] = std::sqrt(vmax2);
   }
   // F(t) becomes the previous force; the force stage overwrites every entry of fx, fy.
@@ -513,7 +513,7 @@ bool System::needs_rebuild() const {
   double lambda = 1.0;
   for (int a = 0; a < 2; ++a) lambda = std::max(lambda, build_length_[a] / cell_.length[a]);
   // A pair out of the list at the build may now touch only if this bound is violated
-  // (grains moved by max_disp_ each, plus the affine shrink of the cell).
+  // (grains moved by at most max_disp_ each, plus the affine shrink of the cell).
   return (lambda - 1.0) * 2.0 * rmax_ + 2.0 * lambda * max_disp_ > integ_.skin;
 }
 

@@ -118,7 +118,8 @@ class System {
   int threads_ = 1;
   unsigned flags_ = 0;
   bool force_rebuild_ = true;
-  double max_disp_ = 0.0;        // largest |L (s - s0)| since the last build
+  double max_disp_ = 0.0;        // bound of every |L (s - s_build)| since the last build
+  double drift_bound_[2] = {0.0, 0.0};  // bound of every |s_a - s_a,build|
   double build_length_[2] = {1.0, 1.0};
   double rmax_ = 0.0;
   double vpred_cell_[2] = {0.0, 0.0};  // predicted L' at the force evaluation
@@ -127,7 +128,7 @@ class System {
   StressTensor contact_stress_;        // contacts only (elastic + viscous)
   std::vector<double> block_stress_;   // per row-block partial sums (xx, yy, xy)
   std::vector<unsigned> block_flags_;
-  std::vector<double> block_disp_;
+  std::vector<double> block_umax_;
   std::vector<double> block_vmax_;
   std::vector<double> block_kinetic_;  // per row block (xx, yy, xy, finiteness probe)
   double vmax_ = 0.0;                  // largest |predicted velocity| of this step
