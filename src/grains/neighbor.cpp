@@ -118,6 +118,7 @@ void System::rebuild_neighbors() {
   }
 
   pl.start.resize(n + 1);
+  pl.i.clear();
   pl.j.clear();
   pl.shift_x.clear();
   pl.shift_y.clear();
@@ -165,6 +166,7 @@ void System::rebuild_neighbors() {
       }
     }
     for (const Cand& c : row) {
+      pl.i.push_back(i);
       pl.j.push_back(c.j);
       pl.shift_x.push_back(c.sx);
       pl.shift_y.push_back(c.sy);
@@ -201,8 +203,9 @@ void System::rebuild_neighbors() {
   for (std::size_t p = 0; p < np; ++p) pl.in_pair[row_buf_[pl.j[p]]++] = static_cast<std::uint32_t>(p);
 
   const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;
-  block_stress_.resize(3 * nrb);
-  block_flags_.resize(nrb);
+  const std::size_t npb = (np + kPairBlock - 1) / kPairBlock;
+  block_stress_.resize(3 * npb);
+  block_flags_.resize(npb);
   block_kinetic_.assign(4 * nrb, 0.0);
   build_length_[0] = l0;
   build_length_[1] = l1;

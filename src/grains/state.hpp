@@ -46,6 +46,7 @@ struct Cell {
 // The pair table is the single owner of the tangential history ft.
 struct PairList {
   std::vector<std::uint32_t> start;  // row i occupies [start[i], start[i+1])
+  std::vector<std::uint32_t> i;  // row of each pair (for the flat loop over pairs)
   std::vector<std::uint32_t> j;
   std::vector<std::int8_t> shift_x, shift_y;  // periodic image of j: s_j + shift
   std::vector<double> damp;   // 2 zeta sqrt(K_N m_i m_j / (m_i + m_j))

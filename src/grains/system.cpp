@@ -325,84 +325,81 @@ void System::evaluate_forces_impl() {
     }
   }
 
+  // One flat loop over the pairs (a loop per row would mispredict its exit at
+  // almost every row). For grain k the contributions come in pair order:
+  // incoming pairs (rows i < k), then its own row, as in the gather below.
+  const std::uint32_t* __restrict pi = pairs_.i.data();
+  const long npb = static_cast<long>(blocks_of(pairs_.size(), kPairBlock));
 #pragma omp for schedule(static)
-  for (long b = 0; b < nrb; ++b) {
-    const std::size_t lo = static_cast<std::size_t>(b) * kRowBlock;
-    const std::size_t hi = std::min(n, lo + kRowBlock);
+  for (long b = 0; b < npb; ++b) {
+    const std::size_t lo = static_cast<std::size_t>(b) * kPairBlock;
+    const std::size_t hi = std::min(pairs_.size(), lo + kPairBlock);
     double sxx = 0.0, syy = 0.0, sxy = 0.0;
-    Kinetic kin;
     unsigned flags = 0;
-    for (std::size_t i = lo; i < hi; ++i) {
-      double fxi = 0.0, fyi = 0.0, tqi = 0.0;
-      if constexpr (Scatter) {
-        fxi = fx[i];
-        fyi = fy[i];
-        tqi = tq[i];
-      }
-      const double sxi = sx[i], syi = sy[i], ri = rad[i];
-      const double uxi = ux[i], uyi = uy[i], vxi = vpx[i], vyi = vpy[i], wi = w[i];
-      for (std::uint32_t p = start[i]; p < start[i + 1]; ++p) {
-        const std::uint32_t j = pj[p];
-        const Vec2 r{l0 * (sx[j] + shx[p] - sxi), l1 * (sy[j] + shy[p] - syi)};
-        const double rj = rad[j];
-        const double rs = ri + rj;
-        const double d2 = dot(r, r);
-        double fxj = 0.0, fyj = 0.0, ti = 0.0, tj = 0.0;
-        if (d2 < rs * rs) {
-          const Vec2 dvh{ux[j] - uxi + dh0 * r.x, uy[j] - uyi + dh1 * r.y};
-          const Vec2 dvp{vpx[j] - vxi + dp0 * r.x, vpy[j] - vyi + dp1 * r.y};
-          const PairForce f = contact_force<Lever>(r, d2, ri, rj, dvh, dvp, wi, w[j], kn, kt, mu,
-                                                   damp[p], dt, ft[p]);
-          const Vec2 t = perp(f.n);
-          const double fn = f.fn_el + f.fn_v;
-          fxj = fn * f.n.x + f.ft * t.x;
-          fyj = fn * f.n.y + f.ft * t.y;
-          ti = -f.li * f.ft;
-          tj = -f.lj * f.ft;
-          sliding[p] = f.sliding;
-          if (f.h > max_overlap * std::min(ri, rj)) flags |= kFlagOverlap;
-        } else {
-          ft[p] = 0.0;
-          sliding[p] = 0;
-          // Pre-contact / post-contact share of the viscous force (contact.hpp).
-          if (may_touch_within_step(d2, rs, vbound2, dt)) {
-            const Vec2 dvp{vpx[j] - vxi + dp0 * r.x, vpy[j] - vyi + dp1 * r.y};
-            Vec2 nn;
-            const double fv = boundary_viscous_force(r, d2, rs, dvp, damp[p], dt, nn);
-            fxj = fv * nn.x;
-            fyj = fv * nn.y;
-          }
+    for (std::size_t p = lo; p < hi; ++p) {
+      const std::uint32_t i = pi[p], j = pj[p];
+      const Vec2 r{l0 * (sx[j] + shx[p] - sx[i]), l1 * (sy[j] + shy[p] - sy[i])};
+      const double ri = rad[i], rj = rad[j];
+      const double rs = ri + rj;
+      const double d2 = dot(r, r);
+      double fxj = 0.0, fyj = 0.0, ti = 0.0, tj = 0.0;
+      if (d2 < rs * rs) {
+        const Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
+        const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
+        const PairForce f = contact_force<Lever>(r, d2, ri, rj, dvh, dvp, w[i], w[j], kn, kt, mu,
+                                                 damp[p], dt, ft[p]);
+        const Vec2 t = perp(f.n);
+        const double fn = f.fn_el + f.fn_v;
+        fxj = fn * f.n.x + f.ft * t.x;
+        fyj = fn * f.n.y + f.ft * t.y;
+        ti = -f.li * f.ft;
+        tj = -f.lj * f.ft;
+        sliding[p] = f.sliding;
+        if (f.h > max_overlap * std::min(ri, rj)) flags |= kFlagOverlap;
+      } else {
+        ft[p] = 0.0;
+        sliding[p] = 0;
+        // Pre-contact / post-contact share of the viscous force (contact.hpp).
+        if (may_touch_within_step(d2, rs, vbound2, dt)) {
+          const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
+          Vec2 nn;
+          const double fv = boundary_viscous_force(r, d2, rs, dvp, damp[p], dt, nn);
+          fxj = fv * nn.x;
+          fyj = fv * nn.y;
         }
-        if constexpr (Scatter) {
-          fx[j] += fxj;
-          fy[j] += fyj;
-          tq[j] += tj;
-        } else {
-          pf[4 * p] = fxj;
-          pf[4 * p + 1] = fyj;
-          pf[4 * p + 2] = ti;
-          pf[4 * p + 3] = tj;
-        }
-        fxi -= fxj;
-        fyi -= fyj;
-        tqi += ti;
-        sxx += fxj * r.x;
-        syy += fyj * r.y;
-        sxy += 0.5 * (fxj * r.y + fyj * r.x);
       }
       if constexpr (Scatter) {
-        // Rows k > i only add to grains after i: the force on i is complete.
-        fx[i] = fxi;
-        fy[i] = fyi;
-        tq[i] = tqi;
-        closing_kick(i, fxi, fyi, tqi, kin);
+        fx[j] += fxj;
+        fy[j] += fyj;
+        tq[j] += tj;
+        fx[i] -= fxj;
+        fy[i] -= fyj;
+        tq[i] += ti;
+      } else {
+        pf[4 * p] = fxj;
+        pf[4 * p + 1] = fyj;
+        pf[4 * p + 2] = ti;
+        pf[4 * p + 3] = tj;
       }
+      sxx += fxj * r.x;
+      syy += fyj * r.y;
+      sxy += 0.5 * (fxj * r.y + fyj * r.x);
     }
-    if constexpr (Scatter) store_kinetic(b, kin);
     bs[3 * b] = sxx;
     bs[3 * b + 1] = syy;
     bs[3 * b + 2] = sxy;
     bflag[b] = flags;
+  }
+
+  if constexpr (Scatter) {
+    const long ngb = static_cast<long>(blocks_of(n, kRowBlock));
+    for (long b = 0; b < ngb; ++b) {
+      const std::size_t lo = static_cast<std::size_t>(b) * kRowBlock;
+      const std::size_t hi = std::min(n, lo + kRowBlock);
+      Kinetic kin;
+      for (std::size_t k = lo; k < hi; ++k) closing_kick(k, fx[k], fy[k], tq[k], kin);
+      store_kinetic(b, kin);
+    }
   }
 
   if constexpr (!Scatter) {
@@ -440,7 +437,7 @@ void System::evaluate_forces_impl() {
   {
     double sxx = 0.0, syy = 0.0, sxy = 0.0;
     unsigned flags = 0;
-    for (long b = 0; b < nrb; ++b) {
+    for (long b = 0; b < npb; ++b) {
       sxx += bs[3 * b];
       syy += bs[3 * b + 1];
       sxy += bs[3 * b + 2];

@@ -37,7 +37,8 @@ struct StressTensor {
 class System {
  public:
   // Fixed block sizes of the partial sums: they fix the summation order.
-  static constexpr std::size_t kRowBlock = 64;     // rows of the half list per stress sum
+  static constexpr std::size_t kRowBlock = 64;     // grains per kinetic-stress sum
+  static constexpr std::size_t kPairBlock = 256;   // pairs per contact-stress sum
   static constexpr std::size_t kGrainBlock = 256;  // grains per sum in the kicks
 
   // Takes the sample and the parameters; dt is resolved from dt_factor if 0.
