@@ -39,12 +39,17 @@ void SampleState::validate() const {
   }
   double rmax = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
-    require(std::isfinite(radius[k]) && radius[k] > 0.0, "sample.radius[" + std::to_string(k) + "]",
-            radius[k], "> 0");
-    require(x[k] >= 0.0 && x[k] < lx, "sample.position[" + std::to_string(k) + "].x", x[k],
-            "in [0, L_1) = [0, " + format_value(lx) + ")");
-    require(y[k] >= 0.0 && y[k] < ly, "sample.position[" + std::to_string(k) + "].y", y[k],
-            "in [0, L_2) = [0, " + format_value(ly) + ")");
+    // Keys are built only for a failing grain (this runs on every sample load).
+    auto key = [k](const char* name, const char* part) {
+      return std::string("sample.") + name + "[" + std::to_string(k) + "]" + part;
+    };
+    if (!(std::isfinite(radius[k]) && radius[k] > 0.0)) require(false, key("radius", ""), radius[k], "> 0");
+    if (!(x[k] >= 0.0 && x[k] < lx)) {
+      require(false, key("position", ".x"), x[k], "in [0, L_1) = [0, " + format_value(lx) + ")");
+    }
+    if (!(y[k] >= 0.0 && y[k] < ly)) {
+      require(false, key("position", ".y"), y[k], "in [0, L_2) = [0, " + format_value(ly) + ")");
+    }
     rmax = std::max(rmax, radius[k]);
   }
   for (std::size_t c = 0; c < contact_i.size(); ++c) {
