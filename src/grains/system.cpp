@@ -1,10 +1,11 @@
 // Time stepping of the periodic disk system; see system.hpp for the stages.
 //
 // Determinism: every sum over grains or pairs is done in a fixed order that does
-// not depend on the number of threads (rows of the half list in index order,
-// then incoming pairs in index order; stress and other reductions by fixed-size
-// blocks summed serially). One parallel region per step; stage functions use
-// orphaned work-sharing loops, so they also run serially outside of it.
+// not depend on the number of threads (each grain adds its pair forces in pair
+// order, whether scattered by one thread or gathered by several; stress and
+// other reductions by fixed-size blocks summed serially). One parallel region
+// per step; stage functions use orphaned work-sharing loops, so they also run
+// serially outside of it.
 #include "grains/system.hpp"
 
 #include <omp.h>
@@ -123,6 +124,7 @@ SampleState System::export_state() const {
     s.omega[o] = g_.omega[k];
     s.theta[o] = g_.theta[k];
   }
+  std::vector<Carry> contacts;  // by stable ids, independent of the internal order
   for (std::uint32_t i = 0; i < n; ++i) {
     for (std::size_t p = pairs_.start[i]; p < pairs_.start[i + 1]; ++p) {
       const Vec2 r = branch(i, p);
@@ -130,25 +132,18 @@ SampleState System::export_state() const {
       if (dot(r, r) >= rs * rs) continue;
       std::uint32_t a = g_.id[i], b = g_.id[pairs_.j[p]];
       if (a > b) std::swap(a, b);  // F_T is invariant under the swap (t flips with n)
-      s.contact_i.push_back(a);
-      s.contact_j.push_back(b);
-      s.contact_ft.push_back(pairs_.ft[p]);
+      contacts.push_back({a, b, pairs_.ft[p]});
     }
   }
-  // Contacts in (i, j) order, independent of the internal ordering of grains.
-  std::vector<std::size_t> order(s.contact_i.size());
-  for (std::size_t c = 0; c < order.size(); ++c) order[c] = c;
-  std::sort(order.begin(), order.end(), [&](std::size_t l, std::size_t r) {
-    return s.contact_i[l] != s.contact_i[r] ? s.contact_i[l] < s.contact_i[r]
-                                            : s.contact_j[l] < s.contact_j[r];
+  std::sort(contacts.begin(), contacts.end(), [](const Carry& l, const Carry& r) {
+    return l.i != r.i ? l.i < r.i : l.j < r.j;
   });
-  SampleState sorted = s;
-  for (std::size_t c = 0; c < order.size(); ++c) {
-    sorted.contact_i[c] = s.contact_i[order[c]];
-    sorted.contact_j[c] = s.contact_j[order[c]];
-    sorted.contact_ft[c] = s.contact_ft[order[c]];
+  for (const Carry& c : contacts) {
+    s.contact_i.push_back(c.i);
+    s.contact_j.push_back(c.j);
+    s.contact_ft.push_back(c.ft);
   }
-  return sorted;
+  return s;
 }
 
 void System::compute_forces() {
