@@ -60,6 +60,12 @@ void prepare_output_dir(const fs::path& out, bool force) {
         throw ParameterError("--out " + out.string() +
                              ": directory exists and is not empty (use --force to replace it)");
       }
+      // --force replaces an earlier grains output, never an arbitrary directory.
+      if (!fs::exists(out / "study.toml")) {
+        throw ParameterError("--out " + out.string() +
+                             ": not a grains output directory (no study.toml); --force only "
+                             "replaces those, remove it yourself if that is what you want");
+      }
       fs::remove_all(out);
     }
   }

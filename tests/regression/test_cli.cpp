@@ -182,6 +182,16 @@ TEST_F(Cli, ExistingOutputDirectoryIsNotTouchedWithoutForce) {
   EXPECT_EQ(slurp(dir_ / "file"), "x");
 }
 
+TEST_F(Cli, ForceDoesNotReplaceADirectoryThatIsNotAGrainsOutput) {
+  fs::create_directories(dir_ / "out");
+  spit(dir_ / "out" / "keep.txt", "precious\n");
+  const Result r = grains("prepare --out out --force --set sample.n=50 --set integration.threads=1");
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("not a grains output directory"), std::string::npos) << r.err;
+  EXPECT_EQ(slurp(dir_ / "out" / "keep.txt"), "precious\n");
+  EXPECT_FALSE(fs::exists(dir_ / "out" / "summary.json"));
+}
+
 constexpr const char* kSmallStudy =
     "# a small study\n"
     "[sample]\nn = 150\nseed = 3\n"
