@@ -33,15 +33,16 @@ inline std::uint32_t bin_index(double s, int nb) {
 }  // namespace
 
 void System::sort_grains(const std::vector<std::uint32_t>& order) {
-  std::vector<double> tmp;
+  std::vector<double>& tmp = sort_tmp_;
   for (auto* v : {&g_.sx, &g_.sy, &g_.ux, &g_.uy, &g_.vpx, &g_.vpy, &g_.omega, &g_.theta, &g_.fx,
                   &g_.fy, &g_.torque, &g_.ext_fx, &g_.ext_fy, &g_.fx_prev, &g_.fy_prev, &g_.radius, &g_.mass, &g_.inv_mass,
                   &g_.inv_inertia}) {
     permute(*v, order, tmp);
   }
-  std::vector<std::uint32_t> itmp;
+  std::vector<std::uint32_t>& itmp = sort_itmp_;
   permute(g_.id, order, itmp);
-  std::vector<std::uint32_t> inv(order.size());
+  std::vector<std::uint32_t>& inv = sort_inv_;
+  inv.resize(order.size());
   for (std::size_t k = 0; k < order.size(); ++k) inv[order[k]] = static_cast<std::uint32_t>(k);
   for (auto& c : carry_) {
     std::uint32_t a = inv[c.i], b = inv[c.j];
@@ -100,9 +101,10 @@ void System::rebuild_neighbors() {
       bin_start_.assign(nbins + 1, 0);
       for (std::size_t k = 0; k < n; ++k) ++bin_start_[bin_of_[k] + 1];
       for (std::size_t b = 0; b < nbins; ++b) bin_start_[b + 1] += bin_start_[b];
-      std::vector<std::uint32_t> order(n);
-      std::vector<std::uint32_t> fill(bin_start_.begin(), bin_start_.end() - 1);
-      for (std::size_t k = 0; k < n; ++k) order[fill[bin_of_[k]]++] = static_cast<std::uint32_t>(k);
+      std::vector<std::uint32_t>& order = sort_order_;
+      order.resize(n);
+      row_buf_.assign(bin_start_.begin(), bin_start_.end() - 1);
+      for (std::size_t k = 0; k < n; ++k) order[row_buf_[bin_of_[k]]++] = static_cast<std::uint32_t>(k);
       sort_grains(order);
       for (std::size_t k = 0; k < n; ++k) {
         bin_of_[k] = bin_index(g_.sy[k], nby) * nbx + bin_index(g_.sx[k], nbx);
@@ -123,12 +125,7 @@ void System::rebuild_neighbors() {
   pl.shift_x.clear();
   pl.shift_y.clear();
   pl.start[0] = 0;
-  struct Cand {
-    std::uint32_t j;
-    std::int8_t sx, sy;
-  };
-  std::vector<Cand> row;
-  row.reserve(64);
+  std::vector<Candidate>& row = candidates_;
   for (std::uint32_t i = 0; i < n; ++i) {
     row.clear();
     const double sxi = g_.sx[i], syi = g_.sy[i], ri = g_.radius[i];
@@ -156,7 +153,8 @@ void System::rebuild_neighbors() {
           }
         }
       }
-      std::sort(row.begin(), row.end(), [](const Cand& a, const Cand& b) { return a.j < b.j; });
+      std::sort(row.begin(), row.end(),
+                [](const Candidate& a, const Candidate& b) { return a.j < b.j; });
     } else {
       for (std::uint32_t j = i + 1; j < n; ++j) {
         const double dx = g_.sx[j] - sxi, dy = g_.sy[j] - syi;
@@ -165,7 +163,7 @@ void System::rebuild_neighbors() {
         consider(j, shx, shy);
       }
     }
-    for (const Cand& c : row) {
+    for (const Candidate& c : row) {
       pl.i.push_back(i);
       pl.j.push_back(c.j);
       pl.shift_x.push_back(c.sx);

@@ -134,9 +134,15 @@ class System {
   std::vector<double> block_kinetic_;  // per row block (xx, yy, xy, finiteness probe)
   double vmax_ = 0.0;                  // largest |predicted velocity| of this step
   std::vector<Carry> carry_;
-  // Reused buffers of the rebuild (no allocation once warm).
+  // Reused buffers of the rebuild and re-sort (no allocation once warm).
+  struct Candidate {  // a pair of the row being built
+    std::uint32_t j;
+    std::int8_t sx, sy;
+  };
+  std::vector<Candidate> candidates_;
   std::vector<std::uint32_t> bin_of_, bin_start_, bin_members_, row_buf_;
-  std::vector<std::int8_t> row_shx_, row_shy_;
+  std::vector<std::uint32_t> sort_order_, sort_inv_, sort_itmp_;
+  std::vector<double> sort_tmp_;
 };
 
 // T_c = 2 pi sqrt(m_min / (2 K_N)): contact period of the two lightest grains.
