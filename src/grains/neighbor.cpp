@@ -55,6 +55,29 @@ void System::sort_grains(const std::vector<std::uint32_t>& order) {
   });
 }
 
+#if defined(GRAINS_HEAVY_CHECKS)
+// Heavy validation mode: every pair closer than R_i + R_j + skin (minimum image,
+// all pairs) must be listed exactly once. O(N^2): for tests and debugging only.
+void System::check_list_against_brute_force() const {
+  const std::size_t n = g_.size();
+  std::size_t expected = 0;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    for (std::uint32_t j = i + 1; j < n; ++j) {
+      double dx = g_.sx[j] - g_.sx[i], dy = g_.sy[j] - g_.sy[i];
+      dx = cell_.length[0] * (dx - std::round(dx));
+      dy = cell_.length[1] * (dy - std::round(dy));
+      const double c = g_.radius[i] + g_.radius[j] + integ_.skin;
+      if (dx * dx + dy * dy >= c * c) continue;
+      ++expected;
+      bool found = false;
+      for (std::uint32_t p = pairs_.start[i]; p < pairs_.start[i + 1]; ++p) found |= pairs_.j[p] == j;
+      GRAINS_ASSERT(found);
+    }
+  }
+  GRAINS_ASSERT(expected <= pairs_.size());
+}
+#endif
+
 void System::rebuild_neighbors() {
   const std::size_t n = g_.size();
   PairList& pl = pairs_;
@@ -178,14 +201,23 @@ void System::rebuild_neighbors() {
   pl.damp.resize(np);
   pl.pforce.assign(4 * np, 0.0);
   // Merge the carried histories (both sequences sorted by (i, j)).
-  std::size_t c = 0;
+  std::size_t c = 0, matched = 0;
   for (std::uint32_t i = 0; i < n && c < carry_.size(); ++i) {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1] && c < carry_.size(); ++p) {
       while (c < carry_.size() && (carry_[c].i < i || (carry_[c].i == i && carry_[c].j < pl.j[p]))) ++c;
-      if (c < carry_.size() && carry_[c].i == i && carry_[c].j == pl.j[p]) pl.ft[p] = carry_[c++].ft;
+      if (c < carry_.size() && carry_[c].i == i && carry_[c].j == pl.j[p]) {
+        pl.ft[p] = carry_[c++].ft;
+        ++matched;
+      }
     }
   }
+  // A history can only be lost if its pair left the list while still loaded.
+  GRAINS_ASSERT(matched == carry_.size());
+  (void)matched;
   carry_.clear();
+#if defined(GRAINS_HEAVY_CHECKS)
+  check_list_against_brute_force();
+#endif
   for (std::uint32_t i = 0; i < n; ++i) {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
       const double mi = g_.mass[i], mj = g_.mass[pl.j[p]];

@@ -95,6 +95,9 @@ class System {
   void kick_drift();
   bool needs_rebuild() const;
   void rebuild_neighbors();
+#if defined(GRAINS_HEAVY_CHECKS)
+  void check_list_against_brute_force() const;
+#endif
   void sort_grains(const std::vector<std::uint32_t>& order);
   void evaluate_forces();
   template <LeverArm Lever, bool Scatter>
