@@ -157,6 +157,7 @@ void System::compute_forces() {
 #pragma omp parallel num_threads(threads_) if (threads_ > 1)
   { evaluate_forces(); }  // dt = 0: the closing kick only sums the kinetic stress
   dt_ = saved;
+  sum_contact_stress();
   g_.fx_prev = g_.fx;  // no earlier force: the predictor starts at first order
   g_.fy_prev = g_.fy;
   kinetic_stress();
@@ -164,11 +165,15 @@ void System::compute_forces() {
 }
 
 void System::step() {
+  kick_drift_cell();
 #pragma omp parallel num_threads(threads_) if (threads_ > 1)
   {
     kick_drift();
 #pragma omp single
     {
+      // F(t) becomes the previous force; the force stage overwrites all of fx, fy.
+      g_.fx.swap(g_.fx_prev);
+      g_.fy.swap(g_.fy_prev);
       double umax = 0.0;
       vmax_ = 0.0;
       for (double u : block_umax_) umax = std::max(umax, u);
@@ -181,6 +186,7 @@ void System::step() {
     }
     evaluate_forces();  // ends with the second half kick of every grain
   }
+  sum_contact_stress();
   kinetic_stress();
   integrate_cell(true);
   time_ += dt_;
@@ -191,20 +197,23 @@ void System::run(std::uint64_t nsteps) {
   for (std::uint64_t k = 0; k < nsteps; ++k) step();
 }
 
-// Stage 1: first half kick of grains and cell, drift, predicted velocities.
+// Stage 1, cell part (serial, before the parallel region): first half kick and
+// drift of the cell, predicted L' for the damping.
+void System::kick_drift_cell() {
+  const double dt = dt_, hdt = 0.5 * dt_;
+  for (int a = 0; a < 2; ++a) {
+    cell_.velocity[a] += hdt * cell_.acceleration[a];
+    vpred_cell_[a] = cell_.velocity[a] + hdt * cell_.acceleration[a];
+    mid_length_[a] = cell_.length[a] + 0.5 * dt * cell_.velocity[a];
+    cell_.length[a] += dt * cell_.velocity[a];
+  }
+  block_umax_.resize(blocks_of(g_.size(), kGrainBlock));
+  block_vmax_.resize(blocks_of(g_.size(), kGrainBlock));
+}
+
+// Stage 1: first half kick of the grains, drift, predicted velocities.
 void System::kick_drift() {
   const double dt = dt_, hdt = 0.5 * dt_;
-#pragma omp single
-  {
-    for (int a = 0; a < 2; ++a) {
-      cell_.velocity[a] += hdt * cell_.acceleration[a];
-      vpred_cell_[a] = cell_.velocity[a] + hdt * cell_.acceleration[a];
-      mid_length_[a] = cell_.length[a] + 0.5 * dt * cell_.velocity[a];
-      cell_.length[a] += dt * cell_.velocity[a];
-    }
-    block_umax_.assign(blocks_of(g_.size(), kGrainBlock), 0.0);
-    block_vmax_.assign(blocks_of(g_.size(), kGrainBlock), 0.0);
-  }
   const double inv_l0 = 1.0 / mid_length_[0], inv_l1 = 1.0 / mid_length_[1];
   const std::size_t n = g_.size();
   const long nb = static_cast<long>(blocks_of(n, kGrainBlock));
@@ -246,12 +255,6 @@ void System::kick_drift() {
     }
     block_umax_[b] = std::sqrt(umax2);
     block_vmax_[b] = std::sqrt(vmax2);
-  }
-  // F(t) becomes the previous force; the force stage overwrites every entry of fx, fy.
-#pragma omp single
-  {
-    g_.fx.swap(g_.fx_prev);
-    g_.fy.swap(g_.fy_prev);
   }
 }
 
@@ -427,21 +430,21 @@ void System::evaluate_forces_impl() {
       store_kinetic(b, kin);
     }
   }
+}
 
-#pragma omp single
-  {
-    double sxx = 0.0, syy = 0.0, sxy = 0.0;
-    unsigned flags = 0;
-    for (long b = 0; b < npb; ++b) {
-      sxx += bs[3 * b];
-      syy += bs[3 * b + 1];
-      sxy += bs[3 * b + 2];
-      flags |= bflag[b];
-    }
-    const double inv_a = 1.0 / cell_.area();
-    contact_stress_ = {sxx * inv_a, syy * inv_a, sxy * inv_a};
-    flags_ |= flags;
+// Contact stress and flags from the block sums, in block order (serial).
+void System::sum_contact_stress() {
+  double sxx = 0.0, syy = 0.0, sxy = 0.0;
+  unsigned flags = 0;
+  for (std::size_t b = 0; b < block_flags_.size(); ++b) {
+    sxx += block_stress_[3 * b];
+    syy += block_stress_[3 * b + 1];
+    sxy += block_stress_[3 * b + 2];
+    flags |= block_flags_[b];
   }
+  const double inv_a = 1.0 / cell_.area();
+  contact_stress_ = {sxx * inv_a, syy * inv_a, sxy * inv_a};
+  flags_ |= flags;
 }
 
 // Stage 4 (inside the force stage): u += dt/2 F/m, omega += dt/2 T/I for grain k

@@ -92,7 +92,9 @@ class System {
     std::uint32_t i, j;
     double ft;
   };
+  void kick_drift_cell();
   void kick_drift();
+  void sum_contact_stress();
   bool needs_rebuild() const;
   void rebuild_neighbors();
 #if defined(GRAINS_HEAVY_CHECKS)
