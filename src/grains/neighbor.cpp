@@ -50,14 +50,12 @@ void System::sort_grains(const std::vector<std::uint32_t>& order) {
     c.i = a;
     c.j = b;
   }
-  std::sort(carry_.begin(), carry_.end(), [](const Carry& l, const Carry& r) {
-    return l.i != r.i ? l.i < r.i : l.j < r.j;
-  });
+  std::sort(carry_.begin(), carry_.end(), by_pair);
 }
 
 #if defined(GRAINS_HEAVY_CHECKS)
 // Heavy validation mode: every pair closer than R_i + R_j + skin (minimum image,
-// all pairs) must be listed exactly once. O(N^2): for tests and debugging only.
+// all pairs) must be in the list. O(N^2): for tests and debugging only.
 void System::check_list_against_brute_force() const {
   const std::size_t n = g_.size();
   std::size_t expected = 0;
@@ -237,6 +235,8 @@ void System::rebuild_neighbors() {
   block_stress_.resize(3 * npb);
   block_flags_.resize(npb);
   block_kinetic_.assign(4 * nrb, 0.0);
+  block_umax_.resize((n + kGrainBlock - 1) / kGrainBlock);
+  block_vmax_.resize((n + kGrainBlock - 1) / kGrainBlock);
   build_length_[0] = l0;
   build_length_[1] = l1;
   max_disp_ = 0.0;

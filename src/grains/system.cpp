@@ -77,9 +77,7 @@ System::System(const SampleState& sample, const ContactParams& contact,
     if (a > b) std::swap(a, b);
     carry_.push_back({a, b, sample.contact_ft[c]});
   }
-  std::sort(carry_.begin(), carry_.end(), [](const Carry& l, const Carry& r) {
-    return l.i != r.i ? l.i < r.i : l.j < r.j;
-  });
+  std::sort(carry_.begin(), carry_.end(), by_pair);
   compute_forces();
 }
 
@@ -135,9 +133,7 @@ SampleState System::export_state() const {
       contacts.push_back({a, b, pairs_.ft[p]});
     }
   }
-  std::sort(contacts.begin(), contacts.end(), [](const Carry& l, const Carry& r) {
-    return l.i != r.i ? l.i < r.i : l.j < r.j;
-  });
+  std::sort(contacts.begin(), contacts.end(), by_pair);
   for (const Carry& c : contacts) {
     s.contact_i.push_back(c.i);
     s.contact_j.push_back(c.j);
@@ -207,8 +203,6 @@ void System::kick_drift_cell() {
     mid_length_[a] = cell_.length[a] + 0.5 * dt * cell_.velocity[a];
     cell_.length[a] += dt * cell_.velocity[a];
   }
-  block_umax_.resize(blocks_of(g_.size(), kGrainBlock));
-  block_vmax_.resize(blocks_of(g_.size(), kGrainBlock));
 }
 
 // Stage 1: first half kick of the grains, drift, predicted velocities.

@@ -92,6 +92,8 @@ class System {
     std::uint32_t i, j;
     double ft;
   };
+  // Pair order (i, then j) of carried histories and exported contacts.
+  static bool by_pair(const Carry& l, const Carry& r) { return l.i != r.i ? l.i < r.i : l.j < r.j; }
   void kick_drift_cell();
   void kick_drift();
   void sum_contact_stress();
