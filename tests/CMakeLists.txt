@@ -29,6 +29,7 @@ grains_test(physics_tests
   physics/test_momentum.cpp
   physics/test_periodic.cpp
   physics/test_stress.cpp
+  physics/test_domains.cpp
 )
 
 grains_test(regression_tests

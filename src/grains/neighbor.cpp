@@ -197,7 +197,6 @@ void System::rebuild_neighbors() {
   pl.ft.assign(np, 0.0);
   pl.sliding.assign(np, 0);
   pl.damp.resize(np);
-  pl.pforce.assign(4 * np, 0.0);
   // Merge the carried histories (both sequences sorted by (i, j)).
   std::size_t c = 0, matched = 0;
   for (std::uint32_t i = 0; i < n && c < carry_.size(); ++i) {
@@ -222,18 +221,9 @@ void System::rebuild_neighbors() {
       pl.damp[p] = 2.0 * contact_.zeta * std::sqrt(contact_.kn * mi * mj / (mi + mj));
     }
   }
-  // Incoming pairs per grain, in ascending pair (hence row) order.
-  pl.in_start.assign(n + 1, 0);
-  for (std::size_t p = 0; p < np; ++p) ++pl.in_start[pl.j[p] + 1];
-  for (std::size_t k = 0; k < n; ++k) pl.in_start[k + 1] += pl.in_start[k];
-  pl.in_pair.resize(np);
-  row_buf_.assign(pl.in_start.begin(), pl.in_start.end() - 1);
-  for (std::size_t p = 0; p < np; ++p) pl.in_pair[row_buf_[pl.j[p]]++] = static_cast<std::uint32_t>(p);
+  build_domains();
 
   const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;
-  const std::size_t npb = (np + kPairBlock - 1) / kPairBlock;
-  block_stress_.resize(3 * npb);
-  block_flags_.resize(npb);
   block_kinetic_.assign(4 * nrb, 0.0);
   block_umax_.resize((n + kGrainBlock - 1) / kGrainBlock);
   block_vmax_.resize((n + kGrainBlock - 1) / kGrainBlock);
@@ -243,6 +233,66 @@ void System::rebuild_neighbors() {
   drift_bound_[0] = drift_bound_[1] = 0.0;
   force_rebuild_ = false;
   ++rebuilds_;
+}
+
+// Force-stage domains (system.cpp, evaluate_forces): contiguous grain ranges,
+// boundaries on multiples of kRowBlock, about equal numbers of pairs. Depends on
+// the configuration only, never on the number of threads.
+void System::build_domains() {
+  const std::size_t n = g_.size();
+  const PairList& pl = pairs_;
+  const std::size_t np = pl.size();
+  std::size_t nd = 1;
+  const std::size_t per = static_cast<std::size_t>(integ_.domain_grains);
+  while (nd < kMaxDomains && 2 * nd * per <= n) nd *= 2;
+  Domains& dm = domains_;
+  dm.grain.assign(nd + 1, 0);
+  dm.grain[nd] = static_cast<std::uint32_t>(n);
+  for (std::size_t d = 1; d < nd; ++d) {
+    const std::size_t target = np * d / nd;
+    std::size_t g = static_cast<std::size_t>(
+        std::lower_bound(pl.start.begin(), pl.start.end(), target) - pl.start.begin());
+    g = (g + kRowBlock / 2) / kRowBlock * kRowBlock;
+    g = std::clamp<std::size_t>(g, dm.grain[d - 1], n);
+    dm.grain[d] = static_cast<std::uint32_t>(g);
+  }
+  // Stress blocks and cross slots of each domain's rows.
+  dm.block.assign(nd + 1, 0);
+  dm.cross.assign(nd + 1, 0);
+  dm.in_start.assign(nd + 1, 0);
+  auto domain_of = [&](std::uint32_t k) {
+    return static_cast<std::size_t>(std::upper_bound(dm.grain.begin(), dm.grain.end(), k) -
+                                    dm.grain.begin()) - 1;
+  };
+  for (std::size_t d = 0; d < nd; ++d) {
+    const std::size_t p0 = pl.start[dm.grain[d]], p1 = pl.start[dm.grain[d + 1]];
+    dm.block[d + 1] = dm.block[d] + static_cast<std::uint32_t>((p1 - p0 + kPairBlock - 1) / kPairBlock);
+    std::uint32_t crossing = 0;
+    for (std::size_t p = p0; p < p1; ++p) {
+      if (pl.j[p] >= dm.grain[d + 1]) {
+        ++crossing;
+        ++dm.in_start[domain_of(pl.j[p]) + 1];
+      }
+    }
+    dm.cross[d + 1] = dm.cross[d] + crossing;
+  }
+  for (std::size_t d = 0; d < nd; ++d) dm.in_start[d + 1] += dm.in_start[d];
+  dm.in_grain.resize(dm.in_start[nd]);
+  dm.in_slot.resize(dm.in_start[nd]);
+  row_buf_.assign(dm.in_start.begin(), dm.in_start.end() - 1);
+  std::uint32_t slot = 0;
+  for (std::size_t d = 0; d < nd; ++d) {  // slots in pair order: as the force loop fills them
+    const std::size_t p0 = pl.start[dm.grain[d]], p1 = pl.start[dm.grain[d + 1]];
+    for (std::size_t p = p0; p < p1; ++p) {
+      if (pl.j[p] < dm.grain[d + 1]) continue;
+      const std::size_t e = domain_of(pl.j[p]);
+      dm.in_grain[row_buf_[e]] = pl.j[p];
+      dm.in_slot[row_buf_[e]++] = slot++;
+    }
+  }
+  dm.cross_force.assign(3 * static_cast<std::size_t>(dm.cross[nd]), 0.0);
+  block_stress_.resize(3 * static_cast<std::size_t>(dm.block[nd]));
+  block_flags_.resize(dm.block[nd]);
 }
 
 }  // namespace grains

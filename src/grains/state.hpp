@@ -52,11 +52,6 @@ struct PairList {
   std::vector<double> damp;   // 2 zeta sqrt(K_N m_i m_j / (m_i + m_j))
   std::vector<double> ft;     // tangential force history (scalar along t)
   std::vector<std::uint8_t> sliding;  // Coulomb projection applied in the last step
-  // Per pair (fx, fy, torque on i, torque on j), force on j (minus it on i),
-  // interleaved for the multi-thread gather.
-  std::vector<double> pforce;
-  // Incoming pairs of each grain (where it is j), CSR, for a fixed-order gather.
-  std::vector<std::uint32_t> in_start, in_pair;
   std::size_t size() const { return j.size(); }
 };
 

@@ -1,8 +1,8 @@
 // Time stepping of the periodic disk system; see system.hpp for the stages.
 //
 // Determinism: every sum over grains or pairs is done in a fixed order that does
-// not depend on the number of threads (each grain adds its pair forces in pair
-// order, whether scattered by one thread or gathered by several; stress and
+// not depend on the number of threads (each grain adds its pair forces in an
+// order fixed by the force domains, see evaluate_forces; stress and
 // other reductions by fixed-size blocks summed serially). One parallel region
 // per step; stage functions use orphaned work-sharing loops, so they also run
 // serially outside of it.
@@ -231,6 +231,8 @@ void System::kick_drift() {
     const std::size_t lo = static_cast<std::size_t>(b) * kGrainBlock;
     const std::size_t hi = std::min(n, lo + kGrainBlock);
     double umax2 = 0.0, vmax2 = 0.0;
+    // max is exact in any order: let the compiler vectorize the reductions.
+#pragma omp simd reduction(max : umax2, vmax2)
     for (std::size_t k = lo; k < hi; ++k) {
       const double ax = fx[k] * im[k], ay = fy[k] * im[k];
       // a over [t + dt/2, t + dt] extrapolated from a(t) and a(t - dt): a(t + 3dt/4).
@@ -253,27 +255,26 @@ void System::kick_drift() {
 }
 
 // Stage 3: contact forces, Love-Weber contact stress.
-// One thread: direct scatter, grain k receives ext + incoming pairs (rows i < k,
-// ascending) + its own row (ascending j). Several threads: pair forces go to
-// per-pair buffers, then each grain gathers them in that same order, so the
-// sums, hence the bits, do not depend on the number of threads.
+// The grains form domains: contiguous index ranges (spatial strips, since grains
+// are sorted along the bins) fixed at each rebuild from the configuration alone.
+// A domain's thread evaluates the pairs of its rows and adds them to its own
+// grains directly, in pair order; the force of a pair on a grain j of a later
+// domain is stored and added by j's domain after a barrier, again in pair order.
+// So grain k's force is ext + (pairs of its domain's rows, in pair order) +
+// (pairs of other domains' rows, in pair order) for any number of threads.
 void System::evaluate_forces() {
-  const bool scatter = omp_get_num_threads() == 1;
   switch (contact_.lever_arm) {
     case LeverArm::radius:
-      scatter ? evaluate_forces_impl<LeverArm::radius, true>()
-              : evaluate_forces_impl<LeverArm::radius, false>();
+      evaluate_forces_impl<LeverArm::radius>();
       break;
     case LeverArm::contact_point:
-      scatter ? evaluate_forces_impl<LeverArm::contact_point, true>()
-              : evaluate_forces_impl<LeverArm::contact_point, false>();
+      evaluate_forces_impl<LeverArm::contact_point>();
       break;
   }
 }
 
-template <LeverArm Lever, bool Scatter>
+template <LeverArm Lever>
 void System::evaluate_forces_impl() {
-  const std::size_t n = g_.size();
   const double l0 = cell_.length[0], l1 = cell_.length[1];
   // Affine velocity gradients D = diag(L'/L) at the half step and predicted.
   const double dh0 = cell_.velocity[0] / l0, dh1 = cell_.velocity[1] / l1;
@@ -298,130 +299,114 @@ void System::evaluate_forces_impl() {
   double* __restrict fy = g_.fy.data();
   double* __restrict tq = g_.torque.data();
   const std::uint32_t* __restrict start = pairs_.start.data();
+  const std::uint32_t* __restrict pi = pairs_.i.data();
   const std::uint32_t* __restrict pj = pairs_.j.data();
   const std::int8_t* __restrict shx = pairs_.shift_x.data();
   const std::int8_t* __restrict shy = pairs_.shift_y.data();
   const double* __restrict damp = pairs_.damp.data();
   double* __restrict ft = pairs_.ft.data();
   std::uint8_t* __restrict sliding = pairs_.sliding.data();
-  double* __restrict pf = pairs_.pforce.data();
   double* __restrict bs = block_stress_.data();
   unsigned* __restrict bflag = block_flags_.data();
-  const long nrb = static_cast<long>(blocks_of(n, kRowBlock));
 
-  if constexpr (Scatter) {
-    for (std::size_t k = 0; k < n; ++k) {
+  const std::size_t nd = domains_.count();
+  const std::size_t nt = static_cast<std::size_t>(omp_get_num_threads());
+  const std::size_t t = static_cast<std::size_t>(omp_get_thread_num());
+  const std::size_t d_lo = nd * t / nt, d_hi = nd * (t + 1) / nt;
+
+  for (std::size_t d = d_lo; d < d_hi; ++d) {
+    const std::uint32_t g_begin = domains_.grain[d], g_end = domains_.grain[d + 1];
+    for (std::uint32_t k = g_begin; k < g_end; ++k) {
       fx[k] = efx[k];
       fy[k] = efy[k];
       tq[k] = 0.0;
     }
-  }
-
-  // One flat loop over the pairs (a loop per row would mispredict its exit at
-  // almost every row). For grain k the contributions come in pair order:
-  // incoming pairs (rows i < k), then its own row, as in the gather below.
-  const std::uint32_t* __restrict pi = pairs_.i.data();
-  const long npb = static_cast<long>(blocks_of(pairs_.size(), kPairBlock));
-#pragma omp for schedule(static)
-  for (long b = 0; b < npb; ++b) {
-    const std::size_t lo = static_cast<std::size_t>(b) * kPairBlock;
-    const std::size_t hi = std::min(pairs_.size(), lo + kPairBlock);
-    double sxx = 0.0, syy = 0.0, sxy = 0.0;
-    unsigned flags = 0;
-    for (std::size_t p = lo; p < hi; ++p) {
-      const std::uint32_t i = pi[p], j = pj[p];
-      const Vec2 r{l0 * (sx[j] + shx[p] - sx[i]), l1 * (sy[j] + shy[p] - sy[i])};
-      const double ri = rad[i], rj = rad[j];
-      const double rs = ri + rj;
-      const double d2 = dot(r, r);
-      double fxj = 0.0, fyj = 0.0, ti = 0.0, tj = 0.0;
-      if (d2 < rs * rs) {
-        const Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
-        const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
-        const PairForce f = contact_force<Lever>(r, d2, ri, rj, dvh, dvp, w[i], w[j], kn, kt, mu,
-                                                 damp[p], dt, ft[p]);
-        const Vec2 t = perp(f.n);
-        const double fn = f.fn_el + f.fn_v;
-        fxj = fn * f.n.x + f.ft * t.x;
-        fyj = fn * f.n.y + f.ft * t.y;
-        ti = -f.li * f.ft;
-        tj = -f.lj * f.ft;
-        sliding[p] = f.sliding;
-        if (f.h > max_overlap * std::min(ri, rj)) flags |= kFlagOverlap;
-      } else {
-        ft[p] = 0.0;
-        sliding[p] = 0;
-        // Pre-contact / post-contact share of the viscous force (contact.hpp).
-        if (may_touch_within_step(d2, rs, vbound2, dt)) {
+    double* __restrict cross = domains_.cross_force.data() + 3 * domains_.cross[d];
+    const std::size_t p_end = start[g_end];
+    std::size_t b = domains_.block[d];
+    // One flat loop over the pairs of the domain (a loop per row would mispredict
+    // its exit at almost every row), in blocks for the stress sums.
+    for (std::size_t lo = start[g_begin]; lo < p_end; lo += kPairBlock, ++b) {
+      const std::size_t hi = std::min(p_end, lo + kPairBlock);
+      double sxx = 0.0, syy = 0.0, sxy = 0.0;
+      unsigned flags = 0;
+      for (std::size_t p = lo; p < hi; ++p) {
+        const std::uint32_t i = pi[p], j = pj[p];
+        const Vec2 r{l0 * (sx[j] + shx[p] - sx[i]), l1 * (sy[j] + shy[p] - sy[i])};
+        const double ri = rad[i], rj = rad[j];
+        const double rs = ri + rj;
+        const double d2 = dot(r, r);
+        double fxj = 0.0, fyj = 0.0, ti = 0.0, tj = 0.0;
+        if (d2 < rs * rs) {
+          const Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
           const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
-          Vec2 nn;
-          const double fv = boundary_viscous_force(r, d2, rs, dvp, damp[p], dt, nn);
-          fxj = fv * nn.x;
-          fyj = fv * nn.y;
+          const PairForce f = contact_force<Lever>(r, d2, ri, rj, dvh, dvp, w[i], w[j], kn, kt,
+                                                   mu, damp[p], dt, ft[p]);
+          const Vec2 tv = perp(f.n);
+          const double fn = f.fn_el + f.fn_v;
+          fxj = fn * f.n.x + f.ft * tv.x;
+          fyj = fn * f.n.y + f.ft * tv.y;
+          ti = -f.li * f.ft;
+          tj = -f.lj * f.ft;
+          sliding[p] = f.sliding;
+          if (f.h > max_overlap * std::min(ri, rj)) flags |= kFlagOverlap;
+        } else {
+          ft[p] = 0.0;
+          sliding[p] = 0;
+          // Pre-contact / post-contact share of the viscous force (contact.hpp).
+          if (may_touch_within_step(d2, rs, vbound2, dt)) {
+            const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
+            Vec2 nn;
+            const double fv = boundary_viscous_force(r, d2, rs, dvp, damp[p], dt, nn);
+            fxj = fv * nn.x;
+            fyj = fv * nn.y;
+          }
         }
-      }
-      if constexpr (Scatter) {
-        fx[j] += fxj;
-        fy[j] += fyj;
-        tq[j] += tj;
         fx[i] -= fxj;
         fy[i] -= fyj;
         tq[i] += ti;
-      } else {
-        pf[4 * p] = fxj;
-        pf[4 * p + 1] = fyj;
-        pf[4 * p + 2] = ti;
-        pf[4 * p + 3] = tj;
+        if (j < g_end) {
+          fx[j] += fxj;
+          fy[j] += fyj;
+          tq[j] += tj;
+        } else {  // j belongs to a later domain
+          cross[0] = fxj;
+          cross[1] = fyj;
+          cross[2] = tj;
+          cross += 3;
+        }
+        sxx += fxj * r.x;
+        syy += fyj * r.y;
+        sxy += 0.5 * (fxj * r.y + fyj * r.x);
       }
-      sxx += fxj * r.x;
-      syy += fyj * r.y;
-      sxy += 0.5 * (fxj * r.y + fyj * r.x);
+      bs[3 * b] = sxx;
+      bs[3 * b + 1] = syy;
+      bs[3 * b + 2] = sxy;
+      bflag[b] = flags;
     }
-    bs[3 * b] = sxx;
-    bs[3 * b + 1] = syy;
-    bs[3 * b + 2] = sxy;
-    bflag[b] = flags;
   }
 
-  if constexpr (Scatter) {
-    const long ngb = static_cast<long>(blocks_of(n, kRowBlock));
-    for (long b = 0; b < ngb; ++b) {
-      const std::size_t lo = static_cast<std::size_t>(b) * kRowBlock;
-      const std::size_t hi = std::min(n, lo + kRowBlock);
+  if (nt > 1) {
+#pragma omp barrier
+  }
+
+  // Forces from other domains' rows, then the closing kick (blocks of kRowBlock
+  // grains never straddle two domains).
+  const double* __restrict cross_force = domains_.cross_force.data();
+  for (std::size_t d = d_lo; d < d_hi; ++d) {
+    for (std::uint32_t q = domains_.in_start[d]; q < domains_.in_start[d + 1]; ++q) {
+      const std::uint32_t k = domains_.in_grain[q];
+      const double* c = cross_force + 3 * domains_.in_slot[q];
+      fx[k] += c[0];
+      fy[k] += c[1];
+      tq[k] += c[2];
+    }
+    const std::size_t g_begin = domains_.grain[d], g_end = domains_.grain[d + 1];
+    for (std::size_t lo = g_begin; lo < g_end; lo += kRowBlock) {
+      const std::size_t hi = std::min(g_end, lo + kRowBlock);
       Kinetic kin;
       for (std::size_t k = lo; k < hi; ++k) closing_kick(k, fx[k], fy[k], tq[k], kin);
-      store_kinetic(b, kin);
-    }
-  }
-
-  if constexpr (!Scatter) {
-    const std::uint32_t* __restrict in_start = pairs_.in_start.data();
-    const std::uint32_t* __restrict in_pair = pairs_.in_pair.data();
-#pragma omp for schedule(static)
-    for (long b = 0; b < nrb; ++b) {
-      const std::size_t lo = static_cast<std::size_t>(b) * kRowBlock;
-      const std::size_t hi = std::min(n, lo + kRowBlock);
-      Kinetic kin;
-      for (std::size_t k = lo; k < hi; ++k) {
-        double a = efx[k], c = efy[k], t = 0.0;
-        for (std::uint32_t q = in_start[k]; q < in_start[k + 1]; ++q) {
-          const double* f = pf + 4 * in_pair[q];
-          a += f[0];
-          c += f[1];
-          t += f[3];
-        }
-        for (std::uint32_t p = start[k]; p < start[k + 1]; ++p) {
-          const double* f = pf + 4 * p;
-          a -= f[0];
-          c -= f[1];
-          t += f[2];
-        }
-        fx[k] = a;
-        fy[k] = c;
-        tq[k] = t;
-        closing_kick(k, a, c, t, kin);
-      }
-      store_kinetic(b, kin);
+      store_kinetic(static_cast<long>(lo / kRowBlock), kin);
     }
   }
 }

@@ -6,7 +6,8 @@
 //                     L += dt L'; predicted velocities u + dt/2 F/m for damping
 //   2. neighbors      rebuild the Verlet list when the skin criterion (with the
 //                     affine motion of the cell) says so
-//   3. forces         contact law on every listed pair, fixed-order gather
+//   3. forces         contact law on every listed pair, by force domains; each
+//                     grain sums its pair forces in a fixed order
 //   4. kick           u += dt/2 F/m, omega += dt/2 T/I; kinetic stress (fused into
 //                     the force stage: done for each grain as soon as its force is
 //                     complete)
@@ -40,6 +41,9 @@ class System {
   static constexpr std::size_t kRowBlock = 64;     // grains per kinetic-stress sum
   static constexpr std::size_t kPairBlock = 256;   // pairs per contact-stress sum
   static constexpr std::size_t kGrainBlock = 256;  // grains per sum in the kicks
+  // Force-stage domains: a power of two, about one per integration.domain_grains
+  // grains, at most kMaxDomains.
+  static constexpr std::size_t kMaxDomains = 256;
 
   // Takes the sample and the parameters; dt is resolved from dt_factor if 0.
   System(const SampleState& sample, const ContactParams& contact,
@@ -104,8 +108,9 @@ class System {
 #endif
   void sort_grains(const std::vector<std::uint32_t>& order);
   void evaluate_forces();
-  template <LeverArm Lever, bool Scatter>
+  template <LeverArm Lever>
   void evaluate_forces_impl();
+  void build_domains();
   struct Kinetic {  // partial sums of m u_a u_b of a block of grains
     double xx = 0.0, yy = 0.0, xy = 0.0, probe = 0.0;
   };
@@ -141,6 +146,17 @@ class System {
   std::vector<double> block_kinetic_;  // per row block (xx, yy, xy, finiteness probe)
   double vmax_ = 0.0;                  // largest |predicted velocity| of this step
   std::vector<Carry> carry_;
+  // Domains of the force stage (see evaluate_forces in system.cpp), set at rebuild.
+  struct Domains {
+    std::vector<std::uint32_t> grain;  // domain d holds grains [grain[d], grain[d+1])
+    std::vector<std::uint32_t> block;  // first stress block of each domain
+    std::vector<std::uint32_t> cross;  // first cross slot of the pairs of d's rows
+    // Cross pairs arriving at d: target grain and slot, in pair order.
+    std::vector<std::uint32_t> in_start, in_grain, in_slot;
+    std::vector<double> cross_force;  // per cross slot (fx, fy, torque on j)
+    std::size_t count() const { return grain.empty() ? 0 : grain.size() - 1; }
+  };
+  Domains domains_;
   // Reused buffers of the rebuild and re-sort (no allocation once warm).
   struct Candidate {  // a pair of the row being built
     std::uint32_t j;

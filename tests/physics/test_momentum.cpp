@@ -29,6 +29,7 @@ TEST(Momentum, LinearMomentumOfDissipativeFrictionalGas) {
   }
   IntegrationParams ip;
   ip.threads = 1;  // default re-sorting on: the ids move, the sums must not care
+  ip.domain_grains = 64;  // two force domains: pairs across them must cancel too
   System sys(s, test::contact_params(1e4, 5e3, 0.5, 0.3), ip);
   const test::Momentum p0 = test::linear_momentum(sys);
   const double e0 = test::kinetic_energy(sys);

@@ -63,10 +63,13 @@ ContactParams contact() {
   return c;
 }
 
+// Small force-stage domains (64 grains: 4 domains for 300-400 grains), so that
+// pairs across domains and threads owning several domains are exercised.
 IntegrationParams integration(int threads, int sort_every = 50) {
   IntegrationParams ip;
   ip.threads = threads;
   ip.sort_every = sort_every;
+  ip.domain_grains = 64;
   return ip;
 }
 
@@ -107,12 +110,14 @@ TEST(Determinism, OtherSeedDiffers) {
 }
 
 TEST(Determinism, CompressionIsIndependentOfTheThreadCount) {
-  // 300 grains: 5 row blocks of the force loop, 2 grain blocks of the kicks.
+  // 300 grains: 4 force domains, 5 row blocks, 2 grain blocks of the kicks.
   const Prepared a = compress(300, 12, 1, 20000);
-  const Prepared b = compress(300, 12, 2, 20000);
   EXPECT_GT(a.rebuilds, 5u);
-  EXPECT_EQ(a.result.steps, b.result.steps);
-  expect_identical(a.state, b.state);
+  for (int threads : {2, 3}) {  // 3: one thread owns two domains
+    const Prepared b = compress(300, 12, threads, 20000);
+    EXPECT_EQ(a.result.steps, b.result.steps) << threads << " threads";
+    expect_identical(a.state, b.state);
+  }
 }
 
 // A dense sample, then strain-rate-controlled biaxial deformation with a
@@ -165,11 +170,13 @@ TEST(Determinism, OneAndTwoThreadsGiveTheSameBitsOnADenseSample) {
   const SampleState s = dense_sample();
   ASSERT_GT(s.contact_i.size(), 500u);
   const Deformed a = deform(s, 1);
-  const Deformed b = deform(s, 2);
   EXPECT_GT(a.rebuilds, 10u);
   EXPECT_GT(a.resorted, 50u);
-  EXPECT_EQ(a.rebuilds, b.rebuilds);
-  expect_identical(a.state, b.state);
+  for (int threads : {2, 8}) {  // 8: more threads than force domains
+    const Deformed b = deform(s, threads);
+    EXPECT_EQ(a.rebuilds, b.rebuilds) << threads << " threads";
+    expect_identical(a.state, b.state);
+  }
   // And the run did something: the cell moved.
   EXPECT_LT(a.state.ly, s.ly * 0.9999);
 }
