@@ -38,6 +38,7 @@ add_library(grains_core
   src/grains/analysis.cpp
   src/grains/sample.cpp
   src/grains/protocols/preparation.cpp
+  src/grains/protocols/biaxial.cpp
 )
 target_include_directories(grains_core PUBLIC src)
 target_link_libraries(grains_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
@@ -54,6 +55,8 @@ add_library(grains_io
   src/io/text_sample.cpp
   src/io/output.cpp
   src/io/records.cpp
+  src/io/checkpoint.cpp
+  src/io/vtk.cpp
 )
 target_include_directories(grains_io PUBLIC src ${HDF5_INCLUDE_DIRS})
 target_link_libraries(grains_io PUBLIC grains_core fmt::fmt PkgConfig::TOMLPP ${HDF5_C_LIBRARIES})

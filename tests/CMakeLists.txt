@@ -19,6 +19,7 @@ grains_test(unit_tests
   unit/test_neighbor.cpp
   unit/test_analysis.cpp
   unit/test_sample.cpp
+  unit/test_vtk.cpp
 )
 
 grains_test(physics_tests
@@ -36,4 +37,14 @@ grains_test(regression_tests
   regression/test_preparation.cpp
   regression/test_determinism.cpp
   regression/test_cli.cpp
+  regression/test_restart.cpp
+  regression/test_stages.cpp
 )
+
+# The plotting script, with Debian's Python (numpy, matplotlib).
+find_program(GRAINS_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(GRAINS_SYSTEM_PYTHON)
+  add_test(NAME python.plot_stage
+           COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_plot_stage.py)
+  set_tests_properties(python.plot_stage PROPERTIES TIMEOUT 300)
+endif()

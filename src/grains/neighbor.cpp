@@ -215,6 +215,19 @@ void System::rebuild_neighbors() {
 #if defined(GRAINS_HEAVY_CHECKS)
   check_list_against_brute_force();
 #endif
+  derive_pair_data();
+  build_length_[0] = l0;
+  build_length_[1] = l1;
+  max_disp_ = 0.0;
+  drift_bound_[0] = drift_bound_[1] = 0.0;
+  force_rebuild_ = false;
+  ++rebuilds_;
+}
+
+void System::derive_pair_data() {
+  const std::size_t n = g_.size();
+  PairList& pl = pairs_;
+  pl.damp.resize(pl.size());
   for (std::uint32_t i = 0; i < n; ++i) {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
       const double mi = g_.mass[i], mj = g_.mass[pl.j[p]];
@@ -222,17 +235,10 @@ void System::rebuild_neighbors() {
     }
   }
   build_domains();
-
   const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;
   block_kinetic_.assign(4 * nrb, 0.0);
   block_umax_.resize((n + kGrainBlock - 1) / kGrainBlock);
   block_vmax_.resize((n + kGrainBlock - 1) / kGrainBlock);
-  build_length_[0] = l0;
-  build_length_[1] = l1;
-  max_disp_ = 0.0;
-  drift_bound_[0] = drift_bound_[1] = 0.0;
-  force_rebuild_ = false;
-  ++rebuilds_;
 }
 
 // Force-stage domains (system.cpp, evaluate_forces): contiguous grain ranges,

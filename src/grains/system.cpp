@@ -81,6 +81,82 @@ System::System(const SampleState& sample, const ContactParams& contact,
   compute_forces();
 }
 
+System::System(const EngineState& st, const ContactParams& contact,
+               const IntegrationParams& integration)
+    : g_(st.grains), cell_(st.cell), pairs_(st.pairs), contact_(contact), integ_(integration) {
+  contact_.mu = st.mu;
+  contact_.validate();
+  integ_.validate();
+  const std::size_t n = g_.size();
+  g_.mass.resize(n);
+  g_.inv_mass.resize(n);
+  g_.inv_inertia.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const double r = g_.radius[k];
+    g_.mass[k] = disk_mass(r);
+    g_.inv_mass[k] = 1.0 / disk_mass(r);
+    g_.inv_inertia[k] = 1.0 / disk_inertia(r);
+    rmax_ = std::max(rmax_, r);
+  }
+  g_.vpx.resize(n);  // recomputed by the first half kick before any use
+  g_.vpy.resize(n);
+  threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();
+  dt_ = st.dt;
+  time_ = st.time;
+  steps_ = st.steps;
+  rebuilds_ = st.rebuilds;
+  flags_ = st.flags;
+  force_rebuild_ = st.force_rebuild;
+  max_disp_ = st.max_disp;
+  vmax_ = st.vmax;
+  for (int a = 0; a < 2; ++a) {
+    drift_bound_[a] = st.drift_bound[a];
+    build_length_[a] = st.build_length[a];
+    vpred_cell_[a] = st.vpred_cell[a];
+    mid_length_[a] = st.mid_length[a];
+  }
+  stress_ = st.stress;
+  contact_stress_ = st.contact_stress;
+  if (pairs_.start.size() != n + 1 || pairs_.i.size() != pairs_.j.size() ||
+      pairs_.ft.size() != pairs_.j.size() || pairs_.sliding.size() != pairs_.j.size() ||
+      pairs_.shift_x.size() != pairs_.j.size() || pairs_.shift_y.size() != pairs_.j.size() ||
+      pairs_.start.back() != pairs_.j.size()) {
+    throw ParameterError("engine state: inconsistent pair list sizes");
+  }
+  derive_pair_data();
+}
+
+EngineState System::save() const {
+  EngineState st;
+  st.grains = g_;
+  st.cell = cell_;
+  st.pairs.start = pairs_.start;
+  st.pairs.i = pairs_.i;
+  st.pairs.j = pairs_.j;
+  st.pairs.shift_x = pairs_.shift_x;
+  st.pairs.shift_y = pairs_.shift_y;
+  st.pairs.ft = pairs_.ft;
+  st.pairs.sliding = pairs_.sliding;
+  st.time = time_;
+  st.dt = dt_;
+  st.mu = contact_.mu;
+  st.steps = steps_;
+  st.rebuilds = rebuilds_;
+  st.flags = flags_;
+  st.force_rebuild = force_rebuild_;
+  st.max_disp = max_disp_;
+  st.vmax = vmax_;
+  for (int a = 0; a < 2; ++a) {
+    st.drift_bound[a] = drift_bound_[a];
+    st.build_length[a] = build_length_[a];
+    st.vpred_cell[a] = vpred_cell_[a];
+    st.mid_length[a] = mid_length_[a];
+  }
+  st.stress = stress_;
+  st.contact_stress = contact_stress_;
+  return st;
+}
+
 void System::set_mu(double mu) {
   require(mu >= 0.0 && std::isfinite(mu), "contact.mu", mu, ">= 0");
   contact_.mu = mu;

@@ -35,6 +35,23 @@ struct StressTensor {
   double xx = 0.0, yy = 0.0, xy = 0.0;
 };
 
+// The complete internal state of a System, in its internal grain order, for
+// restarts that continue bit for bit (System(const EngineState&, ...)). Plain
+// data; io/checkpoint writes it to HDF5.
+struct EngineState {
+  Grains grains;  // mass, inv_mass, inv_inertia are recomputed from the radii
+  Cell cell;
+  PairList pairs;  // start, i, j, shift_x, shift_y, ft, sliding
+  double time = 0.0, dt = 0.0, mu = 0.0;
+  std::uint64_t steps = 0, rebuilds = 0;
+  unsigned flags = 0;
+  bool force_rebuild = false;
+  double max_disp = 0.0, vmax = 0.0;
+  double drift_bound[2] = {0.0, 0.0}, build_length[2] = {1.0, 1.0};
+  double vpred_cell[2] = {0.0, 0.0}, mid_length[2] = {1.0, 1.0};
+  StressTensor stress, contact_stress;
+};
+
 class System {
  public:
   // Fixed block sizes of the partial sums: they fix the summation order.
@@ -48,6 +65,12 @@ class System {
   // Takes the sample and the parameters; dt is resolved from dt_factor if 0.
   System(const SampleState& sample, const ContactParams& contact,
          const IntegrationParams& integration);
+
+  // Continues from a saved state exactly as the saved System would have; the
+  // parameters must be those it ran with (mu comes from the state).
+  System(const EngineState& state, const ContactParams& contact,
+         const IntegrationParams& integration);
+  EngineState save() const;
 
   void step();
   void run(std::uint64_t nsteps);
@@ -111,6 +134,7 @@ class System {
   template <LeverArm Lever>
   void evaluate_forces_impl();
   void build_domains();
+  void derive_pair_data();  // damping, domains and block arrays from the pair list
   struct Kinetic {  // partial sums of m u_a u_b of a block of grains
     double xx = 0.0, yy = 0.0, xy = 0.0, probe = 0.0;
   };

@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
+#include <charconv>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -71,7 +72,20 @@ struct TextRule {
 };
 
 template <class Owner>
-using Rule = std::variant<IntRule<Owner>, RealRule<Owner>, TextRule<Owner>>;
+struct BoolRule {
+  Field<bool, Owner> field;
+};
+
+// A list of numbers, each in [lo, hi], in increasing order (eps_2 values).
+template <class Owner>
+struct ListRule {
+  Field<std::vector<double>, Owner> field;
+  Bound lo, hi;
+};
+
+template <class Owner>
+using Rule = std::variant<IntRule<Owner>, RealRule<Owner>, TextRule<Owner>, BoolRule<Owner>,
+                          ListRule<Owner>>;
 
 template <class Owner>
 struct Key {
@@ -182,6 +196,135 @@ const std::vector<Key<Study>>& study_key_table() {
   return keys;
 }
 
+[[noreturn]] void fail(std::string message);
+
+// [[stage]] keys: Owner StageConfig, with the kinds each key applies to.
+template <auto M>
+constexpr auto stage_field() {
+  using T = std::remove_cvref_t<decltype(std::declval<StageConfig&>().*M)>;
+  return Field<T, StageConfig>{[](StageConfig& s) -> T& { return s.*M; },
+                               [](const StageConfig& s) -> const T& { return s.*M; }};
+}
+
+struct StageKey {
+  Key<StageConfig> key;
+  std::string_view kinds;  // space separated, or "all"
+};
+
+constexpr std::string_view kStageKinds[] = {"src", "sic", "creep", "perturb"};
+
+bool applies(const StageKey& k, std::string_view kind) {
+  if (k.kinds == "all") return true;
+  std::string_view rest = k.kinds;
+  while (!rest.empty()) {
+    const auto sp = rest.find(' ');
+    if (rest.substr(0, sp) == kind) return true;
+    if (sp == std::string_view::npos) break;
+    rest.remove_prefix(sp + 1);
+  }
+  return false;
+}
+
+template <auto M>
+StageKey stage_int(std::string_view name, std::int64_t lo, std::int64_t hi, std::string_view kinds,
+                   std::string_view doc) {
+  return {{"stage", name, IntRule<StageConfig>{stage_field<M>(), lo, hi}, "", doc}, kinds};
+}
+template <auto M>
+StageKey stage_real(std::string_view name, Bound lo, Bound hi, std::string_view kinds,
+                    std::string_view unit, std::string_view doc) {
+  return {{"stage", name, RealRule<StageConfig>{stage_field<M>(), lo, hi}, unit, doc}, kinds};
+}
+template <auto M>
+StageKey stage_list(std::string_view name, Bound lo, Bound hi, std::string_view kinds,
+                    std::string_view doc) {
+  return {{"stage", name, ListRule<StageConfig>{stage_field<M>(), lo, hi}, "", doc}, kinds};
+}
+template <auto M>
+StageKey stage_bool(std::string_view name, std::string_view kinds, std::string_view doc) {
+  return {{"stage", name, BoolRule<StageConfig>{stage_field<M>()}, "", doc}, kinds};
+}
+template <auto M>
+StageKey stage_text(std::string_view name, std::vector<std::string_view> choices,
+                    std::string_view kinds, std::string_view doc) {
+  return {{"stage", name, TextRule<StageConfig>{stage_field<M>(), std::move(choices), {}}, "", doc},
+          kinds};
+}
+
+// The one list of [[stage]] keys, in the order of docs/config.md.
+const std::vector<StageKey>& stage_key_table() {
+  using C = StageConfig;
+  static const std::vector<StageKey> keys = {
+      stage_text<&C::kind>("kind", {"src", "sic", "creep", "perturb"}, "all",
+                           "the test: src, sic, creep or perturb"),
+      stage_int<&C::record_every>("record_every", 1, 1000000000, "all",
+                                  "steps between rows of series.csv"),
+      stage_int<&C::check_every>("check_every", 1, 1000000000, "all",
+                                 "steps between equilibrium checks"),
+      stage_int<&C::max_steps_per_state>(
+          "max_steps_per_state", 1, 1000000000000, "all",
+          "a state (SIC step, creep episode, perturbation) not in equilibrium after that many steps "
+          "stops the run with a report"),
+      stage_real<&C::tol_force>("tol_force", open(0), closed(1), "all", "aP",
+                                "equilibrium: largest net force on a grain"),
+      stage_real<&C::tol_torque>("tol_torque", open(0), closed(1), "all", "a^2 P",
+                                 "equilibrium: largest net torque on a grain"),
+      stage_real<&C::tol_stress>("tol_stress", open(0), closed(1), "all", "",
+                                 "equilibrium: relative error of each controlled stress"),
+      stage_real<&C::gamma>("gamma", open(0), closed(1), "src", "",
+                            "inertia parameter: strain rate d eps_2/dt times sqrt(m/P)"),
+      stage_real<&C::eps2_max>("eps2_max", open(-1), open(1), "src", "",
+                               "the stage ends when eps_2 reaches this value"),
+      stage_list<&C::creep_at>("creep_at", open(-1), open(1), "src",
+                               "eps_2 values where a creep episode starts"),
+      stage_bool<&C::resume_after_creep>(
+          "resume_after_creep", "src",
+          "after a creep episode, go on with SRC (false: the stage ends there)"),
+      stage_list<&C::snapshot_at>("snapshot_at", open(-1), open(1), "src",
+                                  "eps_2 values where a snapshot is written"),
+      stage_real<&C::dq>("dq", closed(-1), closed(1), "sic", "",
+                         "step of q = (sigma_2 - sigma_1)/sigma_1; negative: unloading; nonzero"),
+      stage_real<&C::q_max>("q_max", open(-1), closed(100), "sic", "",
+                            "last target q of a loading stage (dq > 0)"),
+      stage_real<&C::q_min>("q_min", open(-1), closed(100), "sic", "",
+                            "last target q of an unloading stage (dq < 0)"),
+      stage_text<&C::stress_measure>("stress_measure", {"cauchy", "nominal"}, "sic",
+                                     "stresses controlled as force / current face length (cauchy) "
+                                     "or / initial face length (nominal)"),
+      stage_int<&C::snapshot_every>("snapshot_every", 0, 1000000000000, "sic perturb",
+                                    "a snapshot every that many states or repeats; 0: none"),
+      stage_real<&C::f0>("f0", closed(0), closed(1), "perturb", "aP",
+                         "random force components uniform in [-f0, f0]"),
+      stage_int<&C::repeats>("repeats", 1, 1000000000, "perturb",
+                             "number of random force sets, each to equilibrium"),
+      stage_int<&C::seed>("seed", 0, int64_max, "perturb", "seed of the random forces"),
+  };
+  return keys;
+}
+
+const StageKey* find_stage_key(std::string_view name) {
+  for (const auto& k : stage_key_table()) {
+    if (k.key.name == name) return &k;
+  }
+  return nullptr;
+}
+
+std::string stage_keys_for(std::string_view kind) {
+  std::string out;
+  for (const auto& k : stage_key_table()) {
+    if (applies(k, kind)) out += fmt::format("{}{}", out.empty() ? "" : ", ", k.key.name);
+  }
+  return out;
+}
+
+// Checks that need more than one key.
+void check_stage(const StageConfig& st, std::size_t index) {
+  if (st.kind == "sic" && st.dq == 0.0) {
+    fail(fmt::format("stage.{}.dq = 0: must be nonzero, in [-1, 1]", index));
+  }
+}
+
+
 [[noreturn]] void fail(std::string message) {
   throw ConfigError(message);
 }
@@ -190,6 +333,7 @@ template <class Owner>
 std::string dotted(const Key<Owner>& key) {
   return fmt::format("{}.{}", key.section, key.name);
 }
+
 
 // A TOML basic string: quotes, backslashes and control characters escaped.
 std::string toml_string(std::string_view text) {
@@ -223,6 +367,14 @@ std::string toml_float(double v) {
   return s;
 }
 
+std::string list_text(const std::vector<double>& v) {
+  std::string out = "[";
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    out += fmt::format("{}{}", i ? ", " : "", toml_float(v[i]));
+  }
+  return out + "]";
+}
+
 // A value as the user wrote it, for "key = value: must be ..." messages.
 std::string node_text(const toml::node& node) {
   if (const auto* v = node.as_integer()) return fmt::format("{}", v->get());
@@ -245,6 +397,11 @@ std::string allowed_text(const Rule<Owner>& rule) {
     // %g keeps bounds short and readable (1e+09 rather than 1000000000).
     return fmt::format("{}{:g}, {:g}{}", r->lo.open ? '(' : '[', r->lo.value, r->hi.value,
                        r->hi.open ? ')' : ']');
+  }
+  if (std::holds_alternative<BoolRule<Owner>>(rule)) return "true or false";
+  if (const auto* r = std::get_if<ListRule<Owner>>(&rule)) {
+    return fmt::format("a list of increasing numbers, each in {}{:g}, {:g}{}", r->lo.open ? '(' : '[',
+                       r->lo.value, r->hi.value, r->hi.open ? ')' : ']');
   }
   const auto& t = std::get<TextRule<Owner>>(rule);
   std::string out;
@@ -276,18 +433,32 @@ bool ends_with_any(std::string_view s, const std::vector<std::string_view>& suff
   return false;
 }
 
+bool in_bounds(double v, Bound lo, Bound hi) {
+  const bool lo_ok = lo.open ? v > lo.value : v >= lo.value;
+  const bool hi_ok = hi.open ? v < hi.value : v <= hi.value;
+  return lo_ok && hi_ok;
+}
+
 // Range check of one key on an owner; written so that NaN fails every bound.
+// where: the dotted name in messages ("contact.kappa", "stage.2.gamma").
 template <class Owner>
-void check_key(const Key<Owner>& key, const Owner& owner) {
+void check_key(const Key<Owner>& key, const Owner& owner, std::string_view where) {
   const std::string range = requirement(key.rule);
   if (const auto* r = std::get_if<IntRule<Owner>>(&key.rule)) {
     const std::int64_t v = r->field.get(owner);
-    if (v < r->lo || v > r->hi) fail(fmt::format("{} = {}: must be {}", dotted(key), v, range));
+    if (v < r->lo || v > r->hi) fail(fmt::format("{} = {}: must be {}", where, v, range));
   } else if (const auto* f = std::get_if<RealRule<Owner>>(&key.rule)) {
     const double v = f->field.get(owner);
-    const bool lo_ok = f->lo.open ? v > f->lo.value : v >= f->lo.value;
-    const bool hi_ok = f->hi.open ? v < f->hi.value : v <= f->hi.value;
-    if (!(lo_ok && hi_ok)) fail(fmt::format("{} = {}: must be {}", dotted(key), v, range));
+    if (!in_bounds(v, f->lo, f->hi)) fail(fmt::format("{} = {}: must be {}", where, v, range));
+  } else if (const auto* l = std::get_if<ListRule<Owner>>(&key.rule)) {
+    const std::vector<double>& v = l->field.get(owner);
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      if (!in_bounds(v[i], l->lo, l->hi) || (i > 0 && !(v[i] > v[i - 1]))) {
+        fail(fmt::format("{} = {}: must be {}", where, list_text(v), range));
+      }
+    }
+  } else if (std::holds_alternative<BoolRule<Owner>>(key.rule)) {
+    // any bool is allowed
   } else {
     const auto& t = std::get<TextRule<Owner>>(key.rule);
     const std::string& v = t.field.get(owner);
@@ -297,18 +468,22 @@ void check_key(const Key<Owner>& key, const Owner& owner) {
     } else {
       for (auto choice : t.choices) ok = ok || v == choice;
     }
-    if (!ok) fail(fmt::format("{} = {}: must be {}", dotted(key), toml_string(v), range));
+    if (!ok) fail(fmt::format("{} = {}: must be {}", where, toml_string(v), range));
   }
+}
+
+template <class Owner>
+void check_key(const Key<Owner>& key, const Owner& owner) {
+  check_key(key, owner, dotted(key));
 }
 
 // Type check and store one TOML value; integers are accepted for floats.
 template <class Owner>
-void read_key(const Key<Owner>& key, const toml::node& node, Owner& owner) {
+void read_key(const Key<Owner>& key, const toml::node& node, Owner& owner, std::string_view where) {
   const std::string range = requirement(key.rule);
   if (const auto* r = std::get_if<IntRule<Owner>>(&key.rule)) {
     const auto* v = node.as_integer();
-    if (!v)
-      fail(fmt::format("{} = {}: must be an integer {}", dotted(key), node_text(node), range));
+    if (!v) fail(fmt::format("{} = {}: must be an integer {}", where, node_text(node), range));
     r->field.ref(owner) = v->get();
   } else if (const auto* f = std::get_if<RealRule<Owner>>(&key.rule)) {
     if (const auto* i = node.as_integer()) {
@@ -316,15 +491,41 @@ void read_key(const Key<Owner>& key, const toml::node& node, Owner& owner) {
     } else if (const auto* d = node.as_floating_point()) {
       f->field.ref(owner) = d->get();
     } else {
-      fail(fmt::format("{} = {}: must be a number {}", dotted(key), node_text(node), range));
+      fail(fmt::format("{} = {}: must be a number {}", where, node_text(node), range));
     }
+  } else if (const auto* b = std::get_if<BoolRule<Owner>>(&key.rule)) {
+    const auto* v = node.as_boolean();
+    if (!v) fail(fmt::format("{} = {}: must be true or false", where, node_text(node)));
+    b->field.ref(owner) = v->get();
+  } else if (const auto* l = std::get_if<ListRule<Owner>>(&key.rule)) {
+    const auto* arr = node.as_array();
+    std::vector<double> values;
+    bool ok = arr != nullptr;
+    if (arr) {
+      for (const auto& item : *arr) {
+        if (const auto* i = item.as_integer()) {
+          values.push_back(static_cast<double>(i->get()));
+        } else if (const auto* d = item.as_floating_point()) {
+          values.push_back(d->get());
+        } else {
+          ok = false;
+        }
+      }
+    }
+    if (!ok) fail(fmt::format("{} = {}: must be {}", where, node_text(node), range));
+    l->field.ref(owner) = std::move(values);
   } else {
     const auto& t = std::get<TextRule<Owner>>(key.rule);
     const auto* s = node.as_string();
-    if (!s) fail(fmt::format("{} = {}: must be a string, {}", dotted(key), node_text(node), range));
+    if (!s) fail(fmt::format("{} = {}: must be a string, {}", where, node_text(node), range));
     t.field.ref(owner) = s->get();
   }
-  check_key(key, owner);
+  check_key(key, owner, where);
+}
+
+template <class Owner>
+void read_key(const Key<Owner>& key, const toml::node& node, Owner& owner) {
+  read_key(key, node, owner, dotted(key));
 }
 
 // Names for the "allowed: ..." part of messages, in file order.
@@ -371,6 +572,56 @@ std::string_view trim(std::string_view s) {
   return s.substr(first, last - first + 1);
 }
 
+// A TOML value for an override: the text as TOML where it parses to one value
+// of the right kind, else the raw text as a string.
+void set_override_value(toml::table& table, std::string_view name, std::string_view value,
+                        bool wants_string) {
+  toml::table parsed;
+  bool as_toml = false;
+  try {
+    const std::string line = fmt::format("v = {}", value);
+    parsed = toml::parse(line, std::string_view("override"));
+    const toml::node* v = parsed.get("v");
+    as_toml = parsed.size() == 1 && v && (!wants_string || v->is_string());
+  } catch (const toml::parse_error&) {
+    as_toml = false;
+  }
+  if (as_toml) {
+    parsed.get("v")->visit([&](const auto& node) { table.insert_or_assign(name, node); });
+  } else {
+    table.insert_or_assign(name, std::string(value));
+  }
+}
+
+// "stage.K.key=value": K counts the [[stage]] tables from 1.
+void apply_stage_override(toml::table& doc, const std::string& text, std::string_view rest,
+                          std::string_view value) {
+  const auto dot = rest.find('.');
+  std::size_t index = 0;
+  const std::string_view number = rest.substr(0, dot);
+  const auto [ptr, ec] = std::from_chars(number.data(), number.data() + number.size(), index);
+  if (dot == std::string_view::npos || ec != std::errc() || ptr != number.data() + number.size() ||
+      index == 0) {
+    fail(fmt::format("override '{}': stage keys are written stage.K.key, K = 1, 2, ...", text));
+  }
+  const std::string_view name = rest.substr(dot + 1);
+  toml::array* arr = doc.get_as<toml::array>("stage");
+  const std::size_t count = arr ? arr->size() : 0;
+  if (index > count) {
+    fail(fmt::format("override '{}': the study has {} stage(s), no stage {}", text, count, index));
+  }
+  const StageKey* key = find_stage_key(name);
+  if (!key) {
+    fail(fmt::format("override '{}': unknown stage key '{}' (stage keys: {})", text, name,
+                     stage_keys_for("src") + ", " + stage_keys_for("sic") + ", " +
+                         stage_keys_for("perturb")));
+  }
+  toml::table* table = (*arr)[index - 1].as_table();
+  if (!table) fail(fmt::format("override '{}': stage {} is not a table", text, index));
+  set_override_value(*table, name, value,
+                     std::holds_alternative<TextRule<StageConfig>>(key->key.rule));
+}
+
 // Applies "section.key=value" to the parsed document, before conversion, so
 // the value goes through the same type and range checks as a file value. The
 // value is read as TOML; where that fails, or a string key gets a non-string,
@@ -387,39 +638,60 @@ void apply_override(toml::table& doc, const std::string& text) {
   }
   const std::string_view section = path.substr(0, dot);
   const std::string_view name = path.substr(dot + 1);
+  if (section == "stage") {
+    apply_stage_override(doc, text, name, value);
+    return;
+  }
   if (!is_section(section))
     fail(fmt::format("override '{}': {}", text, unknown_section_message(section)));
   const Key<Study>* key = find_key(section, name);
   if (!key) fail(fmt::format("override '{}': {}", text, unknown_key_message(section, name)));
-
-  const bool wants_string = std::holds_alternative<TextRule<Study>>(key->rule);
-  toml::table parsed;
-  bool as_toml = false;
-  try {
-    const std::string line = fmt::format("v = {}", value);
-    parsed = toml::parse(line, std::string_view("override"));
-    const toml::node* v = parsed.get("v");
-    // More than one key means the value smuggled in a newline: not one TOML value.
-    as_toml = parsed.size() == 1 && v && (!wants_string || v->is_string());
-  } catch (const toml::parse_error&) {
-    as_toml = false;
-  }
 
   // A section absent from the file is created so that the override lands.
   toml::node* target = doc.get(section);
   if (!target) target = doc.insert(std::string(section), toml::table{}).first->second.as_table();
   toml::table* table = target->as_table();
   if (!table) fail(fmt::format("override '{}': [{}] in the study is not a table", text, section));
-  if (as_toml) {
-    parsed.get("v")->visit([&](const auto& node) { table->insert_or_assign(name, node); });
-  } else {
-    table->insert_or_assign(name, std::string(value));
-  }
+  set_override_value(*table, name, value, std::holds_alternative<TextRule<Study>>(key->rule));
 }
 
 // Unknown sections and keys first, then every present key in table order.
+void read_stages(const toml::node& node, Study& s) {
+  const toml::array* arr = node.as_array();
+  if (!arr || !arr->is_array_of_tables()) {
+    fail("stage must be an array of tables: write each stage as a [[stage]] table");
+  }
+  for (std::size_t k = 0; k < arr->size(); ++k) {
+    const toml::table& t = *(*arr)[k].as_table();
+    const std::size_t index = k + 1;
+    StageConfig st;
+    const StageKey& kind_key = stage_key_table().front();
+    const toml::node* kind = t.get("kind");
+    if (!kind) {
+      fail(fmt::format("stage.{}.kind is missing: must be {}", index,
+                       allowed_text(kind_key.key.rule)));
+    }
+    read_key(kind_key.key, *kind, st, fmt::format("stage.{}.kind", index));
+    for (const auto& [name, value] : t) {
+      const StageKey* key = find_stage_key(name.str());
+      if (!key || !applies(*key, st.kind)) {
+        fail(fmt::format("{} 'stage.{}.{}' (allowed in a [[stage]] of kind \"{}\": {})",
+                         key ? "key not used by this kind:" : "unknown key", index, name.str(),
+                         st.kind, stage_keys_for(st.kind)));
+      }
+      read_key(key->key, value, st, fmt::format("stage.{}.{}", index, name.str()));
+    }
+    check_stage(st, index);
+    s.stages.push_back(std::move(st));
+  }
+}
+
 void read_study(const toml::table& doc, Study& s) {
   for (const auto& [name, node] : doc) {
+    if (name.str() == "stage") {
+      read_stages(node, s);
+      continue;
+    }
     if (!is_section(name.str())) fail(unknown_section_message(name.str()));
     if (!node.is_table())
       fail(fmt::format("[{}] must be a table, got {} = {}", name.str(), name.str(),
@@ -442,6 +714,8 @@ template <class Owner>
 std::string_view type_name(const Rule<Owner>& rule) {
   if (std::holds_alternative<IntRule<Owner>>(rule)) return "integer";
   if (std::holds_alternative<RealRule<Owner>>(rule)) return "float";
+  if (std::holds_alternative<BoolRule<Owner>>(rule)) return "boolean";
+  if (std::holds_alternative<ListRule<Owner>>(rule)) return "list of floats";
   return "string";
 }
 
@@ -450,6 +724,8 @@ std::string value_text(const Rule<Owner>& rule, const Owner& owner) {
   if (const auto* r = std::get_if<IntRule<Owner>>(&rule))
     return fmt::format("{}", r->field.get(owner));
   if (const auto* r = std::get_if<RealRule<Owner>>(&rule)) return toml_float(r->field.get(owner));
+  if (const auto* r = std::get_if<BoolRule<Owner>>(&rule)) return r->field.get(owner) ? "true" : "false";
+  if (const auto* r = std::get_if<ListRule<Owner>>(&rule)) return list_text(r->field.get(owner));
   return toml_string(std::get<TextRule<Owner>>(rule).field.get(owner));
 }
 
@@ -507,6 +783,17 @@ std::string to_toml(const Study& s, std::string_view program_version) {
       out += fmt::format("{:<31} # {}{}; {}\n", line, key.doc, unit, allowed_text(key.rule));
     }
   }
+  for (std::size_t k = 0; k < s.stages.size(); ++k) {
+    const StageConfig& st = s.stages[k];
+    out += fmt::format("\n# stage {}\n[[stage]]\n", k + 1);
+    for (const auto& sk : stage_key_table()) {
+      if (!applies(sk, st.kind)) continue;
+      const Key<StageConfig>& key = sk.key;
+      const std::string line = fmt::format("{} = {}", key.name, value_text(key.rule, st));
+      const std::string unit = key.unit.empty() ? "" : fmt::format(", unit {}", key.unit);
+      out += fmt::format("{:<31} # {}{}; {}\n", line, key.doc, unit, allowed_text(key.rule));
+    }
+  }
   return out;
 }
 
@@ -514,6 +801,14 @@ std::string to_toml(const Study& s, std::string_view program_version) {
 // value came from (file, override or code).
 void validate(const Study& s) {
   for (const auto& key : study_key_table()) check_key(key, s);
+  for (std::size_t k = 0; k < s.stages.size(); ++k) {
+    for (const auto& sk : stage_key_table()) {
+      if (applies(sk, s.stages[k].kind) || sk.key.name == "kind") {
+        check_key(sk.key, s.stages[k], fmt::format("stage.{}.{}", k + 1, sk.key.name));
+      }
+    }
+    check_stage(s.stages[k], k + 1);
+  }
 }
 
 // Defaults rendered exactly as to_toml writes them, so docs and files agree.
@@ -523,7 +818,16 @@ std::vector<KeyInfo> study_keys() {
   for (const auto& key : study_key_table()) {
     out.push_back({std::string(key.section), std::string(key.name),
                    std::string(type_name(key.rule)), value_text(key.rule, defaults),
-                   allowed_text(key.rule), std::string(key.unit), std::string(key.doc)});
+                   allowed_text(key.rule), std::string(key.unit), std::string(key.doc), ""});
+  }
+  const StageConfig stage_defaults;
+  for (const auto& sk : stage_key_table()) {
+    const Key<StageConfig>& key = sk.key;
+    std::string kinds = sk.kinds == "all" ? "src, sic, creep, perturb" : std::string(sk.kinds);
+    for (auto& c : kinds) c = c == ' ' && kinds.find(',') == std::string::npos ? ',' : c;
+    out.push_back({"stage", std::string(key.name), std::string(type_name(key.rule)),
+                   value_text(key.rule, stage_defaults), allowed_text(key.rule),
+                   std::string(key.unit), std::string(key.doc), kinds});
   }
   return out;
 }

@@ -59,13 +59,44 @@ struct PreparationConfig {
   bool operator==(const PreparationConfig&) const = default;
 };
 
-// One study file. Later issues add sections here (e.g. [[stage]] arrays).
+// One [[stage]] table (SPEC §7b-7d). Which keys apply depends on `kind`; the
+// others keep their defaults and are not written back.
+struct StageConfig {
+  std::string kind = "src";  // "src", "sic", "creep" or "perturb"
+  // every kind
+  std::int64_t record_every = 1000;            // steps between rows of series.csv
+  std::int64_t check_every = 100;              // steps between equilibrium checks
+  std::int64_t max_steps_per_state = 10000000; // a state not in equilibrium by then stops the run
+  double tol_force = 1e-4;                     // equilibrium: largest net force, aP
+  double tol_torque = 1e-4;                    // equilibrium: largest net torque, a^2 P
+  double tol_stress = 1e-4;                    // equilibrium: relative stress error
+  // src
+  double gamma = 1e-3;             // inertia parameter d eps_2/dt sqrt(m/P)
+  double eps2_max = 0.03;          // the stage ends at this eps_2
+  std::vector<double> creep_at;    // eps_2 values where a creep episode starts
+  bool resume_after_creep = true;  // go on with SRC after each creep episode
+  std::vector<double> snapshot_at; // eps_2 values of snapshots
+  // sic
+  double dq = 0.01;                      // step of q; negative: unloading
+  double q_max = 0.5;                    // last q of a loading stage (dq > 0)
+  double q_min = 0.0;                    // last q of an unloading stage (dq < 0)
+  std::string stress_measure = "cauchy"; // "cauchy" or "nominal"
+  std::int64_t snapshot_every = 0;       // snapshot every that many states / repeats; 0: none
+  // perturb
+  double f0 = 2.5e-3;        // force components uniform in [-f0, f0], aP
+  std::int64_t repeats = 10; // number of random force sets
+  std::int64_t seed = 1;     // seed of the random forces
+  bool operator==(const StageConfig&) const = default;
+};
+
+// One study file.
 struct Study {
   SampleConfig sample;
   ContactConfig contact;
   IntegrationConfig integration;
   CellConfig cell;
   PreparationConfig preparation;
+  std::vector<StageConfig> stages;  // [[stage]] tables, run in order
   bool operator==(const Study&) const = default;
 };
 
@@ -99,16 +130,18 @@ void validate(const Study& s);
 // Description of one key, from the same table that parse and validate use
 // (for documentation, `--help`-style listings and the docs test).
 struct KeyInfo {
-  std::string section;        // "contact"
+  std::string section;        // "contact"; "stage" for [[stage]] keys
   std::string name;           // "kappa"
   std::string type;           // "integer", "float" or "string"
   std::string default_value;  // as written by to_toml, e.g. "10000.0", "\"radius\""
   std::string allowed;        // e.g. "[1, 1e+09]", ">= 0", "one of \"radius\", \"contact_point\""
   std::string unit;           // e.g. "a", "aP"; empty for dimensionless
   std::string doc;            // one line
+  std::string kinds;          // [[stage]] keys: the kinds they apply to ("src, sic"); else empty
 };
 
-// Every key of a study file, in the order to_toml writes them.
+// Every key of a study file, in the order to_toml writes them, then the
+// [[stage]] keys.
 std::vector<KeyInfo> study_keys();
 
 }  // namespace grains::io

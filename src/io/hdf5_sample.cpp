@@ -116,8 +116,12 @@ void write_dataset(const Context& ctx, hid_t file, const char* name, hid_t file_
   // Zero-sized dimensions (an empty contact table) are valid HDF5 dataspaces.
   Hid space = ctx.own(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
                       H5Sclose, what);
+  // No modification times in the object headers: the same data gives the same
+  // bytes, so interrupted-and-resumed runs can be compared file by file.
+  Hid dcpl = ctx.own(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, what);
+  ctx.check(H5Pset_obj_track_times(dcpl.get(), false), what);
   Hid dset =
-      ctx.own(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+      ctx.own(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
               H5Dclose, what);
   hsize_t count = 1;
   for (hsize_t d : dims) count *= d;
@@ -338,7 +342,99 @@ double as_double(const AttributeValue& v) {
   return std::numeric_limits<double>::quiet_NaN();
 }
 
+
+herr_t collect_link(hid_t, const char* name, const H5L_info_t*, void* data) {
+  static_cast<std::vector<std::string>*>(data)->emplace_back(name);
+  return 0;
+}
+
+template <class T>
+void write_array(const Context& ctx, hid_t f, const std::string& name, const std::vector<T>& v) {
+  const hsize_t dims[] = {v.size()};
+  if constexpr (std::is_same_v<T, double>) {
+    write_dataset(ctx, f, name.c_str(), H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, dims, v.data());
+  } else if constexpr (std::is_same_v<T, std::uint32_t>) {
+    write_dataset(ctx, f, name.c_str(), H5T_STD_U32LE, H5T_NATIVE_UINT32, dims, v.data());
+  } else if constexpr (std::is_same_v<T, std::int64_t>) {
+    write_dataset(ctx, f, name.c_str(), H5T_STD_I64LE, H5T_NATIVE_INT64, dims, v.data());
+  } else if constexpr (std::is_same_v<T, std::int8_t>) {
+    write_dataset(ctx, f, name.c_str(), H5T_STD_I8LE, H5T_NATIVE_INT8, dims, v.data());
+  } else {
+    static_assert(std::is_same_v<T, std::uint8_t>);
+    write_dataset(ctx, f, name.c_str(), H5T_STD_U8LE, H5T_NATIVE_UINT8, dims, v.data());
+  }
+}
+
 }  // namespace
+
+void write_arrays_h5(const fs::path& path, const Arrays& arrays, const Attributes& attrs) {
+  const Context ctx(path);
+  init_hdf5();
+  const fs::path tmp = temporary_path(path);
+  try {
+    Hid file = ctx.own(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+                       fmt::format("cannot create temporary file {}", tmp.filename().string()));
+    for (const auto& [name, value] : arrays) {
+      std::visit([&](const auto& v) { write_array(ctx, file.get(), name, v); }, value);
+    }
+    for (const auto& [name, value] : attrs) write_attribute(ctx, file.get(), name, value);
+    if (file.close() < 0)
+      ctx.fail_hdf5(fmt::format("cannot close temporary file {}", tmp.filename().string()));
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  commit_file(tmp, path);
+}
+
+ArraysFile read_arrays_h5(const fs::path& path) {
+  const Context ctx(path);
+  if (::access(path.c_str(), R_OK) != 0)
+    ctx.fail(fmt::format("cannot open: {}", std::strerror(errno)));
+  init_hdf5();
+  if (H5Fis_hdf5(path.c_str()) <= 0) {
+    H5Eclear2(H5E_DEFAULT);
+    ctx.fail("not an HDF5 file");
+  }
+  Hid file = ctx.own(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
+  const hid_t f = file.get();
+  ArraysFile out;
+  std::vector<std::string> names;
+  ctx.check(H5Aiterate2(f, H5_INDEX_NAME, H5_ITER_INC, nullptr, collect_name, &names),
+            "cannot list the root attributes");
+  for (const std::string& name : names) {
+    if (auto v = read_attribute(ctx, f, name)) out.attributes.emplace(name, std::move(*v));
+  }
+  std::vector<std::string> links;
+  ctx.check(H5Literate(f, H5_INDEX_NAME, H5_ITER_INC, nullptr, collect_link, &links),
+            "cannot list the datasets");
+  for (const std::string& name : links) {
+    const std::string what = fmt::format("cannot read dataset '{}'", name);
+    Hid dset = ctx.own(H5Dopen2(f, name.c_str(), H5P_DEFAULT), H5Dclose, what);
+    Hid type = ctx.own(H5Dget_type(dset.get()), H5Tclose, what);
+    const H5T_class_t cls = H5Tget_class(type.get());
+    const std::size_t size = H5Tget_size(type.get());
+    const bool is_signed = cls == H5T_INTEGER && H5Tget_sign(type.get()) == H5T_SGN_2;
+    const std::vector<std::optional<hsize_t>> any{std::nullopt};
+    const char* n = name.c_str();
+    if (cls == H5T_FLOAT) {
+      out.arrays.emplace(name, read_dataset<double>(ctx, f, n, H5T_NATIVE_DOUBLE, any));
+    } else if (cls == H5T_INTEGER && size == 4 && !is_signed) {
+      out.arrays.emplace(name, read_dataset<std::uint32_t>(ctx, f, n, H5T_NATIVE_UINT32, any));
+    } else if (cls == H5T_INTEGER && size == 8 && is_signed) {
+      out.arrays.emplace(name, read_dataset<std::int64_t>(ctx, f, n, H5T_NATIVE_INT64, any));
+    } else if (cls == H5T_INTEGER && size == 1 && is_signed) {
+      out.arrays.emplace(name, read_dataset<std::int8_t>(ctx, f, n, H5T_NATIVE_INT8, any));
+    } else if (cls == H5T_INTEGER && size == 1) {
+      out.arrays.emplace(name, read_dataset<std::uint8_t>(ctx, f, n, H5T_NATIVE_UINT8, any));
+    } else {
+      ctx.fail(fmt::format("dataset '{}' has a type this reader does not know", name));
+    }
+  }
+  return out;
+}
+
 
 void write_sample_h5(const fs::path& path, const SampleState& s, const Attributes& attrs) {
   const Context ctx(path);

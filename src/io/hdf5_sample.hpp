@@ -10,6 +10,7 @@
 #include <map>
 #include <string>
 #include <variant>
+#include <vector>
 
 #include "grains/sample.hpp"
 #include "io/output.hpp"
@@ -44,6 +45,22 @@ void write_sample_h5(const std::filesystem::path& path, const SampleState& s,
 // shape is wrong, the format is another one or newer, or the sample fails
 // SampleState::validate().
 SampleFile read_sample_h5(const std::filesystem::path& path);
+
+// A flat bag of named one-dimensional arrays and root attributes (checkpoints).
+// Written atomically, without object timestamps (same data, same bytes).
+using ArrayValue = std::variant<std::vector<double>, std::vector<std::uint32_t>,
+                                std::vector<std::int64_t>, std::vector<std::int8_t>,
+                                std::vector<std::uint8_t>>;
+using Arrays = std::map<std::string, ArrayValue>;
+struct ArraysFile {
+  Arrays arrays;
+  Attributes attributes;
+};
+void write_arrays_h5(const std::filesystem::path& path, const Arrays& arrays,
+                     const Attributes& attrs);
+// Throws IoError naming the path if it is missing, not HDF5, or holds a dataset
+// of another type.
+ArraysFile read_arrays_h5(const std::filesystem::path& path);
 
 // True if path exists and is an HDF5 file (H5Fis_hdf5); false otherwise.
 bool is_hdf5_file(const std::filesystem::path& path);

@@ -162,6 +162,57 @@ void CsvWriter::flush() {
   if (file_ != nullptr && std::fflush(file_) != 0) fail(partial_path(), "cannot write", errno);
 }
 
+std::uint64_t CsvWriter::bytes() {
+  if (file_ == nullptr) throw IoError(fmt::format("{}: bytes() after close()", path_.string()));
+  flush();
+  const long pos = std::ftell(file_);
+  if (pos < 0) fail(partial_path(), "cannot tell the position in", errno);
+  return static_cast<std::uint64_t>(pos);
+}
+
+void CsvWriter::suspend() {
+  if (file_ == nullptr) return;
+  std::FILE* f = std::exchange(file_, nullptr);
+  int err = std::fflush(f) == 0 ? 0 : errno;
+  if (err == 0 && ::fsync(::fileno(f)) != 0) err = errno;
+  if (std::fclose(f) != 0 && err == 0) err = errno;
+  if (err != 0) fail(partial_path(), "cannot write", err);
+}
+
+CsvWriter CsvWriter::resume(fs::path path, std::vector<std::string> columns, std::uint64_t bytes) {
+  CsvWriter w;
+  w.path_ = std::move(path);
+  w.columns_ = std::move(columns);
+  const fs::path partial = w.partial_path();
+  std::error_code ec;
+  const auto size = fs::file_size(partial, ec);
+  if (ec) fail(partial, "cannot resume", ec.value());
+  if (size < bytes) {
+    throw IoError(fmt::format("{}: cannot resume: {} bytes, the checkpoint expects at least {}",
+                              partial.string(), size, bytes));
+  }
+  fs::resize_file(partial, bytes, ec);
+  if (ec) fail(partial, "cannot cut back", ec.value());
+  w.file_ = std::fopen(partial.c_str(), "r+");
+  if (w.file_ == nullptr) fail(partial, "cannot open", errno);
+  std::string expected;
+  for (const std::string& c : w.columns_) expected += (expected.empty() ? "" : ",") + c;
+  expected += '\n';
+  std::string header(expected.size(), '\0');
+  const std::size_t got = std::fread(header.data(), 1, header.size(), w.file_);
+  if (got != header.size() || header != expected) {
+    std::fclose(std::exchange(w.file_, nullptr));  // keep the .partial: no rename
+    throw IoError(fmt::format("{}: cannot resume: its header is not the expected columns",
+                              partial.string()));
+  }
+  if (std::fseek(w.file_, 0, SEEK_END) != 0) {
+    const int err = errno;
+    std::fclose(std::exchange(w.file_, nullptr));
+    fail(partial, "cannot seek in", err);
+  }
+  return w;
+}
+
 void CsvWriter::close() {
   if (file_ == nullptr) return;
   std::FILE* f = std::exchange(file_, nullptr);

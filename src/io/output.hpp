@@ -58,12 +58,22 @@ class CsvWriter {
   void flush();
   // Flush, close, rename "<path>.partial" onto path. Idempotent.
   void close();
+  // Bytes written so far (header included), flushed: a checkpoint records it.
+  std::uint64_t bytes();
+  // Flush and close, keeping "<path>.partial" for a resumed run (no rename).
+  void suspend();
+  // Continues an interrupted file: "<path>.partial" cut back to `bytes` (what a
+  // checkpoint recorded), then appended to. Throws IoError if it is missing,
+  // shorter than that, or its header is not these columns.
+  static CsvWriter resume(std::filesystem::path path, std::vector<std::string> columns,
+                          std::uint64_t bytes);
 
   const std::vector<std::string>& columns() const { return columns_; }
   const std::filesystem::path& path() const { return path_; }
   std::filesystem::path partial_path() const;
 
  private:
+  CsvWriter() = default;
   std::filesystem::path path_;
   std::vector<std::string> columns_;
   std::FILE* file_ = nullptr;

@@ -1,10 +1,12 @@
 // Isotropic compression to equilibrium; see preparation.hpp.
 #include "grains/protocols/preparation.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <string>
 
+#include "grains/contact.hpp"
 #include "grains/core/error.hpp"
 #include "grains/system.hpp"
 
@@ -35,6 +37,48 @@ void check_stable(const System& sys) {
   s << "simulation unstable at step " << sys.steps() << " (t = " << sys.time()
     << ", cell " << sys.cell().length[0] << " x " << sys.cell().length[1]
     << "): " << describe_flags(sys.flags());
+  // Where: the first grain with a non-finite value, the deepest listed overlap.
+  const Grains& g = sys.grains();
+  for (std::size_t k = 0; k < g.size(); ++k) {
+    if (!std::isfinite(g.sx[k] + g.sy[k] + g.ux[k] + g.uy[k] + g.omega[k] + g.fx[k] + g.fy[k])) {
+      s << "; grain " << g.id[k] << " has a non-finite position, velocity or force";
+      break;
+    }
+  }
+  const PairList& pl = sys.pairs();
+  double worst = 0.0, worst_h = 0.0;
+  std::uint32_t wi = 0, wj = 0;
+  for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
+    for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+      const std::uint32_t j = pl.j[p];
+      const Vec2 r = sys.branch(i, p);
+      const double h = g.radius[i] + g.radius[j] - std::sqrt(dot(r, r));
+      const double rel = h / std::min(g.radius[i], g.radius[j]);
+      if (std::isfinite(rel) && rel > worst) {
+        worst = rel;
+        worst_h = h;
+        wi = g.id[i];
+        wj = g.id[j];
+      }
+    }
+  }
+  if (worst > 0.0) {
+    s << "; deepest overlap h = " << worst_h << " between grains " << wi << " and " << wj << " ("
+      << worst << " of the smaller radius)";
+  }
+  double min_mass = 1e300;
+  for (double m : g.mass) min_mass = std::min(min_mass, m);
+  const double tc = contact_period(sys.contact().kn, min_mass);
+  s << ". Likely cause: ";
+  if (sys.flags() & (kFlagNonFinite | kFlagOverlap)) {
+    s << "the time step dt = " << sys.dt() << " = " << sys.dt() / tc
+      << " T_c is too large for the stiffness K_N = " << sys.contact().kn
+      << " (integration.dt_factor <= 0.05 is stable; 0.02 is the default), or the load is too "
+         "fast or too strong for kappa (raise contact.kappa, lower the strain rate gamma)";
+  } else {
+    s << "the cell was compressed far beyond the packing (a pressure much larger than kappa allows, "
+         "or a strain too large for the sample)";
+  }
   throw SimulationError(s.str());
 }
 

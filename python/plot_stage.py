@@ -1,0 +1,211 @@
+#!/usr/bin/python3
+"""Plot each biaxial stage of a `grains run` as one PNG.
+
+For every biaxial stage k (kind "src", "sic" or "static", or any stage whose
+kind is unknown) this writes DIR/stage<k>_<kind>.png: a top panel of the
+deviator ratio q = (sigma2 - sigma1)/sigma1 against eps_2 and a bottom panel of
+the volumetric strain eps_v against eps_2 (soil-mechanics signs, compression
+positive, plotted as recorded). The series is drawn as a line and the
+equilibrium states as markers.
+
+Inputs, all in the run directory DIR:
+  series.csv    time series, columns include stage, eps2, epsv, q (required;
+                series.csv.partial is read when series.csv is missing)
+  states.csv    equilibrium states, same columns (optional; or .partial)
+  summary.json  optional; "stages": [{"index": k, "kind": ...}], "n", "kappa"
+
+Usage: plot_stage.py DIR [--dpi N] [--stage K]
+Exit status: 0 on success (also when nothing is plotted), 2 when DIR or its
+series is missing, 1 when an input cannot be used.
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+BIAXIAL = {"src", "sic", "static"}
+NEEDED = ("stage", "eps2", "epsv", "q")
+
+
+class InputError(Exception):
+    """An input file exists but cannot be used."""
+
+
+def find_csv(run_dir, name):
+    """Return the path of DIR/name, else of DIR/name.partial, else None."""
+    for candidate in (name, name + ".partial"):
+        path = os.path.join(run_dir, candidate)
+        if os.path.isfile(path):
+            return path
+    return None
+
+
+def read_csv(path):
+    """Read a numeric CSV into {column: float array}.
+
+    A header-only file gives empty arrays. Rows with the wrong number of
+    fields (e.g. the half-written last line of a .partial file) are dropped;
+    fields that are not numbers read as nan.
+    """
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise InputError(f"{path}: empty file, no header")
+    header = [name.strip() for name in rows[0]]
+    missing = [c for c in NEEDED if c not in header]
+    if missing:
+        raise InputError(f"{path}: missing column(s) {', '.join(missing)}")
+
+    def number(text):
+        try:
+            return float(text)
+        except ValueError:
+            return math.nan
+
+    data = [[number(v) for v in r] for r in rows[1:] if len(r) == len(header)]
+    table = np.array(data, dtype=float).reshape(len(data), len(header))
+    return {name: table[:, i] for i, name in enumerate(header)}
+
+
+def read_summary(run_dir):
+    """Return (kinds {stage: kind} or None when unknown, title suffix)."""
+    try:
+        with open(os.path.join(run_dir, "summary.json")) as f:
+            summary = json.load(f)
+    except (OSError, ValueError):
+        return None, ""
+    if not isinstance(summary, dict):
+        return None, ""
+    kinds = None
+    stages = summary.get("stages")
+    if isinstance(stages, list):
+        kinds = {int(s["index"]): str(s["kind"]) for s in stages
+                 if isinstance(s, dict) and "index" in s and "kind" in s}
+    extra = [f"{label} = {summary[key]:g}" for key, label in (("n", "n"), ("kappa", "κ"))
+             if isinstance(summary.get(key), (int, float))
+             and not isinstance(summary.get(key), bool)]
+    return kinds, ", ".join(extra)
+
+
+def stage_numbers(*tables):
+    """Return the sorted set of integer stage indices present in the tables."""
+    found = set()
+    for table in tables:
+        if table is not None:
+            found.update(int(s) for s in table["stage"] if np.isfinite(s))
+    return found
+
+
+def select(table, stage):
+    """Return (eps2, q, epsv) arrays of the rows of one stage (empty if none)."""
+    if table is None:
+        return np.empty(0), np.empty(0), np.empty(0)
+    rows = table["stage"] == stage
+    return table["eps2"][rows], table["q"][rows], table["epsv"][rows]
+
+
+def finite(x, y):
+    """Return x, y restricted to the points where both are finite."""
+    keep = np.isfinite(x) & np.isfinite(y)
+    return x[keep], y[keep]
+
+
+def plot_stage(path, stage, kind, series, states, suffix, dpi):
+    """Draw one stage into path (atomically); return False if nothing to draw."""
+    s_eps2, s_q, s_epsv = select(series, stage)
+    e_eps2, e_q, e_epsv = select(states, stage)
+    curves = [finite(s_eps2, s_q), finite(s_eps2, s_epsv),
+              finite(e_eps2, e_q), finite(e_eps2, e_epsv)]
+    if not any(x.size for x, _ in curves):
+        return False
+
+    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 6.4))
+    for ax, line, marks, ylabel in ((top, curves[0], curves[2], "q = (σ₂ − σ₁)/σ₁"),
+                                    (bottom, curves[1], curves[3], "ε_v")):
+        ax.plot(*line, "-", color="C0", lw=1.2, label="series")
+        if marks[0].size:
+            ax.plot(*marks, "o", color="C3", ms=4, label="equilibrium states")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    if curves[2][0].size:
+        top.legend(loc="best")
+    bottom.set_xlabel("ε₂")
+    title = f"stage {stage}: {kind}"
+    top.set_title(f"{title}, {suffix}" if suffix else title)
+    fig.tight_layout()
+
+    tmp = os.path.join(os.path.dirname(path),
+                       f"{os.path.basename(path)[:-4]}.tmp-{os.getpid()}.png")
+    try:
+        fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return True
+
+
+def main(argv=None):
+    """Parse the command line, plot the stages, return the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("dir", help="run directory written by `grains run`")
+    parser.add_argument("--dpi", type=int, default=150, help="resolution (default 150)")
+    parser.add_argument("--stage", type=int, help="plot only this stage")
+    args = parser.parse_args(argv)
+    if args.dpi <= 0:
+        parser.error("--dpi must be positive")
+
+    if not os.path.isdir(args.dir):
+        print(f"plot_stage: no such directory: {args.dir}", file=sys.stderr)
+        return 2
+    series_path = find_csv(args.dir, "series.csv")
+    if series_path is None:
+        print(f"plot_stage: neither {os.path.join(args.dir, 'series.csv')} "
+              "nor series.csv.partial exists", file=sys.stderr)
+        return 2
+    states_path = find_csv(args.dir, "states.csv")
+    try:
+        series = read_csv(series_path)
+        states = read_csv(states_path) if states_path else None
+    except (OSError, InputError) as err:
+        print(f"plot_stage: {err}", file=sys.stderr)
+        return 1
+    kinds, suffix = read_summary(args.dir)
+
+    # Fixed style and bundled font: the output must not depend on a user
+    # matplotlibrc or on which system fonts the font cache found.
+    matplotlib.rcdefaults()
+    plt.rcParams.update({"font.family": "DejaVu Sans", "svg.hashsalt": "grains"})
+
+    stages = stage_numbers(series, states) | set(kinds or {})
+    if args.stage is not None:
+        stages &= {args.stage}
+    written = 0
+    for stage in sorted(stages):
+        kind = (kinds or {}).get(stage, "stage")
+        if kind != "stage" and kind not in BIAXIAL:
+            continue
+        path = os.path.join(args.dir, f"stage{stage}_{kind}.png")
+        if plot_stage(path, stage, kind, series, states, suffix, args.dpi):
+            print(path)
+            written += 1
+        else:
+            print(f"plot_stage: stage {stage} ({kind}) has no finite points, skipped",
+                  file=sys.stderr)
+    if not written:
+        what = f"stage {args.stage}" if args.stage is not None else "any stage"
+        print(f"plot_stage: nothing plotted for {what} in {args.dir}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

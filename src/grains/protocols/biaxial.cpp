@@ -1,0 +1,447 @@
+// Biaxial stages as resumable state machines; see biaxial.hpp.
+//
+// Every loop iteration is: control update (idempotent: a function of the
+// current state), one step, the events of that step, then the stop poll. A
+// stage interrupted after the poll continues at the next control update, so
+// an interrupted and resumed stage takes exactly the same steps.
+#include "grains/protocols/biaxial.hpp"
+
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "grains/core/error.hpp"
+#include "grains/core/random.hpp"
+#include "grains/protocols/preparation.hpp"
+#include "grains/system.hpp"
+
+namespace grains {
+
+const char* to_string(StageKind k) {
+  switch (k) {
+    case StageKind::src: return "src";
+    case StageKind::sic: return "sic";
+    case StageKind::creep: return "creep";
+    case StageKind::perturb: return "perturb";
+  }
+  return "?";
+}
+
+const char* to_string(StressMeasure m) {
+  return m == StressMeasure::cauchy ? "cauchy" : "nominal";
+}
+
+Strains strains(double l1, double l2, const Reference& ref) {
+  Strains s;
+  s.eps1 = 1.0 - l1 / ref.l1;
+  s.eps2 = 1.0 - l2 / ref.l2;
+  s.epsv = 1.0 - (l1 * l2) / (ref.l1 * ref.l2);
+  return s;
+}
+
+void StageSpec::validate(const std::string& name) const {
+  const auto key = [&](const char* k) { return name + "." + k; };
+  require(std::isfinite(pressure) && pressure > 0.0, "preparation.pressure", pressure, "> 0");
+  require(record_every >= 1, key("record_every"), record_every, ">= 1");
+  require(check_every >= 1, key("check_every"), check_every, ">= 1");
+  require(max_steps_per_state >= 1, key("max_steps_per_state"), max_steps_per_state, ">= 1");
+  tol.validate();
+  if (kind == StageKind::src) {
+    require(std::isfinite(gamma) && gamma > 0.0 && gamma <= 1.0, key("gamma"), gamma, "in (0, 1]");
+    require(std::isfinite(eps2_max) && eps2_max > -1.0 && eps2_max < 1.0, key("eps2_max"),
+            eps2_max, "in (-1, 1)");
+  }
+  if (kind == StageKind::sic) {
+    require(std::isfinite(dq) && dq != 0.0 && std::abs(dq) <= 1.0, key("dq"), dq,
+            "nonzero, in [-1, 1]");
+    require(std::isfinite(q_end) && q_end > -1.0 && q_end <= 100.0,
+            key(dq > 0 ? "q_max" : "q_min"), q_end, "in (-1, 100]");
+  }
+  if (kind == StageKind::perturb) {
+    require(std::isfinite(f0) && f0 >= 0.0 && f0 <= 1.0, key("f0"), f0, "in [0, 1]");
+    require(repeats >= 1, key("repeats"), repeats, ">= 1");
+  }
+}
+
+void clear_external_forces(System& sys) {
+  Grains& g = sys.grains();
+  std::fill(g.ext_fx.begin(), g.ext_fx.end(), 0.0);
+  std::fill(g.ext_fy.begin(), g.ext_fy.end(), 0.0);
+}
+
+void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uint64_t repeat) {
+  // Distinct, well-mixed streams per (seed, repeat): a splitmix64 step.
+  std::uint64_t z = seed * 0x9E3779B97F4A7C15ull + repeat;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  Random rng(z ^ (z >> 31));
+  Grains& g = sys.grains();
+  const std::vector<std::uint32_t> idx = sys.index_of_id();
+  double mx = 0.0, my = 0.0;
+  for (std::uint32_t k : idx) {
+    g.ext_fx[k] = rng.uniform(-f0_ap, f0_ap);
+    g.ext_fy[k] = rng.uniform(-f0_ap, f0_ap);
+    mx += g.ext_fx[k];
+    my += g.ext_fy[k];
+  }
+  // In a periodic cell nothing balances a net force: equilibrium needs a zero
+  // resultant, so the mean is taken out (a shift of order f0 / sqrt(n)).
+  mx /= static_cast<double>(idx.size());
+  my /= static_cast<double>(idx.size());
+  for (std::uint32_t k : idx) {
+    g.ext_fx[k] -= mx;
+    g.ext_fy[k] -= my;
+  }
+}
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// Strain rate of SRC: gamma / tau with tau = sqrt(m / P), m = 1.
+double strain_rate(const StageSpec& s) { return s.gamma * std::sqrt(s.pressure); }
+
+void drive_axis2(System& sys, const StageSpec& s, const Reference& ref) {
+  Cell& c = sys.cell();
+  c.control[1] = AxisControl::strain;
+  c.velocity[1] = -strain_rate(s) * ref.l2;
+  c.acceleration[1] = 0.0;
+}
+
+// Holds both sides at stresses: a stress-controlled side keeps its target, a
+// strain-controlled one is switched to stress control at its static stress.
+void hold_stresses(System& sys, StageProgress& pr, const Measurements& m) {
+  Cell& c = sys.cell();
+  const double now[2] = {m.sigma1, m.sigma2};
+  for (int a = 0; a < 2; ++a) {
+    pr.hold[a] = c.control[a] == AxisControl::stress ? c.target_stress[a] : now[a];
+    c.control[a] = AxisControl::stress;
+    c.target_stress[a] = pr.hold[a];
+  }
+}
+
+// Cauchy targets of a SIC state: sigma_1 = P, sigma_2 = P (1 + q) in the chosen
+// measure; nominal stresses refer to the faces of the reference cell.
+void set_sic_targets(System& sys, const StageSpec& s, const Reference& ref, double q) {
+  Cell& c = sys.cell();
+  double s1 = s.pressure, s2 = s.pressure * (1.0 + q);
+  if (s.stress_measure == StressMeasure::nominal) {
+    s1 *= ref.l2 / c.length[1];  // force on the face normal to axis 0, over L_2^0
+    s2 *= ref.l1 / c.length[0];
+  }
+  for (int a = 0; a < 2; ++a) c.control[a] = AxisControl::stress;
+  c.target_stress[0] = s1;
+  c.target_stress[1] = s2;
+}
+
+double measured_q(const Measurements& m, const StageSpec& s, const Reference& ref) {
+  if (s.stress_measure == StressMeasure::cauchy) return m.q;
+  const double n1 = m.sigma1 * m.l2 / ref.l2, n2 = m.sigma2 * m.l1 / ref.l1;
+  return n2 / n1 - 1.0;
+}
+
+[[noreturn]] void no_equilibrium(const System& sys, const StageSpec& s, const std::string& name,
+                                 const std::string& what, const Measurements& m) {
+  std::ostringstream os;
+  os << name << " (" << to_string(s.kind) << "): " << what << " not in equilibrium after "
+     << s.max_steps_per_state << " steps (step " << sys.steps() << "): largest net force "
+     << m.fmax << " aP (tolerance " << s.tol.force << "), largest torque " << m.torque_max
+     << " (tolerance " << s.tol.torque << "), stress error " << m.stress_error << " (tolerance "
+     << s.tol.stress << "), kinetic energy per grain " << m.ec
+     << ". The state may be unstable (no equilibrium at this load: the sample fails), or it needs "
+        "more steps: raise "
+     << name << ".max_steps_per_state";
+  throw SimulationError(os.str());
+}
+
+class Runner {
+ public:
+  Runner(System& sys, const StageSpec& s, const std::string& name, const Reference& ref,
+         StageProgress& pr, StageObserver& obs)
+      : sys_(sys), s_(s), name_(name), ref_(ref), pr_(pr), obs_(obs) {}
+
+  Measurements m() const { return measure(sys_, s_.pressure); }
+  Strains eps() const { return strains(sys_.cell().length[0], sys_.cell().length[1], ref_); }
+  bool equilibrium(Measurements& out) const {
+    out = m();
+    return is_equilibrium(out, s_.tol);
+  }
+
+  // One step with its stability check and its series row.
+  void step() {
+    sys_.step();
+    ++pr_.steps;
+    if (pr_.in_state) ++pr_.state_steps;
+    check_stable(sys_);
+    if (pr_.steps % s_.record_every == 0) {
+      const Measurements mm = m();
+      obs_.series(mm);
+      obs_.progress(fraction(), mm);
+    }
+  }
+
+  double fraction() const {
+    switch (s_.kind) {
+      case StageKind::src: {
+        const double e0 = pr_.eps_stage[1], span = s_.eps2_max - e0;
+        return span > 0.0 ? std::clamp((eps().eps2 - e0) / span, 0.0, 1.0) : 1.0;
+      }
+      case StageKind::sic: {
+        const double total = std::floor((s_.q_end - pr_.q_start) / s_.dq + 1e-9);
+        return total > 0.0 ? std::min(1.0, static_cast<double>(pr_.state) / total) : 1.0;
+      }
+      case StageKind::perturb:
+        return static_cast<double>(pr_.state) / static_cast<double>(s_.repeats + 1);
+      case StageKind::creep:
+        return 0.0;
+    }
+    return 0.0;
+  }
+
+  void finish() {
+    const Measurements mm = m();
+    obs_.series(mm);
+    obs_.progress(1.0, mm);
+    obs_.snapshot("end");
+    pr_.done = true;
+  }
+
+  StageStatus src();
+  StageStatus sic();
+  StageStatus creep();
+  StageStatus perturb();
+
+ private:
+  void start_episode();
+  bool episode_check();  // true when the episode ended in equilibrium
+
+  System& sys_;
+  const StageSpec& s_;
+  const std::string& name_;
+  const Reference& ref_;
+  StageProgress& pr_;
+  StageObserver& obs_;
+};
+
+void Runner::start_episode() {
+  const Measurements mm = m();
+  hold_stresses(sys_, pr_, mm);  // axis 2 switches from strain to stress control
+  ++pr_.episode;
+  pr_.in_state = true;
+  pr_.state_steps = 0;
+  pr_.episode_t0 = sys_.time();
+  obs_.creep(mm, pr_.episode, 0.0);
+}
+
+bool Runner::episode_check() {
+  const double t = sys_.time() - pr_.episode_t0;
+  if (pr_.state_steps % s_.record_every == 0) obs_.creep(m(), pr_.episode, t);
+  if (pr_.state_steps % s_.check_every != 0) return false;
+  Measurements mm;
+  if (equilibrium(mm)) {
+    if (pr_.state_steps % s_.record_every != 0) obs_.creep(mm, pr_.episode, t);
+    obs_.state(mm, pr_.state_steps, kNaN);
+    obs_.snapshot("creep_" + std::to_string(pr_.episode));
+    pr_.in_state = false;
+    return true;
+  }
+  if (pr_.state_steps >= s_.max_steps_per_state) {
+    no_equilibrium(sys_, s_, name_, "creep episode " + std::to_string(pr_.episode), mm);
+  }
+  return false;
+}
+
+StageStatus Runner::src() {
+  if (!pr_.started) {
+    pr_.started = true;
+    const Strains e = eps();
+    pr_.eps_stage[0] = e.eps1;
+    pr_.eps_stage[1] = e.eps2;
+    pr_.eps_stage[2] = e.epsv;
+    Cell& c = sys_.cell();
+    c.control[0] = AxisControl::stress;
+    c.target_stress[0] = s_.pressure;
+    drive_axis2(sys_, s_, ref_);
+    obs_.series(m());
+  }
+  for (;;) {
+    if (!pr_.in_state) {
+      const double e2 = eps().eps2;
+      if (pr_.next_snapshot < s_.snapshot_at.size() && e2 >= s_.snapshot_at[pr_.next_snapshot]) {
+        std::ostringstream label;
+        label << "eps2_" << s_.snapshot_at[pr_.next_snapshot];
+        obs_.snapshot(label.str());
+        ++pr_.next_snapshot;
+        continue;
+      }
+      if (e2 >= s_.eps2_max) {
+        finish();
+        return StageStatus::done;
+      }
+      if (pr_.next_creep < s_.creep_at.size() && e2 >= s_.creep_at[pr_.next_creep]) {
+        start_episode();
+      }
+    }
+    step();
+    if (pr_.in_state && episode_check()) {
+      ++pr_.next_creep;
+      if (!s_.resume_after_creep) {
+        finish();
+        return StageStatus::done;
+      }
+      drive_axis2(sys_, s_, ref_);
+    }
+    if (obs_.stop_requested()) return StageStatus::interrupted;
+  }
+}
+
+StageStatus Runner::sic() {
+  if (!pr_.started) {
+    pr_.started = true;
+    pr_.q_start = pr_.q_target;  // set by run_stage from q_prev or the measurement
+    obs_.series(m());
+  }
+  for (;;) {
+    if (!pr_.in_state) {
+      const double next = pr_.q_start + static_cast<double>(pr_.state + 1) * s_.dq;
+      const double slack = 1e-9 * std::abs(s_.dq);
+      if (s_.dq > 0.0 ? next > s_.q_end + slack : next < s_.q_end - slack) {
+        finish();
+        return StageStatus::done;
+      }
+      pr_.q_target = next;
+      pr_.in_state = true;
+      pr_.state_steps = 0;
+    }
+    set_sic_targets(sys_, s_, ref_, pr_.q_target);  // nominal: follows the faces
+    step();
+    if (pr_.state_steps % s_.check_every == 0) {
+      Measurements mm;
+      if (equilibrium(mm)) {
+        obs_.state(mm, pr_.state_steps, pr_.q_target);
+        ++pr_.state;
+        pr_.in_state = false;
+        if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
+          obs_.snapshot("state_" + std::to_string(pr_.state));
+        }
+        obs_.progress(fraction(), mm);
+      } else if (pr_.state_steps >= s_.max_steps_per_state) {
+        std::ostringstream what;
+        what << "state " << pr_.state + 1 << " (q = " << pr_.q_target << ")";
+        no_equilibrium(sys_, s_, name_, what.str(), mm);
+      }
+    }
+    if (obs_.stop_requested()) return StageStatus::interrupted;
+  }
+}
+
+StageStatus Runner::creep() {
+  if (!pr_.started) {
+    pr_.started = true;
+    obs_.series(m());
+    start_episode();
+  }
+  for (;;) {
+    step();
+    if (episode_check()) {
+      finish();
+      return StageStatus::done;
+    }
+    if (obs_.stop_requested()) return StageStatus::interrupted;
+  }
+}
+
+StageStatus Runner::perturb() {
+  if (!pr_.started) {
+    pr_.started = true;
+    const Measurements mm = m();
+    hold_stresses(sys_, pr_, mm);
+    const Strains e = eps();
+    pr_.eps_stage[0] = e.eps1;
+    pr_.eps_stage[1] = e.eps2;
+    pr_.eps_stage[2] = e.epsv;
+    obs_.series(mm);
+  }
+  for (;;) {
+    bool check_now = false;
+    if (!pr_.in_state) {
+      if (pr_.relaxing) {
+        finish();
+        return StageStatus::done;
+      }
+      if (pr_.state < s_.repeats) {
+        apply_random_forces(sys_, s_.f0 * s_.pressure, s_.seed, pr_.state + 1);
+      } else {
+        clear_external_forces(sys_);  // final relaxation without the forces
+        pr_.relaxing = true;
+      }
+      sys_.compute_forces();
+      const Strains e = eps();
+      pr_.eps_state[0] = e.eps1;
+      pr_.eps_state[1] = e.eps2;
+      pr_.eps_state[2] = e.epsv;
+      pr_.in_state = true;
+      pr_.state_steps = 0;
+      check_now = true;  // already in equilibrium (f0 = 0): no step at all
+    } else {
+      step();
+      check_now = pr_.state_steps % s_.check_every == 0;
+    }
+    if (check_now) {
+      Measurements mm;
+      if (equilibrium(mm)) {
+        pr_.in_state = false;
+        obs_.state(mm, pr_.state_steps, kNaN);
+        if (!pr_.relaxing) {
+          const Strains e = eps();
+          const Strains inc{e.eps1 - pr_.eps_state[0], e.eps2 - pr_.eps_state[1],
+                            e.epsv - pr_.eps_state[2]};
+          const Strains tot{e.eps1 - pr_.eps_stage[0], e.eps2 - pr_.eps_stage[1],
+                            e.epsv - pr_.eps_stage[2]};
+          ++pr_.state;
+          obs_.perturb(mm, pr_.state, inc, tot, pr_.state_steps);
+          if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
+            obs_.snapshot("repeat_" + std::to_string(pr_.state));
+          }
+          obs_.progress(fraction(), mm);
+        }
+        continue;  // the next repeat starts before any further step
+      }
+      if (pr_.state_steps >= s_.max_steps_per_state) {
+        const std::string what = pr_.relaxing ? std::string("final relaxation")
+                                              : "repeat " + std::to_string(pr_.state + 1);
+        no_equilibrium(sys_, s_, name_, what, mm);
+      }
+    }
+    if (obs_.stop_requested()) return StageStatus::interrupted;
+  }
+}
+
+}  // namespace
+
+StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& name,
+                      const Reference& ref, double q_prev, StageProgress& progress,
+                      StageObserver& observer) {
+  spec.validate(name);
+  if (progress.done) return StageStatus::done;
+  Runner r(sys, spec, name, ref, progress, observer);
+  if (!progress.started && spec.kind == StageKind::sic) {
+    // The staircase starts at the previous SIC target, else at the measured q
+    // rounded to a multiple of |dq| (q = 0 after an isotropic preparation).
+    double q0 = q_prev;
+    if (!std::isfinite(q0)) {
+      const double q = measured_q(r.m(), spec, ref);
+      q0 = std::round(q / std::abs(spec.dq)) * std::abs(spec.dq);
+    }
+    progress.q_target = q0;
+  }
+  switch (spec.kind) {
+    case StageKind::src: return r.src();
+    case StageKind::sic: return r.sic();
+    case StageKind::creep: return r.creep();
+    case StageKind::perturb: return r.perturb();
+  }
+  return StageStatus::done;
+}
+
+}  // namespace grains

@@ -1,0 +1,125 @@
+// Biaxial tests on a prepared sample (SPEC §7b-7d): strain rate controlled
+// compression (SRC) with optional creep episodes, stress increment controlled
+// compression and unloading (SIC), creep, and random-force perturbations.
+//
+// Axis 0 is the lateral direction "1", axis 1 the axial direction "2".
+// Strains (SPEC §6) are relative to a Reference, the cell at the start of the
+// first biaxial stage: eps_a = 1 - L_a / L_a^0, eps_v = 1 - A / A^0.
+//
+// A stage is a resumable state machine: run_stage() advances it step by step
+// and returns either when it is done or, right after a completed step, when the
+// observer asks it to stop. Everything a stage needs to go on is in its
+// StageProgress (plain data), so a driver can checkpoint the System and the
+// progress at that point and later continue with identical results.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "grains/analysis.hpp"
+#include "grains/params.hpp"
+
+namespace grains {
+
+class System;
+
+enum class StageKind { src, sic, creep, perturb };
+const char* to_string(StageKind k);
+
+// Control of the stresses in SIC (SPEC §7c): Cauchy (force / current face
+// length) or nominal (force / face length of the reference state).
+enum class StressMeasure { cauchy, nominal };
+const char* to_string(StressMeasure m);
+
+struct Reference {
+  double l1 = 1.0, l2 = 1.0;  // L_1^0, L_2^0
+};
+
+struct Strains {
+  double eps1 = 0.0, eps2 = 0.0, epsv = 0.0;
+};
+Strains strains(double l1, double l2, const Reference& ref);
+
+struct StageSpec {
+  StageKind kind = StageKind::src;
+  double pressure = 1.0;              // P: sigma_1 held at P; force unit aP
+  std::uint64_t record_every = 1000;  // steps between series rows (all kinds)
+  std::uint64_t check_every = 100;    // steps between equilibrium checks
+  EquilibriumTolerances tol;
+  // States (SIC steps, creep episodes, perturbation repeats) that are not in
+  // equilibrium after this many steps stop the stage with a diagnosis.
+  std::uint64_t max_steps_per_state = 10'000'000;
+  // src
+  double gamma = 1e-3;                // d eps_2/dt in units of 1/tau, tau = sqrt(m/P)
+  double eps2_max = 0.03;
+  std::vector<double> creep_at;       // eps_2 values where a creep episode starts
+  bool resume_after_creep = true;
+  std::vector<double> snapshot_at;    // eps_2 values of snapshots
+  // sic
+  double dq = 0.01;                   // negative: unloading
+  double q_end = 0.5;                 // q_max (dq > 0) or q_min (dq < 0)
+  StressMeasure stress_measure = StressMeasure::cauchy;
+  std::uint64_t snapshot_every = 0;   // states (sic) or repeats (perturb); 0: none
+  // perturb
+  double f0 = 2.5e-3;                 // force components uniform in [-f0, f0] aP
+  std::uint64_t repeats = 10;
+  std::uint64_t seed = 1;
+  void validate(const std::string& name) const;  // name: "stage.2" for messages
+};
+
+// Everything a stage needs to continue after an interruption.
+struct StageProgress {
+  bool started = false;
+  bool done = false;
+  std::uint64_t steps = 0;        // steps of this stage
+  std::uint64_t state = 0;        // SIC states / perturbation repeats completed
+  std::uint64_t state_steps = 0;  // steps spent on the current state or episode
+  bool in_state = false;          // searching the equilibrium of a state / episode
+  std::uint64_t episode = 0;      // creep episodes started
+  std::uint64_t next_creep = 0;   // index into creep_at
+  std::uint64_t next_snapshot = 0;
+  double q_start = 0.0;           // SIC: q of state 0 (in the chosen measure)
+  double q_target = 0.0;          // SIC: current target
+  double hold[2] = {0.0, 0.0};    // held stresses (creep, perturb), Cauchy
+  double episode_t0 = 0.0;        // time at the start of the creep episode
+  double eps_stage[3] = {0, 0, 0};  // strains at the stage start (perturb)
+  double eps_state[3] = {0, 0, 0};  // strains at the start of the repeat
+  bool relaxing = false;          // perturb: forces removed, final equilibrium
+};
+
+// What a stage reports; the driver writes files. Measurements carry the cell
+// lengths, from which the driver computes the strains.
+class StageObserver {
+ public:
+  virtual ~StageObserver() = default;
+  virtual void series(const Measurements& m) = 0;
+  // An equilibrium state: end of a SIC step, a creep episode or a perturbation
+  // repeat; steps = steps it took; target q for SIC (NaN otherwise).
+  virtual void state(const Measurements& m, std::uint64_t steps, double q_target) = 0;
+  virtual void creep(const Measurements& m, std::uint64_t episode, double t_creep) = 0;
+  virtual void perturb(const Measurements& m, std::uint64_t repeat, const Strains& increment,
+                       const Strains& since_stage, std::uint64_t steps) = 0;
+  // A snapshot moment; label names it ("eps2_0.01", "state_5", "end").
+  virtual void snapshot(const std::string& label) = 0;
+  // fraction of the stage done (0..1), with the quantity that drives it.
+  virtual void progress(double fraction, const Measurements& m) = 0;
+  // Polled after every step; true: return from run_stage (the step is complete).
+  virtual bool stop_requested() = 0;
+};
+
+enum class StageStatus { done, interrupted };
+
+// Runs (or continues) one stage. q_prev: the last SIC target of an earlier
+// stage (NaN if none), where a SIC stage starts its staircase. Throws
+// SimulationError on instability or when a state misses equilibrium.
+StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& name,
+                      const Reference& ref, double q_prev, StageProgress& progress,
+                      StageObserver& observer);
+
+// The forces of perturbation repeat r: components uniform in [-f0 P, f0 P],
+// drawn in stable-id order from a generator seeded by (seed, r), minus their
+// mean (a periodic cell has no equilibrium under a nonzero resultant).
+void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uint64_t repeat);
+void clear_external_forces(System& sys);
+
+}  // namespace grains

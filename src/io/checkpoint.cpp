@@ -1,0 +1,161 @@
+// EngineState <-> named arrays and attributes; see checkpoint.hpp.
+#include "io/checkpoint.hpp"
+
+#include <fmt/format.h>
+
+namespace grains::io {
+namespace {
+
+constexpr const char* kPrefix = "engine_";
+
+std::string key(const char* name) { return std::string(kPrefix) + name; }
+
+template <class T>
+const std::vector<T>& array(const ArraysFile& f, const std::filesystem::path& path, const char* name) {
+  const auto it = f.arrays.find(key(name));
+  if (it == f.arrays.end()) {
+    throw IoError(fmt::format("{}: checkpoint entry '{}' is missing", path.string(), key(name)));
+  }
+  const auto* v = std::get_if<std::vector<T>>(&it->second);
+  if (!v) throw IoError(fmt::format("{}: checkpoint entry '{}' has the wrong type", path.string(), key(name)));
+  return *v;
+}
+
+template <class T>
+T scalar(const ArraysFile& f, const std::filesystem::path& path, const char* name) {
+  const auto it = f.attributes.find(key(name));
+  const T* v = it == f.attributes.end() ? nullptr : std::get_if<T>(&it->second);
+  if (!v) {
+    throw IoError(fmt::format("{}: checkpoint attribute '{}' is missing or of the wrong type",
+                              path.string(), key(name)));
+  }
+  return *v;
+}
+
+}  // namespace
+
+void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c) {
+  const EngineState& e = c.engine;
+  const Grains& g = e.grains;
+  Arrays a = c.arrays;
+  Attributes at = c.attributes;
+  for (const auto& [name, v] : c.arrays) {
+    if (name.starts_with(kPrefix)) throw IoError(fmt::format("{}: reserved checkpoint entry '{}'", path.string(), name));
+  }
+  for (const auto& [name, v] : c.attributes) {
+    if (name.starts_with(kPrefix)) throw IoError(fmt::format("{}: reserved checkpoint attribute '{}'", path.string(), name));
+  }
+  const std::pair<const char*, const std::vector<double>*> doubles[] = {
+      {"sx", &g.sx},         {"sy", &g.sy},         {"ux", &g.ux},         {"uy", &g.uy},
+      {"omega", &g.omega},   {"theta", &g.theta},   {"fx", &g.fx},         {"fy", &g.fy},
+      {"torque", &g.torque}, {"fx_prev", &g.fx_prev}, {"fy_prev", &g.fy_prev},
+      {"ext_fx", &g.ext_fx}, {"ext_fy", &g.ext_fy}, {"radius", &g.radius}, {"pair_ft", &e.pairs.ft}};
+  for (const auto& [name, v] : doubles) a[key(name)] = *v;
+  a[key("id")] = g.id;
+  a[key("pair_start")] = e.pairs.start;
+  a[key("pair_i")] = e.pairs.i;
+  a[key("pair_j")] = e.pairs.j;
+  a[key("pair_shift_x")] = e.pairs.shift_x;
+  a[key("pair_shift_y")] = e.pairs.shift_y;
+  a[key("pair_sliding")] = e.pairs.sliding;
+  const Cell& cl = e.cell;
+  a[key("cell")] = std::vector<double>{cl.length[0], cl.length[1], cl.velocity[0], cl.velocity[1],
+                                       cl.acceleration[0], cl.acceleration[1],
+                                       cl.target_stress[0], cl.target_stress[1], cl.mass};
+  a[key("cell_control")] = std::vector<std::int64_t>{
+      cl.control[0] == AxisControl::stress ? 1 : 0, cl.control[1] == AxisControl::stress ? 1 : 0};
+  a[key("bounds")] = std::vector<double>{e.max_disp, e.vmax, e.drift_bound[0], e.drift_bound[1],
+                                         e.build_length[0], e.build_length[1], e.vpred_cell[0],
+                                         e.vpred_cell[1], e.mid_length[0], e.mid_length[1]};
+  a[key("stress")] = std::vector<double>{e.stress.xx, e.stress.yy, e.stress.xy,
+                                         e.contact_stress.xx, e.contact_stress.yy,
+                                         e.contact_stress.xy};
+  at[key("time")] = e.time;
+  at[key("dt")] = e.dt;
+  at[key("mu")] = e.mu;
+  at[key("steps")] = static_cast<std::int64_t>(e.steps);
+  at[key("rebuilds")] = static_cast<std::int64_t>(e.rebuilds);
+  at[key("flags")] = static_cast<std::int64_t>(e.flags);
+  at[key("force_rebuild")] = static_cast<std::int64_t>(e.force_rebuild ? 1 : 0);
+  at[key("format")] = std::string(kCheckpointFormat);
+  at[key("format_version")] = kCheckpointVersion;
+  write_arrays_h5(path, a, at);
+}
+
+Checkpoint read_checkpoint(const std::filesystem::path& path) {
+  ArraysFile f = read_arrays_h5(path);
+  const auto format = f.attributes.find(key("format"));
+  if (format == f.attributes.end() || std::get_if<std::string>(&format->second) == nullptr ||
+      std::get<std::string>(format->second) != kCheckpointFormat) {
+    throw IoError(fmt::format("{}: not a grains checkpoint", path.string()));
+  }
+  if (scalar<std::int64_t>(f, path, "format_version") > kCheckpointVersion) {
+    throw IoError(fmt::format("{}: checkpoint written by a newer grains", path.string()));
+  }
+  Checkpoint c;
+  EngineState& e = c.engine;
+  Grains& g = e.grains;
+  const std::pair<const char*, std::vector<double>*> doubles[] = {
+      {"sx", &g.sx},         {"sy", &g.sy},         {"ux", &g.ux},         {"uy", &g.uy},
+      {"omega", &g.omega},   {"theta", &g.theta},   {"fx", &g.fx},         {"fy", &g.fy},
+      {"torque", &g.torque}, {"fx_prev", &g.fx_prev}, {"fy_prev", &g.fy_prev},
+      {"ext_fx", &g.ext_fx}, {"ext_fy", &g.ext_fy}, {"radius", &g.radius}, {"pair_ft", &e.pairs.ft}};
+  for (const auto& [name, v] : doubles) *v = array<double>(f, path, name);
+  g.id = array<std::uint32_t>(f, path, "id");
+  const std::size_t n = g.radius.size();
+  for (const auto& [name, v] : doubles) {
+    if (std::string_view(name) != "pair_ft" && v->size() != n) {
+      throw IoError(fmt::format("{}: checkpoint entry '{}' has {} values for {} grains",
+                                path.string(), key(name), v->size(), n));
+    }
+  }
+  if (g.id.size() != n) throw IoError(fmt::format("{}: checkpoint ids do not match the grains", path.string()));
+  e.pairs.start = array<std::uint32_t>(f, path, "pair_start");
+  e.pairs.i = array<std::uint32_t>(f, path, "pair_i");
+  e.pairs.j = array<std::uint32_t>(f, path, "pair_j");
+  e.pairs.shift_x = array<std::int8_t>(f, path, "pair_shift_x");
+  e.pairs.shift_y = array<std::int8_t>(f, path, "pair_shift_y");
+  e.pairs.sliding = array<std::uint8_t>(f, path, "pair_sliding");
+  const auto& cl = array<double>(f, path, "cell");
+  const auto& ctl = array<std::int64_t>(f, path, "cell_control");
+  const auto& b = array<double>(f, path, "bounds");
+  const auto& st = array<double>(f, path, "stress");
+  if (cl.size() != 9 || ctl.size() != 2 || b.size() != 10 || st.size() != 6) {
+    throw IoError(fmt::format("{}: checkpoint cell or bounds entries have the wrong size", path.string()));
+  }
+  Cell& c0 = e.cell;
+  for (int a = 0; a < 2; ++a) {
+    c0.length[a] = cl[a];
+    c0.velocity[a] = cl[2 + a];
+    c0.acceleration[a] = cl[4 + a];
+    c0.target_stress[a] = cl[6 + a];
+    c0.control[a] = ctl[a] ? AxisControl::stress : AxisControl::strain;
+  }
+  c0.mass = cl[8];
+  e.max_disp = b[0];
+  e.vmax = b[1];
+  for (int a = 0; a < 2; ++a) {
+    e.drift_bound[a] = b[2 + a];
+    e.build_length[a] = b[4 + a];
+    e.vpred_cell[a] = b[6 + a];
+    e.mid_length[a] = b[8 + a];
+  }
+  e.stress = {st[0], st[1], st[2]};
+  e.contact_stress = {st[3], st[4], st[5]};
+  e.time = scalar<double>(f, path, "time");
+  e.dt = scalar<double>(f, path, "dt");
+  e.mu = scalar<double>(f, path, "mu");
+  e.steps = static_cast<std::uint64_t>(scalar<std::int64_t>(f, path, "steps"));
+  e.rebuilds = static_cast<std::uint64_t>(scalar<std::int64_t>(f, path, "rebuilds"));
+  e.flags = static_cast<unsigned>(scalar<std::int64_t>(f, path, "flags"));
+  e.force_rebuild = scalar<std::int64_t>(f, path, "force_rebuild") != 0;
+  for (auto& [name, v] : f.arrays) {
+    if (!name.starts_with(kPrefix)) c.arrays.emplace(name, std::move(v));
+  }
+  for (auto& [name, v] : f.attributes) {
+    if (!name.starts_with(kPrefix)) c.attributes.emplace(name, std::move(v));
+  }
+  return c;
+}
+
+}  // namespace grains::io

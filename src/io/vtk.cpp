@@ -1,0 +1,240 @@
+// VTK PolyData snapshots (vtk.hpp). Each file is built whole in a string, one
+// tuple or cell per line, and handed to write_file_atomic once: a reader (or a
+// ParaView session watching the directory) never sees half a file.
+#include "io/vtk.hpp"
+
+#include <fmt/format.h>
+
+#include <cstddef>
+#include <iterator>
+#include <span>
+#include <string>
+#include <string_view>
+
+namespace grains::io {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Room reserved per value written, separator and line indentation included:
+// a shortest round-trip double takes at most 24 characters
+// ("-1.2345678901234567e-100"), most take under 20 and ids and flags a few,
+// so one reservation covers the file and the string does not reallocate.
+constexpr std::size_t kBytesPerValue = 24;
+// Values per grain: point 3, radius, velocity 3, omega, force 3, rattler, id,
+// connectivity, offset. Per contact: 2 points of 3, fn, ft, sliding, i, j,
+// connectivity 2, offset.
+constexpr std::size_t kValuesPerGrain = 15;
+constexpr std::size_t kValuesPerContact = 14;
+// XML tags, attributes and indentation around the values.
+constexpr std::size_t kMarkupBytes = 4096;
+
+[[noreturn]] void fail(const fs::path& stem, std::string_view what) {
+  throw IoError(fmt::format("{}: VTK snapshot: {}", stem.string(), what));
+}
+
+// `owner::name` must have as many entries as `owner::reference`, which has n.
+void require_size(const fs::path& stem, std::string_view owner, std::string_view name,
+                  std::size_t size, std::string_view reference, std::size_t n) {
+  if (size != n)
+    fail(stem, fmt::format("{0}::{1} has {2} entries but {0}::{3} has {4}", owner, name, size,
+                           reference, n));
+}
+
+void check_grains(const fs::path& stem, const VtkGrains& g) {
+  const std::size_t n = g.x.size();
+  auto require = [&](std::string_view name, std::size_t size) {
+    require_size(stem, "VtkGrains", name, size, "x", n);
+  };
+  require("y", g.y.size());
+  require("radius", g.radius.size());
+  require("vx", g.vx.size());
+  require("vy", g.vy.size());
+  require("omega", g.omega.size());
+  require("fx", g.fx.size());
+  require("fy", g.fy.size());
+  require("rattler", g.rattler.size());
+  require("id", g.id.size());
+}
+
+// Sizes, and indices in range: the contact file reads x, y and id through them.
+void check_contacts(const fs::path& stem, const VtkContacts& c, std::size_t grains) {
+  const std::size_t m = c.i.size();
+  auto require = [&](std::string_view name, std::size_t size) {
+    require_size(stem, "VtkContacts", name, size, "i", m);
+  };
+  require("j", c.j.size());
+  require("rx", c.rx.size());
+  require("ry", c.ry.size());
+  require("fn", c.fn.size());
+  require("ft", c.ft.size());
+  require("sliding", c.sliding.size());
+  for (std::size_t k = 0; k < m; ++k)
+    if (c.i[k] >= grains || c.j[k] >= grains)
+      fail(stem, fmt::format("contact {} joins grains {} and {}, but there are {} grains", k,
+                             c.i[k], c.j[k], grains));
+}
+
+fs::path with_suffix(const fs::path& stem, std::string_view suffix) {
+  fs::path p = stem;
+  p += suffix;
+  return p;
+}
+
+// The XML header and the periodic cell, which ParaView shows as field data.
+void begin_file(std::string& out, double lx, double ly) {
+  out +=
+      "<?xml version=\"1.0\"?>\n"
+      "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\">\n"
+      "  <PolyData>\n"
+      "    <FieldData>\n"
+      "      <DataArray type=\"Float64\" Name=\"cell_lengths\" NumberOfTuples=\"2\" "
+      "format=\"ascii\">\n";
+  fmt::format_to(std::back_inserter(out), "        {} {}\n", lx, ly);
+  out +=
+      "      </DataArray>\n"
+      "    </FieldData>\n";
+}
+
+void begin_piece(std::string& out, std::size_t points, std::size_t verts, std::size_t lines) {
+  fmt::format_to(std::back_inserter(out),
+                 "    <Piece NumberOfPoints=\"{}\" NumberOfVerts=\"{}\" NumberOfLines=\"{}\" "
+                 "NumberOfStrips=\"0\" NumberOfPolys=\"0\">\n",
+                 points, verts, lines);
+}
+
+void end_file(std::string& out) {
+  out +=
+      "    </Piece>\n"
+      "  </PolyData>\n"
+      "</VTKFile>\n";
+}
+
+// One ASCII DataArray inside a Piece's PointData, CellData, Points or cell
+// element; line(k) appends the values of line k (a tuple, or a cell's point ids).
+// An empty name is left out (the Points array has none).
+template <class Line>
+void data_array(std::string& out, std::string_view type, std::string_view name, int components,
+                std::size_t lines, Line&& line) {
+  auto it = std::back_inserter(out);
+  fmt::format_to(it, "        <DataArray type=\"{}\"", type);
+  if (!name.empty()) fmt::format_to(it, " Name=\"{}\"", name);
+  if (components > 1) fmt::format_to(it, " NumberOfComponents=\"{}\"", components);
+  out += " format=\"ascii\">\n";
+  for (std::size_t k = 0; k < lines; ++k) {
+    out += "          ";
+    line(k);
+    out += '\n';
+  }
+  out += "        </DataArray>\n";
+}
+
+void float_array(std::string& out, std::string_view name, std::span<const double> v) {
+  data_array(out, "Float64", name, 1, v.size(),
+             [&](std::size_t k) { fmt::format_to(std::back_inserter(out), "{}", v[k]); });
+}
+
+// (a, b, 0) per entry: VTK vectors and points have 3 components even in 2D.
+void planar_array(std::string& out, std::string_view name, std::span<const double> a,
+                  std::span<const double> b) {
+  data_array(out, "Float64", name, 3, a.size(), [&](std::size_t k) {
+    fmt::format_to(std::back_inserter(out), "{} {} 0", a[k], b[k]);
+  });
+}
+
+// value(k) for k < count; std::uint8_t goes through unsigned so that it prints
+// as a number whatever fmt makes of character types.
+template <class Value>
+void uint_array(std::string& out, std::string_view type, std::string_view name, std::size_t count,
+                Value&& value) {
+  data_array(out, type, name, 1, count, [&](std::size_t k) {
+    fmt::format_to(std::back_inserter(out), "{}", static_cast<unsigned>(value(k)));
+  });
+}
+
+// The cell element `tag` (Verts, Lines) of `cells` cells that take consecutive
+// points, `size` each: connectivity 0, 1, 2, ... and offsets size, 2 size, ...
+void consecutive_cells(std::string& out, std::string_view tag, std::size_t cells,
+                       std::size_t size) {
+  auto it = std::back_inserter(out);
+  fmt::format_to(it, "      <{}>\n", tag);
+  data_array(out, "Int64", "connectivity", 1, cells, [&](std::size_t k) {
+    for (std::size_t p = 0; p < size; ++p) {
+      if (p > 0) out += ' ';
+      fmt::format_to(it, "{}", k * size + p);
+    }
+  });
+  data_array(out, "Int64", "offsets", 1, cells,
+             [&](std::size_t k) { fmt::format_to(it, "{}", (k + 1) * size); });
+  fmt::format_to(it, "      </{}>\n", tag);
+}
+
+std::string grains_file(const VtkGrains& g) {
+  const std::size_t n = g.x.size();
+  std::string out;
+  out.reserve(kMarkupBytes + n * kValuesPerGrain * kBytesPerValue);
+  begin_file(out, g.lx, g.ly);
+  begin_piece(out, n, n, 0);
+  // Default scalars: what ParaView's Glyph filter offers first as Scale Array.
+  out += "      <PointData Scalars=\"radius\">\n";
+  float_array(out, "radius", g.radius);
+  planar_array(out, "velocity", g.vx, g.vy);
+  float_array(out, "omega", g.omega);
+  planar_array(out, "force", g.fx, g.fy);
+  uint_array(out, "UInt8", "rattler", n, [&](std::size_t k) { return g.rattler[k]; });
+  uint_array(out, "UInt32", "id", n, [&](std::size_t k) { return g.id[k]; });
+  out += "      </PointData>\n      <Points>\n";
+  planar_array(out, "", g.x, g.y);
+  out += "      </Points>\n";
+  // ParaView draws no point that lacks a cell: one vertex cell per grain shows
+  // the packing as dots before any filter (Glyph uses the points either way).
+  consecutive_cells(out, "Verts", n, 1);
+  end_file(out);
+  return out;
+}
+
+std::string contacts_file(const VtkGrains& g, const VtkContacts& c) {
+  const std::size_t m = c.i.size();
+  std::string out;
+  out.reserve(kMarkupBytes + m * kValuesPerContact * kBytesPerValue);
+  begin_file(out, g.lx, g.ly);
+  begin_piece(out, 2 * m, 0, m);
+  out += "      <CellData Scalars=\"fn\">\n";
+  float_array(out, "fn", c.fn);
+  float_array(out, "ft", c.ft);
+  uint_array(out, "UInt8", "sliding", m, [&](std::size_t k) { return c.sliding[k]; });
+  // Ids, not indices: they are what the grains file's id array shows.
+  uint_array(out, "UInt32", "i", m, [&](std::size_t k) { return g.id[c.i[k]]; });
+  uint_array(out, "UInt32", "j", m, [&](std::size_t k) { return g.id[c.j[k]]; });
+  out += "      </CellData>\n      <Points>\n";
+  // Point 2k is grain i, point 2k+1 is i + r_ij: j itself, or j's periodic
+  // image outside the cell when the contact crosses the boundary.
+  data_array(out, "Float64", "", 3, 2 * m, [&](std::size_t p) {
+    const std::size_t k = p / 2;
+    const double x = g.x[c.i[k]], y = g.y[c.i[k]];
+    if (p % 2 == 0)
+      fmt::format_to(std::back_inserter(out), "{} {} 0", x, y);
+    else
+      fmt::format_to(std::back_inserter(out), "{} {} 0", x + c.rx[k], y + c.ry[k]);
+  });
+  out += "      </Points>\n";
+  consecutive_cells(out, "Lines", m, 2);
+  end_file(out);
+  return out;
+}
+
+}  // namespace
+
+std::pair<fs::path, fs::path> write_vtp(const fs::path& stem, const VtkGrains& g,
+                                        const VtkContacts& c) {
+  // Everything is checked first, so that a bad frame leaves no file behind.
+  check_grains(stem, g);
+  check_contacts(stem, c, g.x.size());
+  std::pair<fs::path, fs::path> paths{with_suffix(stem, "_grains.vtp"),
+                                      with_suffix(stem, "_contacts.vtp")};
+  write_file_atomic(paths.first, grains_file(g));
+  write_file_atomic(paths.second, contacts_file(g, c));
+  return paths;
+}
+
+}  // namespace grains::io

@@ -1,0 +1,269 @@
+// The biaxial stages of SPEC §7b-7d on a small prepared sample: SRC holds
+// sigma_1 at P and drives eps_2 at exactly the prescribed rate; every SIC state
+// is an equilibrium state at its target q, and unloading lowers q; creep ends
+// in equilibrium at the held stresses; a perturbation with f0 = 0 does nothing
+// and with f0 > 0 ends in equilibrium with the applied forces.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <memory>
+#include <vector>
+
+#include "grains/protocols/biaxial.hpp"
+#include "grains/protocols/preparation.hpp"
+#include "grains/system.hpp"
+
+namespace grains {
+namespace {
+
+struct Recorder : StageObserver {
+  std::vector<Measurements> rows, states, creeps, perturbs;
+  std::vector<double> targets;
+  std::vector<std::uint64_t> state_steps;
+  std::vector<Strains> increments, totals;
+  std::vector<std::string> snapshots;
+  std::uint64_t stop_after = 0;  // > 0: ask to stop after that many polls
+  std::uint64_t polls = 0;
+  void series(const Measurements& m) override { rows.push_back(m); }
+  void state(const Measurements& m, std::uint64_t steps, double q) override {
+    states.push_back(m);
+    state_steps.push_back(steps);
+    targets.push_back(q);
+  }
+  void creep(const Measurements& m, std::uint64_t, double) override { creeps.push_back(m); }
+  void perturb(const Measurements& m, std::uint64_t, const Strains& inc, const Strains& tot,
+               std::uint64_t) override {
+    perturbs.push_back(m);
+    increments.push_back(inc);
+    totals.push_back(tot);
+  }
+  void snapshot(const std::string& label) override { snapshots.push_back(label); }
+  void progress(double, const Measurements&) override {}
+  bool stop_requested() override { return stop_after > 0 && ++polls % stop_after == 0; }
+};
+
+ContactParams contact() {
+  ContactParams c;
+  c.kn = 1e4;
+  c.kt = 1e4;
+  c.mu = 0.5;
+  c.zeta = 1.0;
+  return c;
+}
+
+IntegrationParams integration() {
+  IntegrationParams ip;
+  ip.threads = 1;
+  return ip;
+}
+
+class Stages : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    System sys(make_gas(200, 0.2, 3), contact(), integration());
+    PreparationParams pp;
+    pp.mu_prep = 0.15;
+    pp.mu_test = 0.5;
+    ok_ = prepare_isotropic(sys, pp).equilibrium;
+    engine_ = std::make_unique<EngineState>(sys.save());
+  }
+  static void TearDownTestSuite() { engine_.reset(); }
+
+  std::unique_ptr<System> prepared() const {
+    return std::make_unique<System>(*engine_, contact(), integration());
+  }
+  static Reference reference(const System& s) { return {s.cell().length[0], s.cell().length[1]}; }
+  static StageStatus run(System& sys, const StageSpec& spec, const Reference& ref,
+                         Recorder& rec, StageProgress& pr, double q_prev = NAN) {
+    return run_stage(sys, spec, "stage.1", ref, q_prev, pr, rec);
+  }
+
+  static bool ok_;
+  static std::unique_ptr<EngineState> engine_;
+};
+bool Stages::ok_ = false;
+std::unique_ptr<EngineState> Stages::engine_;
+
+TEST_F(Stages, SrcHoldsLateralStressAndDrivesAxialStrainExactly) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::src;
+  spec.gamma = 1e-4;
+  spec.eps2_max = 0.004;
+  spec.record_every = 500;
+  Recorder rec;
+  StageProgress pr;
+  const double t0 = sys->time();
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_GT(rec.rows.size(), 50u);
+  double mean = 0.0, max_rate_err = 0.0;
+  for (const Measurements& m : rec.rows) {
+    mean += m.sigma1;
+    const Strains e = strains(m.l1, m.l2, ref);
+    max_rate_err = std::max(max_rate_err, std::abs(e.eps2 - spec.gamma * (m.time - t0)));
+  }
+  mean /= static_cast<double>(rec.rows.size());
+  EXPECT_NEAR(mean, 1.0, 1e-3);
+  EXPECT_LT(max_rate_err, 1e-10);  // round-off of L += dt L' over 10^4 steps
+  const Strains last = strains(rec.rows.back().l1, rec.rows.back().l2, ref);
+  EXPECT_GE(last.eps2, spec.eps2_max);
+  EXPECT_LT(last.eps2, spec.eps2_max + 1e-6);
+  EXPECT_GT(rec.rows.back().q, 0.05);  // the deviator rose
+  EXPECT_EQ(rec.snapshots.back(), "end");
+}
+
+TEST_F(Stages, SicStatesAreEquilibriaAtTheirTargetsAndUnloadingLowersQ) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec load;
+  load.kind = StageKind::sic;
+  load.dq = 0.05;
+  load.q_end = 0.15;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, load, ref, rec, pr), StageStatus::done);
+  ASSERT_EQ(rec.states.size(), 3u);
+  StageSpec unload = load;
+  unload.dq = -0.05;
+  unload.q_end = 0.05;
+  StageProgress pr2;
+  ASSERT_EQ(run(*sys, unload, ref, rec, pr2, pr.q_target), StageStatus::done);
+  ASSERT_EQ(rec.states.size(), 5u);
+  const double expected[] = {0.05, 0.10, 0.15, 0.10, 0.05};
+  for (std::size_t k = 0; k < rec.states.size(); ++k) {
+    const Measurements& m = rec.states[k];
+    EXPECT_TRUE(is_equilibrium(m, load.tol)) << "state " << k;
+    EXPECT_NEAR(rec.targets[k], expected[k], 1e-12);
+    EXPECT_NEAR(m.q, expected[k], 3e-4 * (1 + expected[k])) << "state " << k;
+  }
+  EXPECT_LT(rec.states[3].q, rec.states[2].q);
+  EXPECT_LT(rec.states[4].q, rec.states[3].q);
+}
+
+TEST_F(Stages, NominalControlHoldsNominalStresses) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = 0.1;
+  spec.q_end = 0.1;
+  spec.stress_measure = StressMeasure::nominal;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_EQ(rec.states.size(), 1u);
+  const Measurements& m = rec.states[0];
+  const double n1 = m.sigma1 * m.l2 / ref.l2, n2 = m.sigma2 * m.l1 / ref.l1;
+  EXPECT_NEAR(n1, 1.0, 2e-4);
+  EXPECT_NEAR(n2, 1.1, 2e-4);
+  EXPECT_GT(std::abs(m.sigma1 - n1), 1e-6);  // the faces moved: Cauchy differs from nominal
+}
+
+TEST_F(Stages, CreepEpisodeInsideSrcEndsInEquilibriumAtTheHeldStress) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::src;
+  spec.gamma = 1e-3;
+  spec.eps2_max = 0.004;
+  spec.creep_at = {0.002};
+  spec.record_every = 200;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_EQ(rec.states.size(), 1u);  // the end of the episode
+  ASSERT_GT(rec.creeps.size(), 2u);
+  const double held = rec.creeps.front().sigma2;
+  const Measurements& end = rec.states.front();
+  EXPECT_TRUE(is_equilibrium(end, spec.tol));
+  EXPECT_NEAR(end.sigma2, held, 1e-4 * held);
+  EXPECT_NEAR(end.sigma1, 1.0, 1e-4);
+  // eps_2 crept past the value where the episode started, then SRC went on.
+  EXPECT_GT(strains(end.l1, end.l2, ref).eps2, 0.002);
+  EXPECT_GE(strains(rec.rows.back().l1, rec.rows.back().l2, ref).eps2, 0.004);
+  EXPECT_EQ(rec.snapshots.front(), "creep_1");
+}
+
+TEST_F(Stages, PerturbationWithoutForceChangesNothing) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::perturb;
+  spec.f0 = 0.0;
+  spec.repeats = 2;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_EQ(rec.increments.size(), 2u);
+  for (const Strains& e : rec.increments) {
+    EXPECT_EQ(e.eps1, 0.0);
+    EXPECT_EQ(e.eps2, 0.0);
+    EXPECT_EQ(e.epsv, 0.0);
+  }
+}
+
+TEST_F(Stages, PerturbedStatesAreEquilibriaWithTheAppliedForces) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::perturb;
+  spec.f0 = 5e-3;
+  spec.repeats = 2;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_EQ(rec.perturbs.size(), 2u);
+  for (const Measurements& m : rec.perturbs) EXPECT_TRUE(is_equilibrium(m, spec.tol));
+  // The forces moved the grains: strain increments, and the perturbed state
+  // balances them (without them the grains would not be in equilibrium).
+  EXPECT_GT(std::abs(rec.increments[0].epsv) + std::abs(rec.increments[0].eps2), 0.0);
+  EXPECT_EQ(sys->grains().ext_fx[0], 0.0);  // removed at the end of the stage
+  EXPECT_EQ(rec.states.size(), 3u);          // two repeats and the final relaxation
+  EXPECT_TRUE(is_equilibrium(rec.states.back(), spec.tol));
+  // Without the applied forces the perturbed state is not in equilibrium: the
+  // final relaxation had to move the grains.
+  EXPECT_GT(rec.state_steps.back(), 0u);
+  EXPECT_GT(rec.state_steps[0], 0u);
+}
+
+TEST_F(Stages, InterruptedStageContinuesWithTheSameSteps) {
+  ASSERT_TRUE(ok_);
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = 0.05;
+  spec.q_end = 0.1;
+  auto a = prepared();
+  const Reference ref = reference(*a);
+  Recorder ra;
+  StageProgress pa;
+  ASSERT_EQ(run(*a, spec, ref, ra, pa), StageStatus::done);
+
+  auto b = prepared();
+  Recorder rb;
+  rb.stop_after = 777;
+  StageProgress pb;
+  int interruptions = 0;
+  std::unique_ptr<System> cur = std::move(b);
+  while (run(*cur, spec, ref, rb, pb) == StageStatus::interrupted) {
+    ++interruptions;
+    cur = std::make_unique<System>(cur->save(), contact(), integration());  // as a restart does
+  }
+  EXPECT_GT(interruptions, 3);
+  ASSERT_EQ(ra.states.size(), rb.states.size());
+  EXPECT_EQ(a->steps(), cur->steps());
+  for (std::size_t k = 0; k < ra.states.size(); ++k) {
+    EXPECT_EQ(ra.states[k].step, rb.states[k].step);
+    EXPECT_EQ(ra.states[k].q, rb.states[k].q);
+  }
+  EXPECT_EQ(a->grains().sx, cur->grains().sx);
+}
+
+}  // namespace
+}  // namespace grains

@@ -1,0 +1,327 @@
+// Unit tests of src/io/vtk: the two .vtp files of a hand-made frame, read back
+// as text (counts, exact values, the periodic contact, ids), determinism, an
+// empty contact list and the errors on inconsistent input.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <bit>
+#include <cstdint>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "io/output.hpp"
+#include "io/vtk.hpp"
+
+namespace grains::io {
+namespace {
+namespace fs = std::filesystem;
+
+// A fresh directory per test, removed at the end.
+class VtkTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    static std::atomic<int> counter{0};
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = fs::temp_directory_path() / ("grains_test_vtk_" + std::to_string(::getpid()) + "_" +
+                                        std::to_string(counter++) + "_" + info->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+
+  fs::path dir_;
+};
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::vector<std::string> entries(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+std::size_t count(std::string_view text, std::string_view what) {
+  std::size_t n = 0;
+  for (std::size_t at = text.find(what); at != std::string_view::npos;
+       at = text.find(what, at + what.size()))
+    ++n;
+  return n;
+}
+
+// The value of the first attribute `name="..."` in text, or "<missing>".
+std::string attribute(std::string_view text, std::string_view name) {
+  const std::string key = std::string(" ") + std::string(name) + "=\"";
+  const std::size_t at = text.find(key);
+  if (at == std::string_view::npos) return "<missing>";
+  const std::size_t begin = at + key.size();
+  return std::string(text.substr(begin, text.find('"', begin) - begin));
+}
+
+// The element <DataArray ... Name="name" ...>...</DataArray>, or "" if absent.
+std::string_view named_array(std::string_view text, std::string_view name) {
+  const std::string key = std::string("Name=\"") + std::string(name) + "\"";
+  const std::size_t at = text.find(key);
+  if (at == std::string_view::npos) return {};
+  const std::size_t begin = text.rfind("<DataArray", at);
+  const std::size_t end = text.find("</DataArray>", at);
+  return text.substr(begin, end - begin);
+}
+
+// The first DataArray element between <tag> and </tag> (Points has no name).
+std::string_view first_array_in(std::string_view text, std::string_view tag) {
+  const std::size_t open = text.find(std::string("<") + std::string(tag) + ">");
+  const std::size_t close = text.find(std::string("</") + std::string(tag) + ">");
+  if (open == std::string_view::npos || close == std::string_view::npos) return {};
+  std::string_view inside = text.substr(open, close - open);
+  const std::size_t begin = inside.find("<DataArray");
+  if (begin == std::string_view::npos) return {};
+  return inside.substr(begin, inside.find("</DataArray>") - begin);
+}
+
+// The opening tag of an array element, for its type and component count.
+std::string_view head(std::string_view array) { return array.substr(0, array.find('>')); }
+
+std::vector<std::string> words(std::string_view s) {
+  std::vector<std::string> out;
+  std::istringstream in{std::string(s)};
+  for (std::string w; in >> w;) out.push_back(w);
+  return out;
+}
+
+// The whitespace-separated values of an array element.
+std::vector<std::string> values(std::string_view array) {
+  const std::size_t gt = array.find('>');
+  if (gt == std::string_view::npos) return {};
+  return words(array.substr(gt + 1));
+}
+
+std::vector<std::string> formatted(const std::vector<double>& v) {
+  std::vector<std::string> out;
+  for (double d : v) out.push_back(fmt::format("{}", d));
+  return out;
+}
+
+double parse(const std::string& s) { return std::strtod(s.c_str(), nullptr); }
+
+// Three grains in a 4 x 3.5 cell: grain 0 near the right edge, grain 2 near the
+// left one, so that their contact crosses x = Lx. Ids differ from indices so
+// that writing an index instead of an id shows.
+VtkGrains three_grains() {
+  VtkGrains g;
+  g.lx = 4.0;
+  g.ly = 3.5;
+  g.x = {3.8, 1.5, 0.3};
+  g.y = {1.0, 1.2, 1.1};
+  g.radius = {0.25, 0.41234567890123457, 1.0 / 3.0};
+  g.vx = {1e-3, -2.5e-7, 0.0};
+  g.vy = {-0.5, 3.0, 1e-300};
+  g.omega = {0.125, -7.0, 2.0 / 3.0};
+  g.fx = {1.5, -0.0, 12.0};
+  g.fy = {-2.25, 1e5, 0.1};
+  g.rattler = {0, 1, 0};
+  g.id = {101, 7, 42};
+  return g;
+}
+
+// Contact 0 joins grain 0 to the image of grain 2 across x = Lx (r = 2 - 0 + Lx
+// e_x); contact 1 has i > j and stays inside the cell.
+VtkContacts two_contacts() {
+  VtkContacts c;
+  c.i = {0, 2};
+  c.j = {2, 1};
+  c.rx = {0.5, 1.2};
+  c.ry = {0.1, 0.1};
+  c.fn = {0.75, 1.0 / 7.0};
+  c.ft = {-0.1875, 2.5e-5};
+  c.sliding = {1, 0};
+  return c;
+}
+
+::testing::AssertionResult throws_io_error(auto&& f, const std::vector<std::string>& parts) {
+  try {
+    f();
+  } catch (const IoError& e) {
+    const std::string what = e.what();
+    for (const std::string& p : parts)
+      if (what.find(p) == std::string::npos)
+        return ::testing::AssertionFailure() << "message '" << what << "' lacks '" << p << "'";
+    return ::testing::AssertionSuccess();
+  } catch (const std::exception& e) {
+    return ::testing::AssertionFailure() << "other exception: " << e.what();
+  }
+  return ::testing::AssertionFailure() << "no exception";
+}
+
+// Well-formed enough for VTK's reader: the header, balanced arrays, the end tag.
+void expect_complete_vtp(const std::string& text, std::size_t arrays) {
+  EXPECT_TRUE(text.starts_with("<?xml version=\"1.0\"?>\n"
+                               "<VTKFile type=\"PolyData\" version=\"1.0\" "
+                               "byte_order=\"LittleEndian\">\n  <PolyData>\n"));
+  EXPECT_TRUE(text.ends_with("    </Piece>\n  </PolyData>\n</VTKFile>\n"));
+  EXPECT_EQ(count(text, "<DataArray"), arrays);
+  EXPECT_EQ(count(text, "</DataArray>"), arrays);
+  EXPECT_EQ(count(text, "<Piece "), 1u);
+  EXPECT_EQ(count(text, "</Piece>"), 1u);
+}
+
+TEST_F(VtkTest, WritesBothFilesAtomically) {
+  const auto [grains, contacts] = write_vtp(dir_ / "snap_0003", three_grains(), two_contacts());
+  EXPECT_EQ(grains, dir_ / "snap_0003_grains.vtp");
+  EXPECT_EQ(contacts, dir_ / "snap_0003_contacts.vtp");
+  EXPECT_TRUE(fs::is_regular_file(grains));
+  EXPECT_TRUE(fs::is_regular_file(contacts));
+  // Nothing else: no ".tmp-<pid>" file of write_file_atomic is left behind.
+  EXPECT_EQ(entries(dir_),
+            (std::vector<std::string>{"snap_0003_contacts.vtp", "snap_0003_grains.vtp"}));
+}
+
+TEST_F(VtkTest, GrainsFileHasOneVertexPerGrain) {
+  const std::string text = slurp(write_vtp(dir_ / "s", three_grains(), two_contacts()).first);
+  expect_complete_vtp(text, 10);  // cell_lengths, 6 point arrays, points, 2 for the verts
+  EXPECT_EQ(attribute(text, "NumberOfPoints"), "3");
+  EXPECT_EQ(attribute(text, "NumberOfVerts"), "3");
+  EXPECT_EQ(attribute(text, "NumberOfLines"), "0");
+  EXPECT_NE(text.find("<PointData Scalars=\"radius\">"), std::string::npos);
+  EXPECT_EQ(values(named_array(text, "connectivity")), words("0 1 2"));
+  EXPECT_EQ(values(named_array(text, "offsets")), words("1 2 3"));
+  EXPECT_EQ(values(named_array(text, "cell_lengths")), words("4 3.5"));
+  EXPECT_EQ(attribute(head(named_array(text, "cell_lengths")), "NumberOfTuples"), "2");
+}
+
+TEST_F(VtkTest, GrainsFileHoldsExactValues) {
+  const VtkGrains g = three_grains();
+  const std::string text = slurp(write_vtp(dir_ / "s", g, two_contacts()).first);
+
+  const std::string_view radius = named_array(text, "radius");
+  EXPECT_EQ(attribute(head(radius), "type"), "Float64");
+  const std::vector<std::string> r = values(radius);
+  EXPECT_EQ(r, formatted(g.radius));
+  ASSERT_EQ(r.size(), g.radius.size());
+  for (std::size_t k = 0; k < r.size(); ++k)  // shortest round trip reads back bit-exact
+    EXPECT_EQ(std::bit_cast<std::uint64_t>(parse(r[k])), std::bit_cast<std::uint64_t>(g.radius[k]))
+        << r[k];
+
+  const std::string_view velocity = named_array(text, "velocity");
+  EXPECT_EQ(attribute(head(velocity), "NumberOfComponents"), "3");
+  EXPECT_EQ(values(velocity), words("0.001 -0.5 0 -2.5e-07 3 0 0 1e-300 0"));
+  EXPECT_EQ(values(named_array(text, "omega")), formatted(g.omega));
+  EXPECT_EQ(values(named_array(text, "force")), words("1.5 -2.25 0 -0 100000 0 12 0.1 0"));
+
+  const std::string_view rattler = named_array(text, "rattler");
+  EXPECT_EQ(attribute(head(rattler), "type"), "UInt8");
+  EXPECT_EQ(values(rattler), words("0 1 0"));
+  const std::string_view id = named_array(text, "id");
+  EXPECT_EQ(attribute(head(id), "type"), "UInt32");
+  EXPECT_EQ(values(id), words("101 7 42"));
+
+  const std::string_view points = first_array_in(text, "Points");
+  EXPECT_EQ(attribute(head(points), "type"), "Float64");
+  EXPECT_EQ(attribute(head(points), "NumberOfComponents"), "3");
+  EXPECT_EQ(values(points), words("3.8 1 0 1.5 1.2 0 0.3 1.1 0"));
+}
+
+TEST_F(VtkTest, ContactsFileDrawsLinesTowardsImages) {
+  const VtkGrains g = three_grains();
+  const VtkContacts c = two_contacts();
+  const std::string text = slurp(write_vtp(dir_ / "s", g, c).second);
+  expect_complete_vtp(text, 9);  // cell_lengths, 5 cell arrays, points, 2 for the lines
+  EXPECT_EQ(attribute(text, "NumberOfPoints"), "4");
+  EXPECT_EQ(attribute(text, "NumberOfVerts"), "0");
+  EXPECT_EQ(attribute(text, "NumberOfLines"), "2");
+  EXPECT_NE(text.find("<CellData Scalars=\"fn\">"), std::string::npos);
+  EXPECT_EQ(values(named_array(text, "connectivity")), words("0 1 2 3"));
+  EXPECT_EQ(values(named_array(text, "offsets")), words("2 4"));
+  EXPECT_EQ(values(named_array(text, "cell_lengths")), words("4 3.5"));
+
+  const std::vector<std::string> p = values(first_array_in(text, "Points"));
+  ASSERT_EQ(p.size(), 12u);
+  // Contact 0 starts at grain 0 and ends at grain 2's image, beyond x = Lx.
+  EXPECT_EQ(std::vector<std::string>(p.begin(), p.begin() + 3), words("3.8 1 0"));
+  EXPECT_EQ(p[3], fmt::format("{}", g.x[0] + c.rx[0]));
+  EXPECT_EQ(p[4], fmt::format("{}", g.y[0] + c.ry[0]));
+  EXPECT_EQ(p[5], "0");
+  EXPECT_GE(parse(p[3]), g.lx);
+  // Contact 1 (i = 2 > j = 1) starts at grain 2, not at grain 1.
+  EXPECT_EQ(std::vector<std::string>(p.begin() + 6, p.begin() + 9), words("0.3 1.1 0"));
+  EXPECT_EQ(p[9], fmt::format("{}", g.x[2] + c.rx[1]));
+  EXPECT_EQ(p[10], fmt::format("{}", g.y[2] + c.ry[1]));
+
+  EXPECT_EQ(values(named_array(text, "fn")), formatted(c.fn));
+  EXPECT_EQ(values(named_array(text, "ft")), formatted(c.ft));
+  EXPECT_EQ(attribute(head(named_array(text, "fn")), "type"), "Float64");
+  const std::string_view sliding = named_array(text, "sliding");
+  EXPECT_EQ(attribute(head(sliding), "type"), "UInt8");
+  EXPECT_EQ(values(sliding), words("1 0"));
+  // i and j are grain ids (101, 7, 42), not the indices 0, 1, 2.
+  const std::string_view i = named_array(text, "i");
+  const std::string_view j = named_array(text, "j");
+  EXPECT_EQ(attribute(head(i), "type"), "UInt32");
+  EXPECT_EQ(attribute(head(j), "type"), "UInt32");
+  EXPECT_EQ(values(i), words("101 42"));
+  EXPECT_EQ(values(j), words("42 7"));
+}
+
+TEST_F(VtkTest, SameFrameGivesSameBytes) {
+  const auto first = write_vtp(dir_ / "a", three_grains(), two_contacts());
+  const std::string grains = slurp(first.first), contacts = slurp(first.second);
+  // Overwriting in place and writing under another stem both repeat the bytes.
+  write_vtp(dir_ / "a", three_grains(), two_contacts());
+  EXPECT_EQ(slurp(first.first), grains);
+  EXPECT_EQ(slurp(first.second), contacts);
+  const auto second = write_vtp(dir_ / "b", three_grains(), two_contacts());
+  EXPECT_EQ(slurp(second.first), grains);
+  EXPECT_EQ(slurp(second.second), contacts);
+  EXPECT_EQ(entries(dir_).size(), 4u);
+}
+
+TEST_F(VtkTest, EmptyContactListGivesValidFile) {
+  const std::string text = slurp(write_vtp(dir_ / "s", three_grains(), VtkContacts{}).second);
+  expect_complete_vtp(text, 9);
+  EXPECT_EQ(attribute(text, "NumberOfPoints"), "0");
+  EXPECT_EQ(attribute(text, "NumberOfLines"), "0");
+  EXPECT_TRUE(values(first_array_in(text, "Points")).empty());
+  EXPECT_TRUE(values(named_array(text, "fn")).empty());
+  EXPECT_TRUE(values(named_array(text, "connectivity")).empty());
+  EXPECT_EQ(values(named_array(text, "cell_lengths")), words("4 3.5"));
+}
+
+TEST_F(VtkTest, SizeMismatchThrowsAndWritesNothing) {
+  const fs::path stem = dir_ / "bad";
+  VtkGrains g = three_grains();
+  g.radius.pop_back();
+  EXPECT_TRUE(throws_io_error([&] { write_vtp(stem, g, two_contacts()); },
+                              {stem.string(), "radius has 2 entries", "x has 3"}));
+  g = three_grains();
+  g.id.push_back(9);
+  EXPECT_TRUE(throws_io_error([&] { write_vtp(stem, g, two_contacts()); },
+                              {"id has 4 entries", "x has 3"}));
+  VtkContacts c = two_contacts();
+  c.fn.pop_back();
+  EXPECT_TRUE(throws_io_error([&] { write_vtp(stem, three_grains(), c); },
+                              {"fn has 1 entries", "i has 2"}));
+  // An index past the grains would read out of bounds: refused as well.
+  c = two_contacts();
+  c.j[1] = 3;
+  EXPECT_TRUE(throws_io_error([&] { write_vtp(stem, three_grains(), c); },
+                              {"contact 1", "3 grains"}));
+  EXPECT_TRUE(entries(dir_).empty());
+}
+
+}  // namespace
+}  // namespace grains::io
