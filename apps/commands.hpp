@@ -27,4 +27,21 @@ struct BenchOptions {
 };
 int bench(const BenchOptions& o);
 
+struct RunOptions {
+  std::string study;                   // empty: the built-in default study
+  std::string out;                     // empty (default study only): results/default
+  std::vector<std::string> overrides;  // --set key=value
+  bool force = false;
+  bool quiet = false;
+  std::uint64_t interrupt_after = 0;   // testing: behave as if interrupted at that step
+};
+int run(const RunOptions& o);
+
+struct ResumeOptions {
+  std::string dir;
+  bool quiet = false;
+  std::uint64_t interrupt_after = 0;
+};
+int resume(const ResumeOptions& o);
+
 }  // namespace grains::app

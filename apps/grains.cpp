@@ -22,6 +22,27 @@ int main(int argc, char** argv) {
   cmd_prep->add_flag("--force", prep.force, "replace an existing, non-empty output directory");
   cmd_prep->add_flag("--quiet,-q", prep.quiet, "no progress line");
 
+  grains::app::RunOptions run;
+  auto* cmd_run = app.add_subcommand(
+      "run", "a whole study: preparation, then its [[stage]] tables (SRC, SIC, creep, perturb)");
+  cmd_run->add_option("study", run.study,
+                      "study file (TOML); omitted: the built-in default study, output in "
+                      "results/default");
+  cmd_run->add_option("--out,-o", run.out, "output directory (required with a study file)");
+  cmd_run->add_option("--set", run.overrides,
+                      "override a study key: section.key=value or stage.K.key=value (repeatable)");
+  cmd_run->add_flag("--force", run.force, "replace an existing grains output directory");
+  cmd_run->add_flag("--quiet,-q", run.quiet, "no progress line (log.txt still gets it)");
+  cmd_run->add_option("--interrupt-after", run.interrupt_after,
+                      "testing: stop as on SIGINT once the run reaches that step");
+
+  grains::app::ResumeOptions resume;
+  auto* cmd_resume = app.add_subcommand("resume", "continue an interrupted run from its checkpoint");
+  cmd_resume->add_option("dir", resume.dir, "the run's output directory")->required();
+  cmd_resume->add_flag("--quiet,-q", resume.quiet, "no progress line");
+  cmd_resume->add_option("--interrupt-after", resume.interrupt_after,
+                         "testing: stop as on SIGINT once the run reaches that step");
+
   grains::app::BenchOptions bench;
   auto* cmd_bench = app.add_subcommand("bench", "throughput benchmark of shared/bench/README.md");
   cmd_bench->add_option("--sample", bench.sample, "packing (.txt: 'Lx Ly' then 'x y d' lines, or .h5)")->required();
@@ -38,6 +59,8 @@ int main(int argc, char** argv) {
   }
   try {
     if (*cmd_prep) return grains::app::prepare(prep);
+    if (*cmd_run) return grains::app::run(run);
+    if (*cmd_resume) return grains::app::resume(resume);
     if (*cmd_bench) return grains::app::bench(bench);
   } catch (const grains::ParameterError& e) {
     std::fprintf(stderr, "grains: error: %s\n", e.what());

@@ -39,6 +39,7 @@ grains_test(regression_tests
   regression/test_cli.cpp
   regression/test_restart.cpp
   regression/test_stages.cpp
+  regression/test_run.cpp
 )
 
 # The plotting script, with Debian's Python (numpy, matplotlib).

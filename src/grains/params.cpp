@@ -27,7 +27,7 @@ void ContactParams::validate() const {
 
 void IntegrationParams::validate() const {
   require(std::isfinite(dt) && dt >= 0.0, "integration.dt", dt, ">= 0 (0: from dt_factor)");
-  require(dt_factor > 0.0 && dt_factor <= 0.2, "integration.dt_factor", dt_factor, "in (0, 0.2]");
+  require(dt_factor > 0.0 && dt_factor <= 1.0, "integration.dt_factor", dt_factor, "in (0, 1]");
   require(skin > 0.0 && skin <= 1.0, "integration.skin", skin, "in (0, 1]");
   require(threads >= 0 && threads <= 1024, "integration.threads", threads, "in [0, 1024]");
   require(sort_every >= 0, "integration.sort_every", sort_every, ">= 0");

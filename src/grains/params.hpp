@@ -33,7 +33,7 @@ struct IntegrationParams {
   int threads = 0;          // OpenMP threads; 0: all cores
   int sort_every = 50;      // spatial re-sort of grains every that many list rebuilds (0: never)
   double max_overlap = 0.5; // overlap h above this fraction of the smaller radius stops the run
-  double cell_mass_factor = 1.0;  // M_cell of stress-controlled sides / total grain mass
+  double cell_mass_factor = 0.01;  // M_cell of stress-controlled sides / total grain mass
   // Grains per domain of the force stage (about; the count is a power of two).
   // Fixes the summation order, so results depend on it, never on `threads`;
   // threads beyond the number of domains idle in the force stage.

@@ -158,7 +158,7 @@ const std::vector<Key<Study>>& study_key_table() {
           "lever arm of the tangential force: radius l = R, contact_point l = R - h/2"),
 
       real_key<&S::integration, &IntegrationConfig::dt_factor>(
-          "integration", "dt_factor", open(0), closed(0.2), "",
+          "integration", "dt_factor", open(0), closed(1), "",
           "dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N))"),
       int_key<&S::integration, &IntegrationConfig::threads>("integration", "threads", 0, 1024, "",
                                                             "OpenMP threads, 0: all cores"),
@@ -538,7 +538,8 @@ std::string section_list() {
 }
 
 std::string unknown_section_message(std::string_view name) {
-  return fmt::format("unknown section [{}] (allowed: {})", name, section_list());
+  return fmt::format("unknown section [{}] (allowed: {}, and [[stage]] tables)", name,
+                     section_list());
 }
 
 std::string unknown_key_message(std::string_view section, std::string_view name) {
@@ -823,8 +824,10 @@ std::vector<KeyInfo> study_keys() {
   const StageConfig stage_defaults;
   for (const auto& sk : stage_key_table()) {
     const Key<StageConfig>& key = sk.key;
-    std::string kinds = sk.kinds == "all" ? "src, sic, creep, perturb" : std::string(sk.kinds);
-    for (auto& c : kinds) c = c == ' ' && kinds.find(',') == std::string::npos ? ',' : c;
+    std::string kinds;
+    for (char c : sk.kinds == "all" ? std::string_view("src sic creep perturb") : sk.kinds) {
+      kinds += c == ' ' ? std::string(", ") : std::string(1, c);
+    }
     out.push_back({"stage", std::string(key.name), std::string(type_name(key.rule)),
                    value_text(key.rule, stage_defaults), allowed_text(key.rule),
                    std::string(key.unit), std::string(key.doc), kinds});

@@ -41,7 +41,7 @@ struct IntegrationConfig {
 
 // [cell]: the periodic deformable cell (SPEC §5a).
 struct CellConfig {
-  double mass_factor = 1.0;  // M_cell / total grain mass, (0, 1e6]
+  double mass_factor = 0.01;  // M_cell / total grain mass, (0, 1e6]
   bool operator==(const CellConfig&) const = default;
 };
 

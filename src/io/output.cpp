@@ -256,6 +256,10 @@ JsonObject& JsonObject::set(std::string key, JsonObject v) {
   return put(std::move(key), std::make_shared<const JsonObject>(std::move(v)));
 }
 
+JsonObject& JsonObject::set(std::string key, std::vector<JsonObject> v) {
+  return put(std::move(key), std::make_shared<const std::vector<JsonObject>>(std::move(v)));
+}
+
 JsonObject& JsonObject::put(std::string key, Value v) {
   for (auto& [k, value] : members_) {
     if (k == key) {
@@ -313,8 +317,24 @@ void JsonObject::dump_to(std::string& out, int indent, int level) const {
             append_double(out, v);
           else if constexpr (std::is_same_v<T, std::string>)
             out += json_quote(v);
-          else
+          else if constexpr (std::is_same_v<T, std::shared_ptr<const JsonObject>>)
             v->dump_to(out, indent, level + 1);
+          else {
+            out += '[';
+            for (std::size_t k = 0; k < v->size(); ++k) {
+              if (k > 0) out += ',';
+              if (pretty) {
+                out += '\n';
+                out.append(static_cast<std::size_t>(indent) * (level + 2), ' ');
+              }
+              (*v)[k].dump_to(out, indent, level + 2);
+            }
+            if (pretty && !v->empty()) {
+              out += '\n';
+              out += pad;
+            }
+            out += ']';
+          }
         },
         value);
   }

@@ -97,6 +97,7 @@ class JsonObject {
   JsonObject& set(std::string key, std::string v) { return put(std::move(key), std::move(v)); }
   JsonObject& set(std::string key, const char* v) { return put(std::move(key), std::string(v)); }
   JsonObject& set(std::string key, JsonObject v);
+  JsonObject& set(std::string key, std::vector<JsonObject> v);  // an array of objects
   // Every integer type (int, std::int64_t, std::uint64_t, std::size_t, ...).
   template <std::signed_integral T>
   JsonObject& set(std::string key, T v) {
@@ -116,7 +117,8 @@ class JsonObject {
 
  private:
   using Value = std::variant<bool, std::int64_t, std::uint64_t, double, std::string,
-                             std::shared_ptr<const JsonObject>>;
+                             std::shared_ptr<const JsonObject>,
+                             std::shared_ptr<const std::vector<JsonObject>>>;
   JsonObject& put(std::string key, Value v);
   void dump_to(std::string& out, int indent, int level) const;
 

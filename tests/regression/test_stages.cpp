@@ -265,5 +265,32 @@ TEST_F(Stages, InterruptedStageContinuesWithTheSameSteps) {
   EXPECT_EQ(a->grains().sx, cur->grains().sx);
 }
 
+// SPEC §5a: results do not depend on the cell mass within reason. The first
+// SIC state (small load: a nearly elastic response) reached with a light and a
+// heavy cell has the same strains.
+TEST_F(Stages, EquilibriumStatesDoNotDependOnTheCellMass) {
+  ASSERT_TRUE(ok_);
+  std::vector<Strains> got;
+  for (double factor : {0.003, 0.1}) {
+    auto sys = prepared();
+    double total = 0.0;
+    for (double m : sys->grains().mass) total += m;
+    sys->cell().mass = factor * total;
+    const Reference ref = reference(*sys);
+    StageSpec spec;
+    spec.kind = StageKind::sic;
+    spec.dq = 0.05;
+    spec.q_end = 0.05;
+    Recorder rec;
+    StageProgress pr;
+    ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+    ASSERT_EQ(rec.states.size(), 1u);
+    got.push_back(strains(rec.states[0].l1, rec.states[0].l2, ref));
+  }
+  ASSERT_GT(got[0].eps2, 1e-5);  // the load did deform the sample
+  EXPECT_NEAR(got[1].eps2, got[0].eps2, 0.05 * got[0].eps2);
+  EXPECT_NEAR(got[1].eps1, got[0].eps1, 0.05 * got[0].eps2);
+}
+
 }  // namespace
 }  // namespace grains

@@ -1,6 +1,7 @@
 // Unit tests of the study file: defaults, parsing, overrides, round trip
 // through to_toml, and the exact text of every kind of error (src/io/config.*).
 #include <gmock/gmock.h>
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -8,6 +9,7 @@
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -77,7 +79,7 @@ TEST(ConfigDefaults, EqualDocumentedValues) {
   EXPECT_EQ(s.integration.dt_factor, 0.02);
   EXPECT_EQ(s.integration.threads, 0);
   EXPECT_EQ(s.integration.skin, 0.1);
-  EXPECT_EQ(s.cell.mass_factor, 1.0);
+  EXPECT_EQ(s.cell.mass_factor, 0.01);
   EXPECT_EQ(s.preparation.mu, 0.15);
   EXPECT_EQ(s.preparation.phi_gas, 0.2);
   EXPECT_EQ(s.preparation.pressure, 1.0);
@@ -213,6 +215,7 @@ TEST(ConfigToToml, HeaderGivesVersionAndSeedAndEveryKeyIsWritten) {
   EXPECT_THAT(text, HasSubstr("lever_arm = \"radius\""));
   EXPECT_THAT(text, HasSubstr("from = \"\""));
   for (const KeyInfo& key : study_keys()) {
+    if (key.section == "stage") continue;  // no [[stage]] tables in this study
     EXPECT_THAT(text, HasSubstr("\n" + key.name + " = ")) << key.section << "." << key.name;
   }
 }
@@ -255,7 +258,7 @@ TEST(ConfigErrors, WrongTypes) {
 
 TEST(ConfigErrors, OpenBounds) {
   EXPECT_EQ(parse_error("[integration]\ndt_factor = 0\n"),
-            "integration.dt_factor = 0: must be in (0, 0.2]");
+            "integration.dt_factor = 0: must be in (0, 1]");
   EXPECT_EQ(parse_error("[preparation]\nphi_gas = 0.6\n"),
             "preparation.phi_gas = 0.6: must be in (0, 0.5]");
   EXPECT_EQ(parse_error("[cell]\nmass_factor = 0.0\n"),
@@ -275,7 +278,7 @@ TEST(ConfigErrors, UnknownKey) {
 
 TEST(ConfigErrors, UnknownSection) {
   EXPECT_EQ(parse_error("[foo]\nx = 1\n"),
-            "unknown section [foo] (allowed: sample, contact, integration, cell, preparation)");
+            "unknown section [foo] (allowed: sample, contact, integration, cell, preparation, and [[stage]] tables)");
   EXPECT_THAT(parse_error("n = 5\n"), HasSubstr("unknown section [n]"));
 }
 
@@ -309,7 +312,7 @@ TEST(ConfigErrors, OverrideOfUnknownKey) {
             "(allowed in [contact]: kappa, kt_ratio, mu, zeta, lever_arm)");
   EXPECT_EQ(parse_error("", {"foo.x=1"}),
             "override 'foo.x=1': unknown section [foo] "
-            "(allowed: sample, contact, integration, cell, preparation)");
+            "(allowed: sample, contact, integration, cell, preparation, and [[stage]] tables)");
 }
 
 TEST(ConfigErrors, OverrideValuesAreChecked) {
@@ -396,7 +399,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 21u);
+  ASSERT_EQ(keys.size(), 21u + 20u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
@@ -409,6 +412,92 @@ TEST(ConfigKeys, TableDescribesEveryKey) {
   EXPECT_EQ(keys[7].name, "lever_arm");
   EXPECT_EQ(keys[7].type, "string");
   EXPECT_EQ(keys[7].default_value, "\"radius\"");
+}
+
+TEST(ConfigStages, ParsedInOrderWithKindSpecificKeys) {
+  const Study s = parse_study(R"(
+[[stage]]
+kind = "src"
+gamma = 1e-4
+creep_at = [0.01, 0.02]
+resume_after_creep = false
+[[stage]]
+kind = "sic"
+dq = -0.01
+q_min = 0.1
+stress_measure = "nominal"
+[[stage]]
+kind = "perturb"
+f0 = 1e-3
+repeats = 3
+)");
+  ASSERT_EQ(s.stages.size(), 3u);
+  EXPECT_EQ(s.stages[0].kind, "src");
+  EXPECT_EQ(s.stages[0].gamma, 1e-4);
+  EXPECT_EQ(s.stages[0].creep_at, (std::vector<double>{0.01, 0.02}));
+  EXPECT_FALSE(s.stages[0].resume_after_creep);
+  EXPECT_EQ(s.stages[1].dq, -0.01);
+  EXPECT_EQ(s.stages[1].q_min, 0.1);
+  EXPECT_EQ(s.stages[1].stress_measure, "nominal");
+  EXPECT_EQ(s.stages[2].repeats, 3);
+  // Written back and read again: the same study, stage keys included.
+  EXPECT_EQ(parse_study(to_toml(s, "1")), s);
+  // Overrides address a stage by its number.
+  const Study o = parse_study(to_toml(s, "1"), {"stage.1.gamma=1e-5", "stage.3.seed=9"});
+  EXPECT_EQ(o.stages[0].gamma, 1e-5);
+  EXPECT_EQ(o.stages[2].seed, 9);
+}
+
+TEST(ConfigStages, ErrorsNameTheStageAndKey) {
+  EXPECT_EQ(parse_error("[[stage]]\ngamma = 1e-3\n"),
+            "stage.1.kind is missing: must be one of \"src\", \"sic\", \"creep\", \"perturb\"");
+  EXPECT_EQ(parse_error("[[stage]]\nkind = \"shear\"\n"),
+            "stage.1.kind = \"shear\": must be one of \"src\", \"sic\", \"creep\", \"perturb\"");
+  EXPECT_THAT(parse_error("[[stage]]\nkind = \"src\"\n[[stage]]\nkind = \"sic\"\ngamma = 1e-3\n"),
+              HasSubstr("key not used by this kind: 'stage.2.gamma'"));
+  EXPECT_THAT(parse_error("[[stage]]\nkind = \"src\"\nspeed = 1\n"),
+              HasSubstr("unknown key 'stage.1.speed'"));
+  EXPECT_EQ(parse_error("[[stage]]\nkind = \"src\"\ncreep_at = [0.02, 0.01]\n"),
+            "stage.1.creep_at = [0.02, 0.01]: must be a list of increasing numbers, each in (-1, 1)");
+  EXPECT_EQ(parse_error("[[stage]]\nkind = \"src\"\nresume_after_creep = 1\n"),
+            "stage.1.resume_after_creep = 1: must be true or false");
+  EXPECT_EQ(parse_error("[[stage]]\nkind = \"sic\"\ndq = 0\n"),
+            "stage.1.dq = 0: must be nonzero, in [-1, 1]");
+  EXPECT_THAT(parse_error("[stage]\nkind = \"src\"\n"), HasSubstr("[[stage]]"));
+}
+
+// Every [[stage]] key rejects a value outside its range, naming the key.
+TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
+  struct Case {
+    const char* kind;
+    const char* key;
+    const char* value;
+  };
+  const Case cases[] = {
+      {"src", "record_every", "0"},          {"src", "check_every", "0"},
+      {"src", "max_steps_per_state", "0"},   {"src", "tol_force", "0"},
+      {"src", "tol_torque", "2"},            {"src", "tol_stress", "-1"},
+      {"src", "gamma", "0"},                 {"src", "eps2_max", "1"},
+      {"src", "creep_at", "[2]"},            {"src", "snapshot_at", "[-1]"},
+      {"sic", "dq", "1.5"},                  {"sic", "q_max", "-1"},
+      {"sic", "q_min", "101"},               {"sic", "stress_measure", "\"true\""},
+      {"sic", "snapshot_every", "-1"},       {"perturb", "f0", "1.5"},
+      {"perturb", "repeats", "0"},           {"perturb", "seed", "-3"},
+      {"src", "resume_after_creep", "\"yes\""}, {"src", "kind", "\"x\""},
+  };
+  std::set<std::string> covered;
+  for (const Case& c : cases) {
+    const std::string text =
+        std::string_view(c.key) == "kind"
+            ? fmt::format("[[stage]]\nkind = {}\n", c.value)
+            : fmt::format("[[stage]]\nkind = \"{}\"\n{} = {}\n", c.kind, c.key, c.value);
+    const std::string msg = parse_error(text);
+    EXPECT_THAT(msg, HasSubstr(fmt::format("stage.1.{} = ", c.key))) << text;
+    covered.insert(c.key);
+  }
+  for (const KeyInfo& key : study_keys()) {
+    if (key.section == "stage") EXPECT_TRUE(covered.count(key.name)) << key.name << " untested";
+  }
 }
 
 #ifdef GRAINS_SOURCE_DIR

@@ -98,10 +98,10 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
   while (res.steps < params.max_steps) {
     sys.step();
     ++res.steps;
+    check_stable(sys);  // every step: the diagnosis names the first bad state
     const bool check = res.steps % params.check_every == 0;
     const bool record = res.steps % params.record_every == 0;
     if (!check && !record) continue;
-    check_stable(sys);
     const Measurements m = measure(sys, params.pressure);
     if (record && on_record) on_record(m, false);
     if (check && is_equilibrium(m, params.tol)) {

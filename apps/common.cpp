@@ -1,0 +1,83 @@
+// Helpers shared by the subcommands; see common.hpp.
+#include "common.hpp"
+
+#include <unistd.h>
+
+#include <cstdio>
+
+#include "grains/core/error.hpp"
+#include "io/hdf5_sample.hpp"
+#include "io/text_sample.hpp"
+
+namespace fs = std::filesystem;
+
+namespace grains::app {
+
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// Refuses to overwrite unless asked; creates the directory.
+void prepare_output_dir(const fs::path& out, bool force) {
+  if (fs::exists(out)) {
+    if (!fs::is_directory(out)) throw ParameterError("--out " + out.string() + ": exists and is not a directory");
+    if (!fs::is_empty(out)) {
+      if (!force) {
+        throw ParameterError("--out " + out.string() +
+                             ": directory exists and is not empty (use --force to replace it)");
+      }
+      // --force replaces an earlier grains output, never an arbitrary directory.
+      if (!fs::exists(out / "study.toml")) {
+        throw ParameterError("--out " + out.string() +
+                             ": not a grains output directory (no study.toml); --force only "
+                             "replaces those, remove it yourself if that is what you want");
+      }
+      fs::remove_all(out);
+    }
+  }
+  fs::create_directories(out);
+}
+
+SampleState load_sample(const std::string& from) {
+  const fs::path p(from);
+  if (!fs::exists(p)) throw ParameterError("sample.from = \"" + from + "\": file does not exist");
+  if (p.extension() == ".h5") return io::read_sample_h5(p).state;
+  return io::read_text_sample(p);
+}
+
+ContactParams contact_params(const io::Study& s, double mu) {
+  ContactParams c;
+  c.kn = s.contact.kappa * s.preparation.pressure;
+  c.kt = s.contact.kt_ratio * c.kn;
+  c.mu = mu;
+  c.zeta = s.contact.zeta;
+  c.lever_arm = lever_arm_from_string(s.contact.lever_arm);
+  return c;
+}
+
+IntegrationParams integration_params(const io::Study& s) {
+  IntegrationParams ip;
+  ip.dt_factor = s.integration.dt_factor;
+  ip.threads = static_cast<int>(s.integration.threads);
+  ip.skin = s.integration.skin;
+  ip.cell_mass_factor = s.cell.mass_factor;
+  return ip;
+}
+
+io::Attributes model_attributes(const io::Study& s, const System& sys) {
+  return {{"kappa", s.contact.kappa},
+          {"kt_ratio", s.contact.kt_ratio},
+          {"mu", s.contact.mu},
+          {"zeta", s.contact.zeta},
+          {"lever_arm", s.contact.lever_arm},
+          {"pressure", s.preparation.pressure},
+          {"mu_prep", s.preparation.mu},
+          {"dt", sys.dt()},
+          {"dt_factor", s.integration.dt_factor},
+          {"seed", static_cast<std::int64_t>(s.sample.seed)},
+          {"version", std::string(GRAINS_VERSION)}};
+}
+
+
+}  // namespace grains::app

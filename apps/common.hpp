@@ -1,0 +1,54 @@
+// Helpers shared by the subcommands: output directories, samples from files,
+// study -> library parameters, file attributes, the terminal progress line.
+#pragma once
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include "grains/params.hpp"
+#include "grains/sample.hpp"
+#include "grains/system.hpp"
+#include "io/config.hpp"
+#include "io/hdf5_sample.hpp"
+
+namespace grains::app {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0);
+
+// One updating line on a terminal (stderr); nothing when quiet or not a tty.
+class Progress {
+ public:
+  explicit Progress(bool quiet) : on_(!quiet && isatty(fileno(stderr))) {}
+  void update(const std::string& line) {
+    if (!on_) return;
+    std::fprintf(stderr, "\r%-100s", line.c_str());
+    std::fflush(stderr);
+    dirty_ = true;
+  }
+  void done() {
+    if (on_ && dirty_) std::fprintf(stderr, "\n");
+    dirty_ = false;
+  }
+
+ private:
+  bool on_;
+  bool dirty_ = false;
+};
+
+// Refuses to overwrite a non-empty directory unless force, and then only an
+// earlier grains output (one with a study.toml); creates the directory.
+void prepare_output_dir(const std::filesystem::path& out, bool force);
+
+// A .h5 or .txt sample; ParameterError if the file does not exist.
+SampleState load_sample(const std::string& from);
+
+ContactParams contact_params(const io::Study& s, double mu);
+IntegrationParams integration_params(const io::Study& s);
+// Model parameters as root attributes of sample and snapshot files.
+io::Attributes model_attributes(const io::Study& s, const System& sys);
+
+}  // namespace grains::app
