@@ -19,9 +19,10 @@ build: deps $(BUILD)/CMakeCache.txt
 test: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS) -LE validation
 
-# The built-in default job: prepare the default study (1400 disks) into runs/default.
+# The built-in default job (README): prepare 1400 disks, then SRC to eps_2 = 0.03;
+# outputs in results/default (an earlier default run there is replaced).
 run: build
-	$(BUILD)/bin/grains prepare --out runs/default --force
+	$(BUILD)/bin/grains run
 
 bench: build
 	$(BUILD)/bin/grains bench --sample ../shared/bench/dense_5600.txt --steps 20000 --threads 1

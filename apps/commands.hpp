@@ -34,6 +34,7 @@ struct RunOptions {
   bool force = false;
   bool quiet = false;
   std::uint64_t interrupt_after = 0;   // testing: behave as if interrupted at that step
+  double checkpoint_every = 600.0;     // wall seconds between periodic checkpoints
 };
 int run(const RunOptions& o);
 
@@ -41,6 +42,7 @@ struct ResumeOptions {
   std::string dir;
   bool quiet = false;
   std::uint64_t interrupt_after = 0;
+  double checkpoint_every = 600.0;
 };
 int resume(const ResumeOptions& o);
 

@@ -35,6 +35,8 @@ int main(int argc, char** argv) {
   cmd_run->add_flag("--quiet,-q", run.quiet, "no progress line (log.txt still gets it)");
   cmd_run->add_option("--interrupt-after", run.interrupt_after,
                       "testing: stop as on SIGINT once the run reaches that step");
+  cmd_run->add_option("--checkpoint-every", run.checkpoint_every,
+                      "wall-clock seconds between periodic checkpoints")->default_val(600);
 
   grains::app::ResumeOptions resume;
   auto* cmd_resume = app.add_subcommand("resume", "continue an interrupted run from its checkpoint");
@@ -42,6 +44,8 @@ int main(int argc, char** argv) {
   cmd_resume->add_flag("--quiet,-q", resume.quiet, "no progress line");
   cmd_resume->add_option("--interrupt-after", resume.interrupt_after,
                          "testing: stop as on SIGINT once the run reaches that step");
+  cmd_resume->add_option("--checkpoint-every", resume.checkpoint_every,
+                         "wall-clock seconds between periodic checkpoints")->default_val(600);
 
   grains::app::BenchOptions bench;
   auto* cmd_bench = app.add_subcommand("bench", "throughput benchmark of shared/bench/README.md");

@@ -127,12 +127,18 @@ std::string duration_text(double s) {
 
 class Runner final : public StageObserver {
  public:
-  Runner(fs::path out, io::Study study, bool quiet, std::uint64_t interrupt_after)
+  Runner(fs::path out, io::Study study, bool quiet, std::uint64_t interrupt_after,
+         double checkpoint_every)
       : out_(std::move(out)),
         study_(std::move(study)),
         quiet_(quiet),
         interrupt_after_(interrupt_after),
-        progress_(quiet) {}
+        progress_(quiet),
+        checkpoint_seconds_(checkpoint_every) {
+    if (!(checkpoint_every > 0.0)) {
+      throw ParameterError(fmt::format("--checkpoint-every = {}: must be > 0 (seconds)", checkpoint_every));
+    }
+  }
 
   int fresh();
   int resume();
@@ -201,7 +207,7 @@ class Runner final : public StageObserver {
   double wall_before_ = 0.0;  // wall seconds of earlier sessions of this run
   Clock::time_point t0_ = Clock::now();
   Clock::time_point last_checkpoint_ = Clock::now();
-  double checkpoint_seconds_ = 600.0;
+  double checkpoint_seconds_;
   Clock::time_point last_log_ = Clock::now() - std::chrono::hours(1);
   std::string last_line_;
   bool preparing_ = false;
@@ -575,6 +581,10 @@ int Runner::finish() {
   fs::remove(out_ / "checkpoint.h5", ec);
   say(fmt::format("done in {:.1f} s; outputs in {}", wall_before_ + seconds_since(t0_),
                   out_.string()));
+  for (std::size_t k = 0; k < study_.stages.size(); ++k) {
+    const fs::path png = out_ / fmt::format("stage{}_{}.png", k + 1, study_.stages[k].kind);
+    if (fs::exists(png)) say(fmt::format("plot of stage {}: {}", k + 1, png.string()));
+  }
   if (log_) std::fclose(log_);
   log_ = nullptr;
   return 0;
@@ -705,7 +715,7 @@ int run(const RunOptions& o) {
   // The default job replaces its own earlier output; anything else needs --force.
   prepare_output_dir(out, o.force || (is_default && o.out.empty()));
   SignalScope signals;
-  Runner r(out, std::move(study), o.quiet, o.interrupt_after);
+  Runner r(out, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every);
   return r.fresh();
 }
 
@@ -722,10 +732,10 @@ int resume(const ResumeOptions& o) {
     }
     // Interrupted before the first checkpoint: start again, same study.
     prepare_output_dir(dir, true);
-    Runner r(dir, std::move(study), o.quiet, o.interrupt_after);
+    Runner r(dir, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every);
     return r.fresh();
   }
-  Runner r(dir, std::move(study), o.quiet, o.interrupt_after);
+  Runner r(dir, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every);
   return r.resume();
 }
 
