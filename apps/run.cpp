@@ -457,7 +457,7 @@ int Runner::prepare() {
   const PreparationResult res = prepare_isotropic(*sys_, pp,
                                                   [&](const Measurements& m, bool) {
     table.row(io::measurement_row(m));
-    if (g_signal != 0) throw Interrupted{};
+    if (g_signal != 0 || (interrupt_after_ > 0 && m.step >= interrupt_after_)) throw Interrupted{};
     const double sec = seconds_since(t0);
     progress_.update(fmt::format("prepare  step {:>9}  phi {:.4f}  p {:.4f}  fmax {:.2e}  {:.3g} p-steps/s",
                                  m.step, m.phi, m.p, m.fmax,

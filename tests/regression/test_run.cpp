@@ -9,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -158,13 +159,19 @@ TEST_F(Run, InterruptedAndResumedRunsWriteTheSameBytes) {
       static_cast<long>(prep + 0.5 * stage[0]), static_cast<long>(prep + stage[0] + stage[1] / 3),
       static_cast<long>(prep + stage[0] + 2 * stage[1] / 3),
       static_cast<long>(prep + stage[0] + stage[1] + stage[2] / 2)};
-  Result r = grains("run study.toml --out cut -q --interrupt-after " + std::to_string(points[0]));
+  // First inside the preparation (no checkpoint yet: resume starts it again).
+  Result r = grains("run study.toml --out cut -q --interrupt-after 2000");
+  ASSERT_EQ(r.code, 130) << r.err;
+  EXPECT_NE(r.err.find("interrupted during the preparation"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(root_ / "cut" / "checkpoint.h5"));
+  r = grains("resume cut -q --interrupt-after " + std::to_string(points[0]));
   ASSERT_EQ(r.code, 130) << r.err;
   EXPECT_NE(r.err.find("grains resume cut"), std::string::npos) << r.err;
   EXPECT_TRUE(fs::exists(root_ / "cut" / "checkpoint.h5"));
   EXPECT_TRUE(fs::exists(root_ / "cut" / "series.csv.partial"));
   for (std::size_t k = 1; k < points.size(); ++k) {
-    r = grains("resume cut -q --interrupt-after " + std::to_string(points[k]));
+    // Periodic checkpoints (every 0.2 s here) must not change the run either.
+    r = grains("resume cut -q --checkpoint-every 0.2 --interrupt-after " + std::to_string(points[k]));
     ASSERT_EQ(r.code, 130) << points[k] << ": " << r.err;
   }
   r = grains("resume cut -q");
@@ -208,6 +215,20 @@ class RunInput : public Run {
     std::ofstream(root_ / "study.toml") << kStudy;
   }
 };
+
+// [sample] from: the stages start on a prepared sample, without a preparation.
+TEST_F(RunInput, StagesStartFromASampleFile) {
+  Result r = grains("prepare --out prep -q --set sample.n=100");
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ofstream(root_ / "from.toml") << "[sample]\nfrom = \"prep/sample.h5\"\n"
+                                     << "[[stage]]\nkind = \"sic\"\ndq = 0.05\nq_max = 0.1\n";
+  r = grains("run from.toml --out fromrun -q");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_FALSE(fs::exists(root_ / "fromrun" / "preparation.csv"));
+  const std::string states = slurp(root_ / "fromrun" / "states.csv");
+  EXPECT_EQ(std::count(states.begin(), states.end(), '\n'), 3);  // header + q = 0.05, 0.1
+  EXPECT_NE(slurp(root_ / "fromrun" / "summary.json").find("\"n\": 100"), std::string::npos);
+}
 
 TEST_F(RunInput, ExistingDirectoryIsRefusedWithoutForce) {
   fs::create_directories(root_ / "taken");
