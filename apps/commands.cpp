@@ -34,15 +34,7 @@ int prepare(const PrepareOptions& o) {
                                             study.preparation.phi_gas,
                                             static_cast<std::uint64_t>(study.sample.seed))
                                  : load_sample(study.sample.from);
-  PreparationParams pp;
-  pp.pressure = study.preparation.pressure;
-  pp.mu_prep = study.preparation.mu;
-  pp.mu_test = study.contact.mu;
-  pp.tol = {study.preparation.tol_force, study.preparation.tol_torque, study.preparation.tol_stress};
-  pp.max_steps = static_cast<std::uint64_t>(study.preparation.max_steps);
-  pp.check_every = static_cast<std::uint64_t>(study.preparation.check_every);
-  pp.record_every = static_cast<std::uint64_t>(study.preparation.record_every);
-  pp.validate();
+  const PreparationParams pp = preparation_params(study);
 
   const fs::path out(o.out);
   prepare_output_dir(out, o.force);

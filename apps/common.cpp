@@ -56,6 +56,19 @@ ContactParams contact_params(const io::Study& s, double mu) {
   return c;
 }
 
+PreparationParams preparation_params(const io::Study& s) {
+  PreparationParams pp;
+  pp.pressure = s.preparation.pressure;
+  pp.mu_prep = s.preparation.mu;
+  pp.mu_test = s.contact.mu;
+  pp.tol = {s.preparation.tol_force, s.preparation.tol_torque, s.preparation.tol_stress};
+  pp.max_steps = static_cast<std::uint64_t>(s.preparation.max_steps);
+  pp.check_every = static_cast<std::uint64_t>(s.preparation.check_every);
+  pp.record_every = static_cast<std::uint64_t>(s.preparation.record_every);
+  pp.validate();
+  return pp;
+}
+
 IntegrationParams integration_params(const io::Study& s) {
   IntegrationParams ip;
   ip.dt_factor = s.integration.dt_factor;

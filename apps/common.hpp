@@ -9,6 +9,7 @@
 #include <string>
 
 #include "grains/params.hpp"
+#include "grains/protocols/preparation.hpp"
 #include "grains/sample.hpp"
 #include "grains/system.hpp"
 #include "io/config.hpp"
@@ -47,6 +48,8 @@ void prepare_output_dir(const std::filesystem::path& out, bool force);
 SampleState load_sample(const std::string& from);
 
 ContactParams contact_params(const io::Study& s, double mu);
+// The [preparation] section as library parameters (validated).
+PreparationParams preparation_params(const io::Study& s);
 IntegrationParams integration_params(const io::Study& s);
 // Model parameters as root attributes of sample and snapshot files.
 io::Attributes model_attributes(const io::Study& s, const System& sys);

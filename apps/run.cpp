@@ -444,14 +444,7 @@ int Runner::prepare() {
   sys_ = std::make_unique<System>(gas, contact_params(s, s.preparation.mu), integration_params(s));
   say(fmt::format("preparation of {} disks, dt = {:.4g}, {} thread(s), output {}",
                   sys_->grains().size(), sys_->dt(), sys_->threads(), out_.string()));
-  PreparationParams pp;
-  pp.pressure = s.preparation.pressure;
-  pp.mu_prep = s.preparation.mu;
-  pp.mu_test = s.contact.mu;
-  pp.tol = {s.preparation.tol_force, s.preparation.tol_torque, s.preparation.tol_stress};
-  pp.max_steps = static_cast<std::uint64_t>(s.preparation.max_steps);
-  pp.check_every = static_cast<std::uint64_t>(s.preparation.check_every);
-  pp.record_every = static_cast<std::uint64_t>(s.preparation.record_every);
+  const PreparationParams pp = preparation_params(s);
   io::CsvWriter table(out_ / "preparation.csv", io::measurement_columns());
   const auto t0 = Clock::now();
   const PreparationResult res = prepare_isotropic(*sys_, pp,

@@ -343,6 +343,19 @@ double as_double(const AttributeValue& v) {
 }
 
 
+// Opens an existing HDF5 file read-only; plain messages for a missing or
+// unreadable file and for a file that is not HDF5 (HDF5's own are obscure).
+Hid open_for_reading(const Context& ctx, const fs::path& path) {
+  if (::access(path.c_str(), R_OK) != 0)
+    ctx.fail(fmt::format("cannot open: {}", std::strerror(errno)));
+  init_hdf5();
+  if (H5Fis_hdf5(path.c_str()) <= 0) {
+    H5Eclear2(H5E_DEFAULT);
+    ctx.fail("not an HDF5 file");
+  }
+  return ctx.own(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
+}
+
 herr_t collect_link(hid_t, const char* name, const H5L_info_t*, void* data) {
   static_cast<std::vector<std::string>*>(data)->emplace_back(name);
   return 0;
@@ -390,14 +403,7 @@ void write_arrays_h5(const fs::path& path, const Arrays& arrays, const Attribute
 
 ArraysFile read_arrays_h5(const fs::path& path) {
   const Context ctx(path);
-  if (::access(path.c_str(), R_OK) != 0)
-    ctx.fail(fmt::format("cannot open: {}", std::strerror(errno)));
-  init_hdf5();
-  if (H5Fis_hdf5(path.c_str()) <= 0) {
-    H5Eclear2(H5E_DEFAULT);
-    ctx.fail("not an HDF5 file");
-  }
-  Hid file = ctx.own(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
+  Hid file = open_for_reading(ctx, path);
   const hid_t f = file.get();
   ArraysFile out;
   std::vector<std::string> names;
@@ -456,15 +462,7 @@ void write_sample_h5(const fs::path& path, const SampleState& s, const Attribute
 
 SampleFile read_sample_h5(const fs::path& path) {
   const Context ctx(path);
-  // HDF5's own message for a missing file is obscure; say it plainly first.
-  if (::access(path.c_str(), R_OK) != 0)
-    ctx.fail(fmt::format("cannot open: {}", std::strerror(errno)));
-  init_hdf5();
-  if (H5Fis_hdf5(path.c_str()) <= 0) {
-    H5Eclear2(H5E_DEFAULT);
-    ctx.fail("not an HDF5 file");
-  }
-  Hid file = ctx.own(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
+  Hid file = open_for_reading(ctx, path);
   const hid_t f = file.get();
 
   SampleFile out;
