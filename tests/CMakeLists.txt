@@ -31,6 +31,7 @@ grains_test(physics_tests
   physics/test_periodic.cpp
   physics/test_stress.cpp
   physics/test_domains.cpp
+  physics/test_walls.cpp
 )
 
 grains_test(regression_tests

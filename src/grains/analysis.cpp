@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "grains/core/vec2.hpp"
@@ -40,8 +41,38 @@ ContactData contact_data(const System& sys) {
   return cd;
 }
 
+WallContactData wall_contact_data(const System& sys) {
+  WallContactData wd;
+  const Cell& cell = sys.cell();
+  if (!cell.walls) return wd;
+  const Grains& g = sys.grains();
+  const double mu = sys.contact().wall_mu;
+  for (std::uint32_t k = 0; k < g.size(); ++k) {
+    const double pos[2] = {cell.length[0] * g.sx[k], cell.length[1] * g.sy[k]};
+    const double v[2] = {g.ux[k], g.uy[k]};
+    for (int w = 0; w < 4; ++w) {
+      const int a = wall_axis(w);
+      const double d = wall_sign(w) * (pos[a] - cell.wall[w].position);
+      const double h = g.radius[k] - d;
+      if (!(h > 0.0)) continue;
+      const double vn = wall_sign(w) * (v[a] - cell.wall[w].velocity);
+      const double c = 2.0 * sys.contact().zeta * std::sqrt(sys.contact().kn * g.mass[k]);
+      wd.grain.push_back(k);
+      wd.wall.push_back(w);
+      wd.h.push_back(h);
+      wd.d.push_back(d);
+      wd.fn_el.push_back(sys.contact().kn * h);
+      wd.fn_v.push_back(-c * vn);
+      wd.ft.push_back(g.wall_ft[w][k]);
+      wd.sliding.push_back(mu > 0.0 && std::abs(g.wall_ft[w][k]) >= mu * sys.contact().kn * h);
+    }
+  }
+  return wd;
+}
+
 std::vector<std::uint8_t> find_rattlers(std::size_t n, const std::vector<std::uint32_t>& ci,
-                                        const std::vector<std::uint32_t>& cj) {
+                                        const std::vector<std::uint32_t>& cj,
+                                        const std::vector<std::uint32_t>* wall_degree) {
   std::vector<std::uint32_t> degree(n, 0), start(n + 1, 0), adj(2 * ci.size());
   for (std::size_t c = 0; c < ci.size(); ++c) {
     ++start[ci[c] + 1];
@@ -56,7 +87,7 @@ std::vector<std::uint8_t> find_rattlers(std::size_t n, const std::vector<std::ui
   std::vector<std::uint8_t> rattler(n, 0);
   std::vector<std::uint32_t> stack;
   for (std::size_t k = 0; k < n; ++k) {
-    degree[k] = start[k + 1] - start[k];
+    degree[k] = start[k + 1] - start[k] + (wall_degree ? (*wall_degree)[k] : 0u);
     if (degree[k] < 2) {
       rattler[k] = 1;
       stack.push_back(static_cast<std::uint32_t>(k));
@@ -111,6 +142,30 @@ Measurements measure(const System& sys, double pressure) {
     d_yy += fd.y * r.y;
     sliding += cd.sliding[c];
   }
+  // Grain-wall contacts: forces on the grains, their share of the stress (the
+  // branch from the contact point on the wall to the centre is d n_w), and the
+  // elastic normal force on each wall.
+  const WallContactData wd = wall_contact_data(sys);
+  std::vector<std::uint32_t> wall_degree(n, 0);
+  double wall_f[4] = {0.0, 0.0, 0.0, 0.0};
+  for (std::size_t c = 0; c < wd.grain.size(); ++c) {
+    const std::uint32_t k = wd.grain[c];
+    const int w = wd.wall[c], a = wall_axis(w);
+    const Vec2 nw = a == 0 ? Vec2{wall_sign(w), 0.0} : Vec2{0.0, wall_sign(w)};
+    const Vec2 fe = wd.fn_el[c] * nw + wd.ft[c] * perp(nw);
+    const Vec2 fd = fe + wd.fn_v[c] * nw;
+    const Vec2 r = wd.d[c] * nw;
+    fx[k] += fe.x;
+    fy[k] += fe.y;
+    tq[k] -= (cp ? g.radius[k] - 0.5 * wd.h[c] : g.radius[k]) * wd.ft[c];
+    s_xx += fe.x * r.x;
+    s_yy += fe.y * r.y;
+    s_xy += 0.5 * (fe.x * r.y + fe.y * r.x);
+    d_xx += fd.x * r.x;
+    d_yy += fd.y * r.y;
+    wall_f[w] += wd.fn_el[c];
+    ++wall_degree[k];
+  }
   double ekin = 0.0, solid = 0.0, f2 = 0.0, fmax = 0.0, tmax = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
     d_xx += g.mass[k] * g.ux[k] * g.ux[k];
@@ -123,12 +178,12 @@ Measurements measure(const System& sys, double pressure) {
     fmax = std::max(fmax, std::sqrt(f));
     tmax = std::max(tmax, std::abs(tq[k]));
   }
-  const double area = cell.area();
+  const double area = cell.box_area();
   Measurements m;
   m.step = sys.steps();
   m.time = sys.time();
-  m.l1 = cell.length[0];
-  m.l2 = cell.length[1];
+  m.l1 = cell.box(0);
+  m.l2 = cell.box(1);
   m.phi = solid / area;
   m.sigma1 = s_xx / area;
   m.sigma2 = s_yy / area;
@@ -141,17 +196,40 @@ Measurements measure(const System& sys, double pressure) {
   m.contacts = cd.i.size();
   m.sliding = sliding;
   m.xs = m.contacts ? static_cast<double>(sliding) / static_cast<double>(m.contacts) : 0.0;
-  const std::vector<std::uint8_t> rattler = find_rattlers(n, cd.i, cd.j);
-  std::size_t nr = 0, backbone = 0;
+  const std::vector<std::uint8_t> rattler = find_rattlers(n, cd.i, cd.j, &wall_degree);
+  std::size_t nr = 0, backbone = 0, wall_backbone = 0;
   for (auto r : rattler) nr += r;
   for (std::size_t c = 0; c < cd.i.size(); ++c) backbone += !rattler[cd.i[c]] && !rattler[cd.j[c]];
+  for (std::size_t c = 0; c < wd.grain.size(); ++c) wall_backbone += !rattler[wd.grain[c]];
   m.rattlers = nr;
   m.x0 = static_cast<double>(nr) / static_cast<double>(n);
-  m.z = n > nr ? 2.0 * static_cast<double>(backbone) / static_cast<double>(n - nr) : 0.0;
+  const double nnr = static_cast<double>(n - nr);
+  m.z_inner = n > nr ? 2.0 * static_cast<double>(backbone) / nnr : 0.0;
+  m.z = n > nr ? (2.0 * static_cast<double>(backbone) + static_cast<double>(wall_backbone)) / nnr : 0.0;
+  m.wall_contacts = wd.grain.size();
+  if (cell.walls) {
+    m.sigma1_wall = 0.5 * (wall_f[kLeft] + wall_f[kRight]) / cell.box(1);
+    m.sigma2_wall = 0.5 * (wall_f[kBottom] + wall_f[kTop]) / cell.box(0);
+  } else {
+    m.sigma1_wall = m.sigma2_wall = std::numeric_limits<double>::quiet_NaN();
+  }
   m.ec = ekin / static_cast<double>(n) / pressure;
   m.f2 = std::sqrt(f2 / static_cast<double>(n)) / pressure;
   m.fmax = fmax / pressure;
   m.torque_max = tmax / pressure;
+  if (cell.walls) {
+    // Each stress-controlled wall: elastic force of the grains against the
+    // applied force (target stress times the current face length).
+    for (int w = 0; w < 4; ++w) {
+      const Wall& wl = cell.wall[w];
+      if (wl.control != AxisControl::stress) continue;
+      const double applied = wl.target_stress * cell.box(1 - wall_axis(w));
+      const double err = applied != 0.0 ? std::abs(wall_f[w] - applied) / std::abs(applied)
+                                        : std::abs(wall_f[w]) / (pressure * cell.box(1 - wall_axis(w)));
+      m.stress_error = std::max(m.stress_error, err);
+    }
+    return m;
+  }
   const double sig[2] = {m.sigma1, m.sigma2};
   for (int a = 0; a < 2; ++a) {
     if (cell.control[a] != AxisControl::stress) continue;

@@ -29,7 +29,11 @@ struct Measurements {
   std::size_t contacts = 0;                 // pairs with h > 0
   std::size_t sliding = 0;                  // contacts at the Coulomb limit
   std::size_t rattlers = 0;
-  double z = 0.0;    // 2 (contacts between non-rattlers) / (non-rattlers)
+  double z = 0.0;    // contacts per non-rattler: 2 per grain-grain contact between
+                     // non-rattlers, plus 1 per grain-wall contact of a non-rattler
+  double z_inner = 0.0;      // the same without wall contacts (= z without walls)
+  std::size_t wall_contacts = 0;
+  double sigma1_wall = 0.0, sigma2_wall = 0.0;  // from the wall forces (NaN without walls)
   double x0 = 0.0;   // rattler fraction
   double xs = 0.0;   // sliding fraction of the contacts
   double ec = 0.0;   // kinetic energy per grain / (a^2 P)
@@ -46,10 +50,12 @@ Measurements measure(const System& sys, double pressure = 1.0);
 bool is_equilibrium(const Measurements& m, const EquilibriumTolerances& tol);
 
 // Rattlers: repeatedly remove grains with fewer than 2 force-carrying contacts
-// among the remaining ones. Contacts are pairs (i[c], j[c]) of indices < n.
-// Returns a flag per grain.
+// among the remaining ones. Contacts are pairs (i[c], j[c]) of indices < n;
+// wall_degree (optional) counts each grain's contacts with walls, which are
+// never removed. Returns a flag per grain.
 std::vector<std::uint8_t> find_rattlers(std::size_t n, const std::vector<std::uint32_t>& ci,
-                                        const std::vector<std::uint32_t>& cj);
+                                        const std::vector<std::uint32_t>& cj,
+                                        const std::vector<std::uint32_t>* wall_degree = nullptr);
 
 // Per-contact data of the current state (for files and pictures), in the
 // System's internal grain indices.
@@ -60,5 +66,14 @@ struct ContactData {
   std::vector<std::uint8_t> sliding;
 };
 ContactData contact_data(const System& sys);
+
+// Grain-wall contacts (h > 0) of the current state, internal grain indices.
+struct WallContactData {
+  std::vector<std::uint32_t> grain;
+  std::vector<int> wall;  // kLeft ... kTop
+  std::vector<double> fn_el, fn_v, ft, h, d;  // d: distance of the centre from the wall
+  std::vector<std::uint8_t> sliding;
+};
+WallContactData wall_contact_data(const System& sys);
 
 }  // namespace grains

@@ -92,6 +92,50 @@ inline PairForce contact_force(Vec2 rij, double d2, double ri, double rj, Vec2 d
   return f;
 }
 
+// Grain-wall contact (SPEC §5b): the law above with the wall as partner i, of
+// zero radius and no rotation, at the foot of the grain on the wall: nw is the
+// wall's inward normal (from the wall to the grain), d the distance of the
+// grain centre from the wall (h = r - d), dv the grain's velocity relative to
+// the wall, c = 2 zeta sqrt(kn m) with the grain's mass. Force on the grain:
+// (fn_el + fn_v) nw + ft t; torque -lj ft. Valid for any d < r, also d <= 0.
+template <LeverArm Lever>
+inline PairForce wall_force(Vec2 nw, double d, double r, Vec2 dv_half, Vec2 dv_pred,
+                            double w_grain, double kn, double kt, double mu, double c, double dt,
+                            double& ft) {
+  PairForce f;
+  f.n = nw;
+  f.h = r - d;
+  f.touching = true;
+  const Vec2 t = perp(nw);
+  f.li = 0.0;
+  f.lj = Lever == LeverArm::contact_point ? r - 0.5 * f.h : r;
+  f.fn_el = kn * f.h;
+  const double vn = dot(dv_pred, nw);
+  f.fn_v = -c * vn;
+  const double avn = std::abs(vn) * dt;
+  if (f.h < 0.5 * avn) f.fn_v *= 0.5 + f.h / avn;
+  const double vt = dot(dv_half, t) - w_grain * f.lj;
+  double trial = ft - kt * vt * dt;
+  const double limit = mu * f.fn_el;
+  if (std::abs(trial) > limit) {
+    trial = std::copysign(limit, trial);
+    f.sliding = limit > 0.0;  // a frictionless wall has no tangential force, not a sliding one
+  }
+  ft = trial;
+  f.ft = trial;
+  return f;
+}
+
+// Viscous share of a grain apart from a wall (gap d - r >= 0) that touched it
+// during part of the step (approaching or just separated): weight
+// 1/2 + (r - d)/(|v_n| dt) when positive, as boundary_viscous_force.
+inline double wall_boundary_viscous_force(Vec2 nw, double d, double r, Vec2 dv_pred, double c,
+                                          double dt) {
+  const double vn = dot(dv_pred, nw);
+  const double w = 0.5 + (r - d) / (std::abs(vn) * dt);
+  return w > 0.0 ? -w * c * vn : 0.0;
+}
+
 // Necessary condition for a pair that is apart (gap = |rij| - rsum >= 0) to be
 // within |dv| dt / 2 of touching: (d^2 - rsum^2) < 2 d |dv| dt / 2, squared.
 // vbound2 is an upper bound of |dv|^2.

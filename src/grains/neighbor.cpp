@@ -39,6 +39,7 @@ void System::sort_grains(const std::vector<std::uint32_t>& order) {
                   &g_.inv_inertia}) {
     permute(*v, order, tmp);
   }
+  for (auto& v : g_.wall_ft) permute(v, order, tmp);
   std::vector<std::uint32_t>& itmp = sort_itmp_;
   permute(g_.id, order, itmp);
   std::vector<std::uint32_t>& inv = sort_inv_;
@@ -237,6 +238,8 @@ void System::derive_pair_data() {
   build_domains();
   const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;
   block_kinetic_.assign(4 * nrb, 0.0);
+  block_wall_.assign(4 * nrb, 0.0);
+  block_wall_flags_.assign(nrb, 0u);
   block_umax_.resize((n + kGrainBlock - 1) / kGrainBlock);
   block_vmax_.resize((n + kGrainBlock - 1) / kGrainBlock);
 }

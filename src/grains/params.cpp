@@ -23,6 +23,7 @@ void ContactParams::validate() const {
   require(std::isfinite(kt) && kt >= 0.0, "contact.kt", kt, ">= 0");
   require(std::isfinite(mu) && mu >= 0.0, "contact.mu", mu, ">= 0");
   require(zeta >= 0.0 && zeta <= 1.0, "contact.zeta", zeta, "in [0, 1]");
+  require(std::isfinite(wall_mu) && wall_mu >= 0.0, "contact.wall_mu", wall_mu, ">= 0");
 }
 
 void IntegrationParams::validate() const {

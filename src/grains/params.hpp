@@ -23,6 +23,7 @@ struct ContactParams {
   double mu = 0.5;    // Coulomb friction coefficient
   double zeta = 1.0;  // normal viscous damping, fraction of critical, [0, 1]
   LeverArm lever_arm = LeverArm::radius;
+  double wall_mu = 0.0;  // grain-wall friction (walls only; 0: frictionless walls)
   void validate() const;
 };
 

@@ -58,12 +58,54 @@ void SampleState::validate() const {
   }
   require(std::min(lx, ly) > 4.0 * rmax, "sample.cell", std::min(lx, ly),
           "larger than 4 times the largest radius");
+  if (walls) {
+    const double len[2] = {lx, ly};
+    for (int a = 0; a < 2; ++a) {
+      const double lo = wall_position[2 * a], hi = wall_position[2 * a + 1];
+      const std::string name = a == 0 ? "sample.walls.left/right" : "sample.walls.bottom/top";
+      require(std::isfinite(lo) && std::isfinite(hi) && 0.0 < lo && lo < hi && hi < len[a], name,
+              lo, "0 < lower < upper < container side " + format_value(len[a]));
+    }
+    for (std::size_t k = 0; k < n; ++k) {
+      if (!(x[k] > wall_position[0] && x[k] < wall_position[1] && y[k] > wall_position[2] &&
+            y[k] < wall_position[3])) {
+        require(false, "sample.position[" + std::to_string(k) + "]", x[k],
+                "inside the walls (centre between left/right and bottom/top)");
+      }
+    }
+  }
 }
 
 std::vector<double> random_radii(std::size_t n, Random& rng) {
   std::vector<double> r(n);
   for (auto& v : r) v = 0.5 * rng.uniform(0.5, 1.0);
   return r;
+}
+
+SampleState make_gas_in_walls(std::size_t n, double phi, std::uint64_t seed, double margin) {
+  require(margin > 0.0 && margin <= 10.0, "margin", margin, "in (0, 10]");
+  SampleState s = make_gas(n, phi, seed);
+  double lo[2] = {1e300, 1e300}, hi[2] = {-1e300, -1e300};
+  for (std::size_t k = 0; k < s.size(); ++k) {
+    const double r = s.radius[k];
+    lo[0] = std::min(lo[0], s.x[k] - r);
+    hi[0] = std::max(hi[0], s.x[k] + r);
+    lo[1] = std::min(lo[1], s.y[k] - r);
+    hi[1] = std::max(hi[1], s.y[k] + r);
+  }
+  const double m = margin * std::max(hi[0] - lo[0], hi[1] - lo[1]);
+  for (std::size_t k = 0; k < s.size(); ++k) {
+    s.x[k] += m - lo[0];
+    s.y[k] += m - lo[1];
+  }
+  s.walls = true;
+  s.lx = hi[0] - lo[0] + 2.0 * m;
+  s.ly = hi[1] - lo[1] + 2.0 * m;
+  s.wall_position[0] = m;
+  s.wall_position[1] = m + hi[0] - lo[0];
+  s.wall_position[2] = m;
+  s.wall_position[3] = m + hi[1] - lo[1];
+  return s;
 }
 
 SampleState make_gas(std::size_t n, double phi, std::uint64_t seed) {

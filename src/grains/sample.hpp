@@ -19,6 +19,12 @@ struct SampleState {
   std::vector<double> contact_ft;
   double time = 0.0;
   std::uint64_t steps = 0;
+  // Rigid walls (SPEC §5b); none for a periodic sample. [0, lx) x [0, ly] is
+  // then the fixed container and the walls (left, right, bottom, top) lie inside
+  // it, at least a neighbour cutoff from its edges.
+  bool walls = false;
+  double wall_position[4] = {0.0, 0.0, 0.0, 0.0};
+  double wall_velocity[4] = {0.0, 0.0, 0.0, 0.0};
 
   std::size_t size() const { return radius.size(); }
   // Zero velocities, angles and contacts for n grains (positions, radii untouched).
@@ -35,6 +41,10 @@ std::vector<double> random_radii(std::size_t n, Random& rng);
 // (random sequential addition, largest disks first). Throws ParameterError if
 // n < 2 or phi is outside (0, 0.5].
 SampleState make_gas(std::size_t n, double phi, std::uint64_t seed);
+
+// The same gas between four walls: the walls touch the outermost grains, the
+// container exceeds the box by `margin` times its side on every edge.
+SampleState make_gas_in_walls(std::size_t n, double phi, std::uint64_t seed, double margin = 0.25);
 
 // Mass and moment of inertia of homogeneous disks (SPEC §2): m = (d/a)^2, I = m d^2 / 8.
 inline double disk_mass(double radius) { return 4.0 * radius * radius; }

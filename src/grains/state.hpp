@@ -24,12 +24,36 @@ struct Grains {
   std::vector<double> ext_fx, ext_fy;  // constant external forces (perturbation tests)
   std::vector<double> radius, mass, inv_mass, inv_inertia;
   std::vector<std::uint32_t> id;       // stable id: index in the input order
+  // Tangential history of each grain's contact with each wall (kLeft ... kTop);
+  // stays 0 without walls or without wall friction.
+  std::vector<double> wall_ft[4];
 
   std::size_t size() const { return radius.size(); }
   void resize(std::size_t n);
 };
 
 enum class AxisControl { strain, stress };
+
+// The four walls of a box (SPEC §5b), and the axis each moves along.
+enum WallId : int { kLeft = 0, kRight = 1, kBottom = 2, kTop = 3 };
+inline int wall_axis(int w) { return w / 2; }
+// +1 for the left and bottom walls (their inward normal points along +axis), -1 else.
+inline double wall_sign(int w) { return w % 2 == 0 ? 1.0 : -1.0; }
+
+// A rigid wall moving only along its normal. Strain control: it moves at the
+// prescribed velocity; stress control: M x'' = (target * face length - force)
+// along its inward normal, face length the current distance between the two
+// walls of the other axis.
+struct Wall {
+  double position = 0.0;      // coordinate along its axis (x: left/right, y: bottom/top)
+  double velocity = 0.0;
+  double acceleration = 0.0;
+  double vpred = 0.0;         // predicted velocity at the force evaluation
+  AxisControl control = AxisControl::strain;
+  double target_stress = 0.0;
+  double mass = 1.0;
+  double force = 0.0;         // normal force of the grains on it (elastic + viscous), pushing outward
+};
 
 // Rectangular periodic cell; axis 0 = "1" (lateral), axis 1 = "2" (axial).
 struct Cell {
@@ -39,7 +63,57 @@ struct Cell {
   AxisControl control[2] = {AxisControl::strain, AxisControl::strain};
   double target_stress[2] = {0.0, 0.0};  // sigma^ext of a stress-controlled side
   double mass = 1.0;                     // M_cell
+  // Boundary: periodic (the cell deforms), or walls: the cell is then a fixed
+  // container (strain controlled at rest, larger than the box by a margin, so
+  // that no pair ever sees a periodic image) and the four walls bound the grains.
+  bool walls = false;
+  Wall wall[4];
   double area() const { return length[0] * length[1]; }
+  // Side a of the sample: the cell side, or the distance between the walls of axis a.
+  double box(int a) const {
+    return walls ? wall[2 * a + 1].position - wall[2 * a].position : length[a];
+  }
+  double box_area() const { return box(0) * box(1); }
+
+  // The controls protocols use, for either boundary.
+  // Stress control of axis a at sigma (the cell side, or both walls of the axis).
+  void hold_stress(int a, double sigma) {
+    if (!walls) {
+      control[a] = AxisControl::stress;
+      target_stress[a] = sigma;
+      return;
+    }
+    for (int w = 2 * a; w < 2 * a + 2; ++w) {
+      wall[w].control = AxisControl::stress;
+      wall[w].target_stress = sigma;
+    }
+  }
+  // Strain control of axis a at dL_a/dt = rate: the cell side, or the upper wall
+  // (right, top) moving at that velocity with the lower one (left, bottom) at rest.
+  void drive(int a, double rate) {
+    if (!walls) {
+      control[a] = AxisControl::strain;
+      velocity[a] = rate;
+      acceleration[a] = 0.0;
+      return;
+    }
+    Wall& lo = wall[2 * a];
+    Wall& hi = wall[2 * a + 1];
+    lo.control = hi.control = AxisControl::strain;
+    lo.velocity = lo.acceleration = hi.acceleration = 0.0;
+    hi.velocity = rate;
+  }
+  AxisControl control_of(int a) const {
+    if (!walls) return control[a];
+    return wall[2 * a].control == AxisControl::stress || wall[2 * a + 1].control == AxisControl::stress
+               ? AxisControl::stress
+               : AxisControl::strain;
+  }
+  double target_of(int a) const {
+    if (!walls) return target_stress[a];
+    return wall[2 * a].control == AxisControl::stress ? wall[2 * a].target_stress
+                                                      : wall[2 * a + 1].target_stress;
+  }
 };
 
 // A grain-grain pair of the Verlet list (half list, i < j, CSR by i).

@@ -34,6 +34,7 @@ void Grains::resize(std::size_t n) {
   }
   id.resize(n);
   for (std::size_t k = 0; k < n; ++k) id[k] = static_cast<std::uint32_t>(k);
+  for (auto& v : wall_ft) v.assign(n, 0.0);
 }
 
 System::System(const SampleState& sample, const ContactParams& contact,
@@ -68,6 +69,17 @@ System::System(const SampleState& sample, const ContactParams& contact,
   cell_.velocity[0] = sample.vlx;
   cell_.velocity[1] = sample.vly;
   cell_.mass = integ_.cell_mass_factor * total_mass;
+  if (sample.walls) {
+    // The container stays put; the walls (same mass rule as the cell's sides) move.
+    cell_.walls = true;
+    cell_.velocity[0] = cell_.velocity[1] = 0.0;
+    for (int w = 0; w < 4; ++w) {
+      cell_.wall[w].position = sample.wall_position[w];
+      cell_.wall[w].velocity = sample.wall_velocity[w];
+      cell_.wall[w].vpred = sample.wall_velocity[w];
+      cell_.wall[w].mass = integ_.cell_mass_factor * total_mass;
+    }
+  }
   threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();
   dt_ = integ_.dt > 0.0 ? integ_.dt : integ_.dt_factor * contact_period(contact_.kn, min_mass);
   time_ = sample.time;
@@ -98,6 +110,7 @@ System::System(const EngineState& st, const ContactParams& contact,
     g_.inv_inertia[k] = 1.0 / disk_inertia(r);
     rmax_ = std::max(rmax_, r);
   }
+  for (auto& v : g_.wall_ft) v.resize(n, 0.0);
   g_.vpx.resize(n);  // recomputed by the first half kick before any use
   g_.vpy.resize(n);
   threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();
@@ -184,6 +197,11 @@ SampleState System::export_state() const {
   s.vly = cell_.velocity[1];
   s.time = time_;
   s.steps = steps_;
+  s.walls = cell_.walls;
+  for (int w = 0; w < 4; ++w) {
+    s.wall_position[w] = cell_.walls ? cell_.wall[w].position : 0.0;
+    s.wall_velocity[w] = cell_.walls ? cell_.wall[w].velocity : 0.0;
+  }
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t o = g_.id[k];
     const double fx = g_.sx[k] - std::floor(g_.sx[k]);
@@ -278,6 +296,13 @@ void System::kick_drift_cell() {
     vpred_cell_[a] = cell_.velocity[a] + hdt * cell_.acceleration[a];
     mid_length_[a] = cell_.length[a] + 0.5 * dt * cell_.velocity[a];
     cell_.length[a] += dt * cell_.velocity[a];
+  }
+  if (cell_.walls) {
+    for (Wall& w : cell_.wall) {
+      w.velocity += hdt * w.acceleration;
+      w.vpred = w.velocity + hdt * w.acceleration;
+      w.position += dt * w.velocity;
+    }
   }
 }
 
@@ -480,11 +505,67 @@ void System::evaluate_forces_impl() {
     const std::size_t g_begin = domains_.grain[d], g_end = domains_.grain[d + 1];
     for (std::size_t lo = g_begin; lo < g_end; lo += kRowBlock) {
       const std::size_t hi = std::min(g_end, lo + kRowBlock);
+      if (cell_.walls) {
+        const std::size_t b = lo / kRowBlock;
+        wall_contacts<Lever>(lo, hi, block_wall_.data() + 4 * b, block_wall_flags_[b]);
+      }
       Kinetic kin;
       for (std::size_t k = lo; k < hi; ++k) closing_kick(k, fx[k], fy[k], tq[k], kin);
       store_kinetic(static_cast<long>(lo / kRowBlock), kin);
     }
   }
+}
+
+// Grain-wall contacts of grains [lo, hi) (contact.hpp, wall_force), added to
+// their forces after all pair forces; the normal forces on each wall summed in
+// grain order into wall_sum[0..3].
+template <LeverArm Lever>
+void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, unsigned& flags) {
+  const double l[2] = {cell_.length[0], cell_.length[1]};
+  const double kn = contact_.kn, kt = contact_.kt, mu = contact_.wall_mu, dt = dt_;
+  const double zeta2 = 2.0 * contact_.zeta;
+  double f[4] = {0.0, 0.0, 0.0, 0.0};
+  unsigned fl = 0;
+  for (std::size_t k = lo; k < hi; ++k) {
+    const double r = g_.radius[k];
+    const double pos[2] = {l[0] * g_.sx[k], l[1] * g_.sy[k]};
+    for (int w = 0; w < 4; ++w) {
+      const Wall& wl = cell_.wall[w];
+      const int a = wall_axis(w);
+      const double sg = wall_sign(w);
+      const double d = sg * (pos[a] - wl.position);
+      double& ft = g_.wall_ft[w][k];
+      // Far from the wall (the usual case): nothing, not even a velocity load.
+      if (d > r + 0.5 * dt * (std::abs(g_.vpx[k]) + std::abs(g_.vpy[k]) + std::abs(wl.vpred))) {
+        ft = 0.0;
+        continue;
+      }
+      const Vec2 nw = a == 0 ? Vec2{sg, 0.0} : Vec2{0.0, sg};
+      const Vec2 dvp{g_.vpx[k] - (a == 0 ? wl.vpred : 0.0), g_.vpy[k] - (a == 1 ? wl.vpred : 0.0)};
+      const double c = zeta2 * std::sqrt(kn * g_.mass[k]);
+      double fn = 0.0;
+      Vec2 force{0.0, 0.0};
+      if (d < r) {
+        const Vec2 dvh{g_.ux[k] - (a == 0 ? wl.velocity : 0.0),
+                       g_.uy[k] - (a == 1 ? wl.velocity : 0.0)};
+        const PairForce pf =
+            wall_force<Lever>(nw, d, r, dvh, dvp, g_.omega[k], kn, kt, mu, c, dt, ft);
+        fn = pf.fn_el + pf.fn_v;
+        force = fn * nw + pf.ft * perp(nw);
+        g_.torque[k] -= pf.lj * pf.ft;
+        if (pf.h > integ_.max_overlap * r) fl |= kFlagOverlap;
+      } else {
+        ft = 0.0;
+        fn = wall_boundary_viscous_force(nw, d, r, dvp, c, dt);
+        force = fn * nw;
+      }
+      g_.fx[k] += force.x;
+      g_.fy[k] += force.y;
+      f[w] += fn;
+    }
+  }
+  for (int w = 0; w < 4; ++w) wall_sum[w] = f[w];
+  flags = fl;
 }
 
 // Contact stress and flags from the block sums, in block order (serial).
@@ -545,6 +626,7 @@ void System::kinetic_stress() {
 
 // Stage 5: M_cell L'' = (sigma^int - sigma^ext) A / L for stress-controlled sides.
 void System::integrate_cell(bool second_half_kick) {
+  if (cell_.walls) integrate_walls(second_half_kick);
   const double sig[2] = {stress_.xx, stress_.yy};
   for (int a = 0; a < 2; ++a) {
     if (cell_.control[a] == AxisControl::stress) {
@@ -556,6 +638,33 @@ void System::integrate_cell(bool second_half_kick) {
     }
     if (!std::isfinite(cell_.length[a] + cell_.velocity[a])) flags_ |= kFlagNonFinite;
   }
+}
+
+// Walls: M x'' = sign (target * face - force) for stress-controlled walls (sign
+// turns the inward push into the axis direction); a wall that leaves its
+// container (within a neighbour cutoff of the edge) raises kFlagWallOutside.
+void System::integrate_walls(bool second_half_kick) {
+  double f[4] = {0.0, 0.0, 0.0, 0.0};
+  for (std::size_t b = 0; b < block_wall_.size() / 4; ++b) {
+    for (int w = 0; w < 4; ++w) f[w] += block_wall_[4 * b + w];
+    flags_ |= block_wall_flags_[b];
+  }
+  const double cut = 2.0 * rmax_ + integ_.skin;
+  for (int w = 0; w < 4; ++w) {
+    Wall& wl = cell_.wall[w];
+    wl.force = f[w];
+    if (wl.control == AxisControl::stress) {
+      const double face = cell_.box(1 - wall_axis(w));
+      wl.acceleration = wall_sign(w) * (wl.target_stress * face - wl.force) / wl.mass;
+      if (second_half_kick) wl.velocity += 0.5 * dt_ * wl.acceleration;
+    } else {
+      wl.acceleration = 0.0;
+    }
+    const double edge = cell_.length[wall_axis(w)];
+    if (!(wl.position > cut && wl.position < edge - cut)) flags_ |= kFlagWallOutside;
+    if (!std::isfinite(wl.position + wl.velocity + wl.force)) flags_ |= kFlagNonFinite;
+  }
+  if (!(cell_.box(0) > 2.0 * rmax_ && cell_.box(1) > 2.0 * rmax_)) flags_ |= kFlagCellTooSmall;
 }
 
 bool System::needs_rebuild() const {

@@ -28,6 +28,7 @@ enum StepFlag : unsigned {
   kFlagNonFinite = 1u,     // a force, velocity or cell length is NaN or infinite
   kFlagOverlap = 2u,       // an overlap exceeded max_overlap of the smaller radius
   kFlagCellTooSmall = 4u,  // a side shrank below twice the neighbour cutoff
+  kFlagWallOutside = 8u,   // a wall came within a neighbour cutoff of its container's edge
 };
 
 // Total (elastic + viscous + kinetic) Love-Weber stress, compression positive.
@@ -142,6 +143,9 @@ class System {
   void store_kinetic(long block, const Kinetic& kin);
   void kinetic_stress();
   void integrate_cell(bool second_half_kick);
+  void integrate_walls(bool second_half_kick);
+  template <LeverArm Lever>
+  void wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, unsigned& flags);
 
   Grains g_;
   Cell cell_;
@@ -168,6 +172,8 @@ class System {
   std::vector<double> block_umax_;
   std::vector<double> block_vmax_;
   std::vector<double> block_kinetic_;  // per row block (xx, yy, xy, finiteness probe)
+  std::vector<double> block_wall_;     // per row block: normal force on each wall
+  std::vector<unsigned> block_wall_flags_;
   double vmax_ = 0.0;                  // largest |predicted velocity| of this step
   std::vector<Carry> carry_;
   // Domains of the force stage (see evaluate_forces in system.cpp), set at rebuild.

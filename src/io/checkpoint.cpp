@@ -64,6 +64,19 @@ void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c) {
                                        cl.target_stress[0], cl.target_stress[1], cl.mass};
   a[key("cell_control")] = std::vector<std::int64_t>{
       cl.control[0] == AxisControl::stress ? 1 : 0, cl.control[1] == AxisControl::stress ? 1 : 0};
+  {
+    std::vector<double> walls;
+    std::vector<std::int64_t> wctl;
+    for (const Wall& w : cl.wall) {
+      walls.insert(walls.end(), {w.position, w.velocity, w.acceleration, w.vpred, w.target_stress,
+                                 w.mass, w.force});
+      wctl.push_back(w.control == AxisControl::stress ? 1 : 0);
+    }
+    a[key("walls")] = walls;
+    a[key("walls_control")] = wctl;
+    at[key("walls_on")] = static_cast<std::int64_t>(cl.walls ? 1 : 0);
+    for (int w = 0; w < 4; ++w) a[key(("wall_ft" + std::to_string(w)).c_str())] = g.wall_ft[w];
+  }
   a[key("bounds")] = std::vector<double>{e.max_disp, e.vmax, e.drift_bound[0], e.drift_bound[1],
                                          e.build_length[0], e.build_length[1], e.vpred_cell[0],
                                          e.vpred_cell[1], e.mid_length[0], e.mid_length[1]};
@@ -132,6 +145,28 @@ Checkpoint read_checkpoint(const std::filesystem::path& path) {
     c0.control[a] = ctl[a] ? AxisControl::stress : AxisControl::strain;
   }
   c0.mass = cl[8];
+  c0.walls = scalar<std::int64_t>(f, path, "walls_on") != 0;
+  const auto& walls = array<double>(f, path, "walls");
+  const auto& wctl = array<std::int64_t>(f, path, "walls_control");
+  if (walls.size() != 28 || wctl.size() != 4) {
+    throw IoError(fmt::format("{}: checkpoint wall entries have the wrong size", path.string()));
+  }
+  for (int w = 0; w < 4; ++w) {
+    Wall& wl = c0.wall[w];
+    const double* v = walls.data() + 7 * w;
+    wl.position = v[0];
+    wl.velocity = v[1];
+    wl.acceleration = v[2];
+    wl.vpred = v[3];
+    wl.target_stress = v[4];
+    wl.mass = v[5];
+    wl.force = v[6];
+    wl.control = wctl[w] ? AxisControl::stress : AxisControl::strain;
+    g.wall_ft[w] = array<double>(f, path, ("wall_ft" + std::to_string(w)).c_str());
+    if (g.wall_ft[w].size() != n) {
+      throw IoError(fmt::format("{}: checkpoint wall histories do not match the grains", path.string()));
+    }
+  }
   e.max_disp = b[0];
   e.vmax = b[1];
   for (int a = 0; a < 2; ++a) {

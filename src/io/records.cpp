@@ -2,18 +2,25 @@
 
 namespace grains::io {
 
-const std::vector<std::string>& measurement_columns() {
-  static const std::vector<std::string> cols = {
+std::vector<std::string> measurement_columns(bool walls) {
+  std::vector<std::string> cols = {
       "step", "t", "l1", "l2", "phi", "sigma1", "sigma2", "q", "p", "sigma12",
       "sigma1_dyn", "sigma2_dyn", "p_dyn", "z", "x0", "xs", "ec", "f2", "fmax",
       "torque_max", "contacts", "sliding"};
+  if (walls) cols.insert(cols.end(), {"z_inner", "wall_contacts", "sigma1_wall", "sigma2_wall"});
   return cols;
 }
 
-std::vector<double> measurement_row(const Measurements& m) {
-  return {static_cast<double>(m.step), m.time, m.l1, m.l2, m.phi, m.sigma1, m.sigma2, m.q, m.p,
-          m.sigma12, m.sigma1_dyn, m.sigma2_dyn, m.p_dyn, m.z, m.x0, m.xs, m.ec, m.f2, m.fmax,
-          m.torque_max, static_cast<double>(m.contacts), static_cast<double>(m.sliding)};
+std::vector<double> measurement_row(const Measurements& m, bool walls) {
+  std::vector<double> row = {
+      static_cast<double>(m.step), m.time, m.l1, m.l2, m.phi, m.sigma1, m.sigma2, m.q, m.p,
+      m.sigma12, m.sigma1_dyn, m.sigma2_dyn, m.p_dyn, m.z, m.x0, m.xs, m.ec, m.f2, m.fmax,
+      m.torque_max, static_cast<double>(m.contacts), static_cast<double>(m.sliding)};
+  if (walls) {
+    row.insert(row.end(), {m.z_inner, static_cast<double>(m.wall_contacts), m.sigma1_wall,
+                           m.sigma2_wall});
+  }
+  return row;
 }
 
 void add_measurements(JsonObject& json, const Measurements& m) {

@@ -10,10 +10,11 @@
 
 namespace grains::io {
 
-// Column names of a measurement row, in order.
-const std::vector<std::string>& measurement_columns();
-// The values of m in the order of measurement_columns().
-std::vector<double> measurement_row(const Measurements& m);
+// Column names of a measurement row, in order; with walls four more columns
+// (z_inner, wall_contacts, sigma1_wall, sigma2_wall) follow.
+std::vector<std::string> measurement_columns(bool walls = false);
+// The values of m in the order of measurement_columns(walls).
+std::vector<double> measurement_row(const Measurements& m, bool walls = false);
 // Adds the measured quantities of a state to a summary object.
 void add_measurements(JsonObject& json, const Measurements& m);
 

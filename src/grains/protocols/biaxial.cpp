@@ -101,22 +101,20 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Strain rate of SRC: gamma / tau with tau = sqrt(m / P), m = 1.
 double strain_rate(const StageSpec& s) { return s.gamma * std::sqrt(s.pressure); }
 
+// Periodic cell: L_2 driven; walls: the top wall driven, the bottom one at rest.
 void drive_axis2(System& sys, const StageSpec& s, const Reference& ref) {
-  Cell& c = sys.cell();
-  c.control[1] = AxisControl::strain;
-  c.velocity[1] = -strain_rate(s) * ref.l2;
-  c.acceleration[1] = 0.0;
+  sys.cell().drive(1, -strain_rate(s) * ref.l2);
 }
 
 // Holds both sides at stresses: a stress-controlled side keeps its target, a
 // strain-controlled one is switched to stress control at its static stress.
+// With walls the current stress of a side is that of its walls' forces.
 void hold_stresses(System& sys, StageProgress& pr, const Measurements& m) {
   Cell& c = sys.cell();
-  const double now[2] = {m.sigma1, m.sigma2};
+  const double now[2] = {c.walls ? m.sigma1_wall : m.sigma1, c.walls ? m.sigma2_wall : m.sigma2};
   for (int a = 0; a < 2; ++a) {
-    pr.hold[a] = c.control[a] == AxisControl::stress ? c.target_stress[a] : now[a];
-    c.control[a] = AxisControl::stress;
-    c.target_stress[a] = pr.hold[a];
+    pr.hold[a] = c.control_of(a) == AxisControl::stress ? c.target_of(a) : now[a];
+    c.hold_stress(a, pr.hold[a]);
   }
 }
 
@@ -126,12 +124,11 @@ void set_sic_targets(System& sys, const StageSpec& s, const Reference& ref, doub
   Cell& c = sys.cell();
   double s1 = s.pressure, s2 = s.pressure * (1.0 + q);
   if (s.stress_measure == StressMeasure::nominal) {
-    s1 *= ref.l2 / c.length[1];  // force on the face normal to axis 0, over L_2^0
-    s2 *= ref.l1 / c.length[0];
+    s1 *= ref.l2 / c.box(1);  // force on the face normal to axis 0, over L_2^0
+    s2 *= ref.l1 / c.box(0);
   }
-  for (int a = 0; a < 2; ++a) c.control[a] = AxisControl::stress;
-  c.target_stress[0] = s1;
-  c.target_stress[1] = s2;
+  c.hold_stress(0, s1);
+  c.hold_stress(1, s2);
 }
 
 double measured_q(const Measurements& m, const StageSpec& s, const Reference& ref) {
@@ -161,7 +158,7 @@ class Runner {
       : sys_(sys), s_(s), name_(name), ref_(ref), pr_(pr), obs_(obs) {}
 
   Measurements m() const { return measure(sys_, s_.pressure); }
-  Strains eps() const { return strains(sys_.cell().length[0], sys_.cell().length[1], ref_); }
+  Strains eps() const { return strains(sys_.cell().box(0), sys_.cell().box(1), ref_); }
   bool equilibrium(Measurements& out) const {
     out = m();
     return is_equilibrium(out, s_.tol);
@@ -258,9 +255,7 @@ StageStatus Runner::src() {
     pr_.eps_stage[0] = e.eps1;
     pr_.eps_stage[1] = e.eps2;
     pr_.eps_stage[2] = e.epsv;
-    Cell& c = sys_.cell();
-    c.control[0] = AxisControl::stress;
-    c.target_stress[0] = s_.pressure;
+    sys_.cell().hold_stress(0, s_.pressure);
     drive_axis2(sys_, s_, ref_);
     obs_.series(m());
   }

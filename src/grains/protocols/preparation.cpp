@@ -86,10 +86,7 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
                                     const RecordObserver& on_record) {
   params.validate();
   Cell& cell = sys.cell();
-  for (int a = 0; a < 2; ++a) {
-    cell.control[a] = AxisControl::stress;
-    cell.target_stress[a] = params.pressure;
-  }
+  for (int a = 0; a < 2; ++a) cell.hold_stress(a, params.pressure);  // cell sides or walls
   sys.set_mu(params.mu_prep);
   sys.compute_forces();
   PreparationResult res;
