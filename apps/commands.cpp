@@ -29,11 +29,7 @@ namespace grains::app {
 int prepare(const PrepareOptions& o) {
   const io::Study study = o.study.empty() ? io::parse_study("", o.overrides, "default study")
                                           : io::load_study(o.study, o.overrides);
-  const SampleState sample = study.sample.from.empty()
-                                 ? make_gas(static_cast<std::size_t>(study.sample.n),
-                                            study.preparation.phi_gas,
-                                            static_cast<std::uint64_t>(study.sample.seed))
-                                 : load_sample(study.sample.from);
+  const SampleState sample = study_sample(study);
   const PreparationParams pp = preparation_params(study);
 
   const fs::path out(o.out);
@@ -41,7 +37,7 @@ int prepare(const PrepareOptions& o) {
   io::write_file_atomic(out / "study.toml", io::to_toml(study, GRAINS_VERSION));
 
   System sys(sample, contact_params(study, study.preparation.mu), integration_params(study));
-  io::CsvWriter series(out / "series.csv", io::measurement_columns());
+  io::CsvWriter series(out / "series.csv", io::measurement_columns(sample.walls));
   Progress progress(o.quiet);
   const auto t0 = Clock::now();
   const std::size_t n = sys.grains().size();
@@ -54,7 +50,7 @@ int prepare(const PrepareOptions& o) {
   std::string failure;
   try {
     res = prepare_isotropic(sys, pp, [&](const Measurements& m, bool) {
-      series.row(io::measurement_row(m));
+      series.row(io::measurement_row(m, sample.walls));
       const double sec = seconds_since(t0);
       const double rate = sec > 0 ? static_cast<double>(n * (m.step - steps0)) / sec : 0.0;
       progress.update(fmt::format("prepare  step {:>9}  phi {:.4f}  p {:.4f}  fmax {:.2e}  {:.3g} p-steps/s",

@@ -46,6 +46,14 @@ SampleState load_sample(const std::string& from) {
   return io::read_text_sample(p);
 }
 
+SampleState study_sample(const io::Study& s) {
+  if (!s.sample.from.empty()) return load_sample(s.sample.from);
+  const auto n = static_cast<std::size_t>(s.sample.n);
+  const auto seed = static_cast<std::uint64_t>(s.sample.seed);
+  return s.sample.boundary == "walls" ? make_gas_in_walls(n, s.preparation.phi_gas, seed)
+                                      : make_gas(n, s.preparation.phi_gas, seed);
+}
+
 ContactParams contact_params(const io::Study& s, double mu) {
   ContactParams c;
   c.kn = s.contact.kappa * s.preparation.pressure;
@@ -53,6 +61,7 @@ ContactParams contact_params(const io::Study& s, double mu) {
   c.mu = mu;
   c.zeta = s.contact.zeta;
   c.lever_arm = lever_arm_from_string(s.contact.lever_arm);
+  c.wall_mu = s.contact.wall_mu;
   return c;
 }
 
@@ -75,6 +84,7 @@ IntegrationParams integration_params(const io::Study& s) {
   ip.threads = static_cast<int>(s.integration.threads);
   ip.skin = s.integration.skin;
   ip.cell_mass_factor = s.cell.mass_factor;
+  ip.wall_mass_factor = s.cell.wall_mass_factor;
   return ip;
 }
 

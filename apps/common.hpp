@@ -46,6 +46,9 @@ void prepare_output_dir(const std::filesystem::path& out, bool force);
 
 // A .h5 or .txt sample; ParameterError if the file does not exist.
 SampleState load_sample(const std::string& from);
+// The study's sample: [sample] from, else a gas at phi_gas, in a periodic cell
+// or between walls ([sample] boundary).
+SampleState study_sample(const io::Study& s);
 
 ContactParams contact_params(const io::Study& s, double mu);
 // The [preparation] section as library parameters (validated).

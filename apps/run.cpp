@@ -97,22 +97,22 @@ StageSpec stage_spec(const io::Study& study, std::size_t k) {
 }
 
 // Columns of series.csv, states.csv, creep.csv and perturb.csv.
-std::vector<std::string> stage_columns(std::vector<std::string> first,
+std::vector<std::string> stage_columns(bool walls, std::vector<std::string> first,
                                        std::vector<std::string> last = {}) {
   std::vector<std::string> cols = std::move(first);
   for (const char* c : {"step", "t", "eps1", "eps2", "epsv"}) cols.emplace_back(c);
-  const auto& m = io::measurement_columns();
+  const auto m = io::measurement_columns(walls);
   cols.insert(cols.end(), m.begin() + 2, m.end());  // after step, t
   cols.insert(cols.end(), last.begin(), last.end());
   return cols;
 }
 
-std::vector<double> stage_row(std::vector<double> first, const Measurements& m,
+std::vector<double> stage_row(bool walls, std::vector<double> first, const Measurements& m,
                               const Reference& ref, std::vector<double> last = {}) {
   const Strains e = strains(m.l1, m.l2, ref);
   std::vector<double> row = std::move(first);
   row.insert(row.end(), {static_cast<double>(m.step), m.time, e.eps1, e.eps2, e.epsv});
-  const std::vector<double> mr = io::measurement_row(m);
+  const std::vector<double> mr = io::measurement_row(m, walls);
   row.insert(row.end(), mr.begin() + 2, mr.end());
   row.insert(row.end(), last.begin(), last.end());
   return row;
@@ -142,23 +142,24 @@ class Runner final : public StageObserver {
 
   int fresh();
   int resume();
+  bool walls() const { return sys_ ? sys_->cell().walls : study_.sample.boundary == "walls"; }
 
   // StageObserver
   void series(const Measurements& m) override {
-    series_->row(stage_row({static_cast<double>(stage_ + 1)}, m, ref_));
+    series_->row(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_));
   }
   void state(const Measurements& m, std::uint64_t steps, double q_target) override {
     ++states_written_;
-    states_->row(stage_row({static_cast<double>(stage_ + 1)}, m, ref_,
+    states_->row(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_,
                            {static_cast<double>(steps), q_target}));
   }
   void creep(const Measurements& m, std::uint64_t episode, double t_creep) override {
-    creep_->row(stage_row({static_cast<double>(stage_ + 1), static_cast<double>(episode), t_creep},
+    creep_->row(stage_row(walls(), {static_cast<double>(stage_ + 1), static_cast<double>(episode), t_creep},
                           m, ref_));
   }
   void perturb(const Measurements& m, std::uint64_t repeat, const Strains& inc,
                const Strains& tot, std::uint64_t steps) override {
-    perturb_->row(stage_row({static_cast<double>(stage_ + 1), static_cast<double>(repeat)}, m, ref_,
+    perturb_->row(stage_row(walls(), {static_cast<double>(stage_ + 1), static_cast<double>(repeat)}, m, ref_,
                             {inc.eps1, inc.eps2, inc.epsv, tot.eps1, tot.eps2, tot.epsv,
                              static_cast<double>(steps)}));
   }
@@ -276,12 +277,12 @@ void Runner::open_tables(bool resume, const io::Checkpoint* cp) {
     w.emplace(io::CsvWriter::resume(out_ / name, std::move(cols),
                                     static_cast<std::uint64_t>(std::get<std::int64_t>(it->second))));
   };
-  open(series_, "series.csv", stage_columns({"stage"}));
-  open(states_, "states.csv", stage_columns({"stage"}, {"steps_to_equilibrium", "q_target"}));
-  if (creep) open(creep_, "creep.csv", stage_columns({"stage", "episode", "t_creep"}));
+  open(series_, "series.csv", stage_columns(walls(), {"stage"}));
+  open(states_, "states.csv", stage_columns(walls(), {"stage"}, {"steps_to_equilibrium", "q_target"}));
+  if (creep) open(creep_, "creep.csv", stage_columns(walls(), {"stage", "episode", "t_creep"}));
   if (perturb) {
     open(perturb_, "perturb.csv",
-         stage_columns({"stage", "repeat"}, {"deps1", "deps2", "depsv", "eps1_stage",
+         stage_columns(walls(), {"stage", "repeat"}, {"deps1", "deps2", "depsv", "eps1_stage",
                                              "eps2_stage", "epsv_stage", "steps_to_equilibrium"}));
   }
 }
@@ -338,6 +339,15 @@ void Runner::write_snapshot(const std::string& name) {
     vc.sliding.push_back(cd.sliding[c]);
   }
   io::write_vtp(out_ / "snapshots" / name, vg, vc);
+  if (sys_->cell().walls) {
+    const Cell& c = sys_->cell();
+    double pos[4], force[4];
+    for (int w = 0; w < 4; ++w) {
+      pos[w] = c.wall[w].position;
+      force[w] = c.wall[w].force;
+    }
+    io::write_walls_vtp(out_ / "snapshots" / name, st.lx, st.ly, pos, force);
+  }
 }
 
 void Runner::write_checkpoint() {
@@ -439,17 +449,16 @@ int Runner::prepare() {
     return 0;
   }
   preparing_ = true;
-  const SampleState gas = make_gas(static_cast<std::size_t>(s.sample.n), s.preparation.phi_gas,
-                                   static_cast<std::uint64_t>(s.sample.seed));
+  const SampleState gas = study_sample(s);
   sys_ = std::make_unique<System>(gas, contact_params(s, s.preparation.mu), integration_params(s));
   say(fmt::format("preparation of {} disks, dt = {:.4g}, {} thread(s), output {}",
                   sys_->grains().size(), sys_->dt(), sys_->threads(), out_.string()));
   const PreparationParams pp = preparation_params(s);
-  io::CsvWriter table(out_ / "preparation.csv", io::measurement_columns());
+  io::CsvWriter table(out_ / "preparation.csv", io::measurement_columns(gas.walls));
   const auto t0 = Clock::now();
   const PreparationResult res = prepare_isotropic(*sys_, pp,
                                                   [&](const Measurements& m, bool) {
-    table.row(io::measurement_row(m));
+    table.row(io::measurement_row(m, gas.walls));
     if (g_signal != 0 || (interrupt_after_ > 0 && m.step >= interrupt_after_)) throw Interrupted{};
     const double sec = seconds_since(t0);
     progress_.update(fmt::format("prepare  step {:>9}  phi {:.4f}  p {:.4f}  fmax {:.2e}  {:.3g} p-steps/s",
@@ -475,7 +484,7 @@ int Runner::stages() {
     const StageSpec spec = stage_spec(study_, stage_);
     const std::string name = fmt::format("stage.{}", stage_ + 1);
     if (!have_ref_) {
-      ref_ = {sys_->cell().length[0], sys_->cell().length[1]};
+      ref_ = {sys_->cell().box(0), sys_->cell().box(1)};
       have_ref_ = true;
     }
     if (!pr_.started) say(fmt::format("stage {}: {}", stage_ + 1, to_string(spec.kind)));
@@ -490,7 +499,7 @@ int Runner::stages() {
     progress_.done();
     if (spec.kind == StageKind::sic) q_prev_ = pr_.q_target;
     const Measurements m = measure(*sys_, study_.preparation.pressure);
-    stage_final_.push_back(stage_row({static_cast<double>(stage_ + 1)}, m, ref_));
+    stage_final_.push_back(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_));
     stage_steps_.push_back(static_cast<std::int64_t>(pr_.steps));
     const Strains e = strains(m.l1, m.l2, ref_);
     if (spec.kind == StageKind::sic && pr_.state == 0) {
@@ -523,7 +532,7 @@ void Runner::write_summary(const std::string& error) {
       .set("seed", static_cast<std::int64_t>(study_.sample.seed))
       .set("version", GRAINS_VERSION);
   std::vector<io::JsonObject> stages;
-  const std::vector<std::string> cols = stage_columns({"stage"});
+  const std::vector<std::string> cols = stage_columns(walls(), {"stage"});
   for (std::size_t k = 0; k < study_.stages.size(); ++k) {
     io::JsonObject st;
     st.set("index", static_cast<std::int64_t>(k + 1)).set("kind", study_.stages[k].kind);
@@ -662,15 +671,15 @@ int Runner::resume() {
   }
   const auto it = cp.arrays.find("run_stage_steps");
   if (it != cp.arrays.end()) stage_steps_ = std::get<std::vector<std::int64_t>>(it->second);
+  sys_ = std::make_unique<System>(cp.engine, contact_params(study_, cp.engine.mu),
+                                  integration_params(study_));
   const std::vector<double> finals = doubles("run_stage_final");
-  const std::size_t width = stage_columns({"stage"}).size();
+  const std::size_t width = stage_columns(walls(), {"stage"}).size();
   for (std::size_t k = 0; k + width <= finals.size(); k += width) {
     stage_final_.emplace_back(finals.begin() + static_cast<long>(k),
                               finals.begin() + static_cast<long>(k + width));
   }
   if (stage_ > study_.stages.size()) throw io::IoError("checkpoint: stage index beyond the study");
-  sys_ = std::make_unique<System>(cp.engine, contact_params(study_, cp.engine.mu),
-                                  integration_params(study_));
   open_tables(true, &cp);
   say(fmt::format("resuming at step {}, stage {} of {}", sys_->steps(), stage_ + 1,
                   study_.stages.size()));

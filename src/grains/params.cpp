@@ -34,6 +34,7 @@ void IntegrationParams::validate() const {
   require(sort_every >= 0, "integration.sort_every", sort_every, ">= 0");
   require(max_overlap > 0.0 && max_overlap <= 2.0, "integration.max_overlap", max_overlap, "in (0, 2]");
   require(domain_grains >= 64, "integration.domain_grains", domain_grains, ">= 64");
+  require(wall_mass_factor > 0.0 && wall_mass_factor <= 1e6, "cell.wall_mass_factor", wall_mass_factor, "in (0, 1e6]");
   require(cell_mass_factor > 0.0 && cell_mass_factor <= 1e6, "cell.mass_factor", cell_mass_factor, "in (0, 1e6]");
 }
 

@@ -35,6 +35,10 @@ struct IntegrationParams {
   int sort_every = 50;      // spatial re-sort of grains every that many list rebuilds (0: never)
   double max_overlap = 0.5; // overlap h above this fraction of the smaller radius stops the run
   double cell_mass_factor = 0.01;  // M_cell of stress-controlled sides / total grain mass
+  // Mass of each wall / total grain mass. Heavier than the cell's sides: a wall
+  // takes the viscous forces of all its contacts, and the explicit scheme needs
+  // (sum of their damping coefficients) dt / M_wall well below 2.
+  double wall_mass_factor = 0.1;
   // Grains per domain of the force stage (about; the count is a power of two).
   // Fixes the summation order, so results depend on it, never on `threads`;
   // threads beyond the number of domains idle in the force stage.

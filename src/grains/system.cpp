@@ -77,7 +77,7 @@ System::System(const SampleState& sample, const ContactParams& contact,
       cell_.wall[w].position = sample.wall_position[w];
       cell_.wall[w].velocity = sample.wall_velocity[w];
       cell_.wall[w].vpred = sample.wall_velocity[w];
-      cell_.wall[w].mass = integ_.cell_mass_factor * total_mass;
+      cell_.wall[w].mass = integ_.wall_mass_factor * total_mass;
     }
   }
   threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();

@@ -107,7 +107,7 @@ const std::vector<Section>& study_sections() {
       {"sample", "the grains: generated from a seed, or read from a file"},
       {"contact", "grain-grain contact law during the tests"},
       {"integration", "time step and threads"},
-      {"cell", "periodic deformable cell"},
+      {"cell", "masses of the periodic cell's sides and of the walls"},
       {"preparation", "isotropic compression from a granular gas"},
   };
   return sections;
@@ -143,6 +143,9 @@ const std::vector<Key<Study>>& study_key_table() {
       text_key<&S::sample, &SampleConfig::from>(
           "sample", "from", {}, {".h5", ".txt"},
           "sample file to start from (empty: generate a granular gas)"),
+      text_key<&S::sample, &SampleConfig::boundary>(
+          "sample", "boundary", {"periodic", "walls"}, {},
+          "periodic deformable cell, or four rigid walls (generated gas only)"),
 
       real_key<&S::contact, &ContactConfig::kappa>("contact", "kappa", closed(1), closed(1e9), "",
                                                    "stiffness level K_N / P"),
@@ -156,6 +159,8 @@ const std::vector<Key<Study>>& study_key_table() {
       text_key<&S::contact, &ContactConfig::lever_arm>(
           "contact", "lever_arm", {"radius", "contact_point"}, {},
           "lever arm of the tangential force: radius l = R, contact_point l = R - h/2"),
+      real_key<&S::contact, &ContactConfig::wall_mu>("contact", "wall_mu", closed(0), closed(100),
+                                                     "", "grain-wall friction coefficient (walls)"),
 
       real_key<&S::integration, &IntegrationConfig::dt_factor>(
           "integration", "dt_factor", open(0), closed(1), "",
@@ -168,6 +173,9 @@ const std::vector<Key<Study>>& study_key_table() {
       real_key<&S::cell, &CellConfig::mass_factor>(
           "cell", "mass_factor", open(0), closed(1e6), "",
           "mass of each stress-controlled side, as a multiple of the total grain mass"),
+      real_key<&S::cell, &CellConfig::wall_mass_factor>(
+          "cell", "wall_mass_factor", open(0), closed(1e6), "",
+          "mass of each wall (boundary = walls), as a multiple of the total grain mass"),
 
       real_key<&S::preparation, &PreparationConfig::mu>("preparation", "mu", closed(0), closed(100),
                                                         "", "friction during the compression"),

@@ -18,6 +18,7 @@ struct SampleConfig {
   std::int64_t n = 1400;  // number of disks, [2, 1e8]
   std::int64_t seed = 1;  // random generator seed, >= 0
   std::string from;       // .h5 or .txt sample to start from; empty: generate a gas
+  std::string boundary = "periodic";  // "periodic" (deformable cell) or "walls" (SPEC 5b)
   bool operator==(const SampleConfig&) const = default;
 };
 
@@ -28,6 +29,7 @@ struct ContactConfig {
   double mu = 0.5;                   // Coulomb friction during tests, [0, 100]
   double zeta = 1.0;                 // normal damping, fraction of critical, [0, 1]
   std::string lever_arm = "radius";  // "radius" (l = R) or "contact_point" (l = R - h/2)
+  double wall_mu = 0.0;              // grain-wall friction (walls only), [0, 100]
   bool operator==(const ContactConfig&) const = default;
 };
 
@@ -41,7 +43,8 @@ struct IntegrationConfig {
 
 // [cell]: the periodic deformable cell (SPEC §5a).
 struct CellConfig {
-  double mass_factor = 0.01;  // M_cell / total grain mass, (0, 1e6]
+  double mass_factor = 0.01;      // M_cell / total grain mass, (0, 1e6]
+  double wall_mass_factor = 0.1;  // mass of each wall / total grain mass, (0, 1e6]
   bool operator==(const CellConfig&) const = default;
 };
 

@@ -215,6 +215,15 @@ void write_contents(const Context& ctx, const fs::path& tmp, const SampleState& 
   write_dataset(ctx, f, "contact_i", H5T_STD_U32LE, H5T_NATIVE_UINT32, dims_m, s.contact_i.data());
   write_dataset(ctx, f, "contact_j", H5T_STD_U32LE, H5T_NATIVE_UINT32, dims_m, s.contact_j.data());
   write_doubles(ctx, f, "contact_ft", s.contact_ft, dims_m);
+  if (s.walls) {
+    const hsize_t dims_4[] = {4};
+    write_doubles(ctx, f, "wall_position",
+                  {s.wall_position[0], s.wall_position[1], s.wall_position[2], s.wall_position[3]},
+                  dims_4);
+    write_doubles(ctx, f, "wall_velocity",
+                  {s.wall_velocity[0], s.wall_velocity[1], s.wall_velocity[2], s.wall_velocity[3]},
+                  dims_4);
+  }
 
   write_attribute(ctx, f, "time", s.time);
   write_attribute(ctx, f, "steps", static_cast<std::int64_t>(s.steps));
@@ -516,6 +525,16 @@ SampleFile read_sample_h5(const fs::path& path) {
     const auto v = read_dataset<double>(ctx, f, "cell_velocity", H5T_NATIVE_DOUBLE, {2});
     s.vlx = v[0];
     s.vly = v[1];
+  }
+  // Walls (SPEC 5b): their presence makes the sample a walled one.
+  if (has_link(f, "wall_position")) {
+    const auto p = read_dataset<double>(ctx, f, "wall_position", H5T_NATIVE_DOUBLE, {4});
+    s.walls = true;
+    for (int w = 0; w < 4; ++w) s.wall_position[w] = p[w];
+    if (has_link(f, "wall_velocity")) {
+      const auto v = read_dataset<double>(ctx, f, "wall_velocity", H5T_NATIVE_DOUBLE, {4});
+      for (int w = 0; w < 4; ++w) s.wall_velocity[w] = v[w];
+    }
   }
   const int contact_sets =
       has_link(f, "contact_i") + has_link(f, "contact_j") + has_link(f, "contact_ft");

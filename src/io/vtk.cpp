@@ -225,6 +225,32 @@ std::string contacts_file(const VtkGrains& g, const VtkContacts& c) {
 
 }  // namespace
 
+fs::path write_walls_vtp(const fs::path& stem, double lx, double ly, const double position[4],
+                         const double force[4]) {
+  // Four segments: left and right span the box height, bottom and top its width.
+  const double xl = position[0], xr = position[1], yb = position[2], yt = position[3];
+  const double pts[8][2] = {{xl, yb}, {xl, yt}, {xr, yb}, {xr, yt},
+                            {xl, yb}, {xr, yb}, {xl, yt}, {xr, yt}};
+  std::string out;
+  begin_file(out, lx, ly);
+  begin_piece(out, 8, 0, 4);
+  out += "      <CellData Scalars=\"force\">\n";
+  data_array(out, "Float64", "force", 1, 4,
+             [&](std::size_t k) { fmt::format_to(std::back_inserter(out), "{}", force[k]); });
+  data_array(out, "UInt8", "wall", 1, 4,
+             [&](std::size_t k) { fmt::format_to(std::back_inserter(out), "{}", k); });
+  out += "      </CellData>\n      <Points>\n";
+  data_array(out, "Float64", "", 3, 8, [&](std::size_t p) {
+    fmt::format_to(std::back_inserter(out), "{} {} 0", pts[p][0], pts[p][1]);
+  });
+  out += "      </Points>\n";
+  consecutive_cells(out, "Lines", 4, 2);
+  end_file(out);
+  const fs::path path = with_suffix(stem, "_walls.vtp");
+  write_file_atomic(path, out);
+  return path;
+}
+
 std::pair<fs::path, fs::path> write_vtp(const fs::path& stem, const VtkGrains& g,
                                         const VtkContacts& c) {
   // Everything is checked first, so that a bad frame leaves no file behind.

@@ -64,4 +64,10 @@ struct VtkContacts {
 std::pair<std::filesystem::path, std::filesystem::path>
 write_vtp(const std::filesystem::path& stem, const VtkGrains& g, const VtkContacts& c);
 
+// The four walls of a box as line segments, `<stem>_walls.vtp`: cell data
+// `force` (normal force of the grains on each wall) and `wall` (0 left,
+// 1 right, 2 bottom, 3 top). position: left, right, bottom, top coordinates.
+std::filesystem::path write_walls_vtp(const std::filesystem::path& stem, double lx, double ly,
+                                      const double position[4], const double force[4]);
+
 }  // namespace grains::io

@@ -107,6 +107,46 @@ TEST(Restart, CheckpointFileContinuesBitForBit) {
   expect_same(*a, c);
 }
 
+TEST(Restart, WallsContinueBitForBitThroughACheckpointFile) {
+  Params s = params();
+  s.c.wall_mu = 0.2;  // wall friction: its histories must be carried too
+  auto make = [&] {
+    SampleState gas = make_gas_in_walls(200, 0.3, 9);
+    Random rng(3);
+    for (std::size_t k = 0; k < gas.size(); ++k) {
+      gas.vx[k] = rng.uniform(-1.0, 1.0);
+      gas.vy[k] = rng.uniform(-1.0, 1.0);
+    }
+    auto sys = std::make_unique<System>(gas, s.c, s.ip);
+    for (int a = 0; a < 2; ++a) sys->cell().hold_stress(a, 1.0);
+    return sys;
+  };
+  auto a = make();
+  auto b = make();
+  a->run(4000);
+  b->run(1500);
+  const auto dir = std::filesystem::temp_directory_path() / ("grains_restart_w_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  io::Checkpoint cp;
+  cp.engine = b->save();
+  io::write_checkpoint(dir / "checkpoint.h5", cp);
+  const io::Checkpoint back = io::read_checkpoint(dir / "checkpoint.h5");
+  std::filesystem::remove_all(dir);
+  System c(back.engine, s.c, s.ip);
+  c.run(2500);
+  expect_same(*a, c);
+  for (int w = 0; w < 4; ++w) {
+    EXPECT_EQ(a->cell().wall[w].position, c.cell().wall[w].position) << w;
+    EXPECT_EQ(a->cell().wall[w].velocity, c.cell().wall[w].velocity) << w;
+    EXPECT_TRUE(same_bits(a->grains().wall_ft[w], c.grains().wall_ft[w])) << w;
+  }
+  // The walls moved in and the grains touched them (with friction).
+  EXPECT_GT(a->cell().wall[kLeft].position, make()->cell().wall[kLeft].position);
+  double ft = 0.0;
+  for (int w = 0; w < 4; ++w) for (double v : a->grains().wall_ft[w]) ft += std::abs(v);
+  EXPECT_GT(ft, 0.0);
+}
+
 TEST(Restart, ThreadCountMayChangeAcrossARestart) {
   const Params s = params();
   auto a = compressing(s);

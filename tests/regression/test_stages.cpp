@@ -265,6 +265,61 @@ TEST_F(Stages, InterruptedStageContinuesWithTheSameSteps) {
   EXPECT_EQ(a->grains().sx, cur->grains().sx);
 }
 
+// Between walls (SPEC §5b): SRC drives the top wall at exactly the prescribed
+// rate with the bottom one at rest, and the lateral walls keep sigma_1 = P.
+class WallStages : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    ContactParams c = contact();
+    c.mu = 0.25;
+    System sys(make_gas_in_walls(150, 0.2, 12), c, integration());
+    PreparationParams pp;
+    pp.mu_prep = 0.0;
+    pp.mu_test = 0.25;
+    ok_ = prepare_isotropic(sys, pp).equilibrium;
+    engine_ = std::make_unique<EngineState>(sys.save());
+  }
+  static void TearDownTestSuite() { engine_.reset(); }
+  static bool ok_;
+  static std::unique_ptr<EngineState> engine_;
+};
+bool WallStages::ok_ = false;
+std::unique_ptr<EngineState> WallStages::engine_;
+
+TEST_F(WallStages, SrcDrivesTheTopWallAndHoldsTheLateralStress) {
+  ASSERT_TRUE(ok_);
+  ContactParams c = contact();
+  c.mu = 0.25;
+  System sys(*engine_, c, integration());
+  ASSERT_TRUE(sys.cell().walls);
+  const Reference ref{sys.cell().box(0), sys.cell().box(1)};
+  const double top0 = sys.cell().wall[kTop].position, bottom0 = sys.cell().wall[kBottom].position;
+  StageSpec spec;
+  spec.kind = StageKind::src;
+  spec.gamma = 1e-4;
+  spec.eps2_max = 0.002;
+  spec.record_every = 200;
+  Recorder rec;
+  StageProgress pr;
+  const double t0 = sys.time();
+  ASSERT_EQ(run_stage(sys, spec, "stage.1", ref, NAN, pr, rec), StageStatus::done);
+  EXPECT_EQ(sys.cell().wall[kBottom].position, bottom0);
+  const double expected_top = top0 - spec.gamma * ref.l2 * (sys.time() - t0);
+  EXPECT_NEAR(sys.cell().wall[kTop].position, expected_top, 1e-10);
+  ASSERT_GT(rec.rows.size(), 20u);
+  double wall = 0.0, grains = 0.0;
+  for (const Measurements& m : rec.rows) {
+    wall += m.sigma1_wall;
+    grains += m.sigma1;
+  }
+  wall /= static_cast<double>(rec.rows.size());
+  grains /= static_cast<double>(rec.rows.size());
+  EXPECT_NEAR(wall, 1.0, 1e-3);
+  EXPECT_NEAR(grains, 1.0, 5e-3);
+  EXPECT_GT(rec.rows.back().q, 0.05);
+  EXPECT_GT(rec.rows.back().wall_contacts, 10u);
+}
+
 // SPEC §5a: results do not depend on the cell mass within reason. The first
 // SIC state (small load: a nearly elastic response) reached with a light and a
 // heavy cell has the same strains.

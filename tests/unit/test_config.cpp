@@ -273,7 +273,7 @@ TEST(ConfigErrors, NotANumberIsOutOfRange) {
 TEST(ConfigErrors, UnknownKey) {
   EXPECT_EQ(
       parse_error("[contact]\nkapa = 1e4\n"),
-      "unknown key 'contact.kapa' (allowed in [contact]: kappa, kt_ratio, mu, zeta, lever_arm)");
+      "unknown key 'contact.kapa' (allowed in [contact]: kappa, kt_ratio, mu, zeta, lever_arm, wall_mu)");
 }
 
 TEST(ConfigErrors, UnknownSection) {
@@ -309,7 +309,7 @@ TEST(ConfigErrors, OverrideWithoutEquals) {
 TEST(ConfigErrors, OverrideOfUnknownKey) {
   EXPECT_EQ(parse_error("", {"contact.kapa=1e5"}),
             "override 'contact.kapa=1e5': unknown key 'contact.kapa' "
-            "(allowed in [contact]: kappa, kt_ratio, mu, zeta, lever_arm)");
+            "(allowed in [contact]: kappa, kt_ratio, mu, zeta, lever_arm, wall_mu)");
   EXPECT_EQ(parse_error("", {"foo.x=1"}),
             "override 'foo.x=1': unknown section [foo] "
             "(allowed: sample, contact, integration, cell, preparation, and [[stage]] tables)");
@@ -399,19 +399,19 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 21u + 20u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 24u + 20u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
   EXPECT_EQ(keys[0].default_value, "1400");
   EXPECT_EQ(keys[0].allowed, "[2, 100000000]");
-  EXPECT_EQ(keys[3].name, "kappa");
-  EXPECT_EQ(keys[3].type, "float");
-  EXPECT_EQ(keys[3].default_value, "10000.0");
-  EXPECT_EQ(keys[3].allowed, "[1, 1e+09]");
-  EXPECT_EQ(keys[7].name, "lever_arm");
-  EXPECT_EQ(keys[7].type, "string");
-  EXPECT_EQ(keys[7].default_value, "\"radius\"");
+  EXPECT_EQ(keys[4].name, "kappa");
+  EXPECT_EQ(keys[4].type, "float");
+  EXPECT_EQ(keys[4].default_value, "10000.0");
+  EXPECT_EQ(keys[4].allowed, "[1, 1e+09]");
+  EXPECT_EQ(keys[8].name, "lever_arm");
+  EXPECT_EQ(keys[8].type, "string");
+  EXPECT_EQ(keys[8].default_value, "\"radius\"");
 }
 
 TEST(ConfigStages, ParsedInOrderWithKindSpecificKeys) {
