@@ -89,6 +89,7 @@ StageSpec stage_spec(const io::Study& study, std::size_t k) {
   s.dq = c.dq;
   s.q_end = c.dq > 0 ? c.q_max : c.q_min;
   s.stress_measure = c.stress_measure == "nominal" ? StressMeasure::nominal : StressMeasure::cauchy;
+  s.max_strain_per_state = c.max_strain_per_state;
   s.snapshot_every = static_cast<std::uint64_t>(c.snapshot_every);
   s.f0 = c.f0;
   s.repeats = static_cast<std::uint64_t>(c.repeats);
@@ -211,6 +212,7 @@ class Runner final : public StageObserver {
   double checkpoint_seconds_;
   Clock::time_point last_log_ = Clock::now() - std::chrono::hours(1);
   std::string last_line_;
+  std::string no_equilibrium_;  // why the study ended early (SIC), or empty
   bool preparing_ = false;
   std::uint64_t rate_steps0_ = 0;
   Clock::time_point rate_t0_ = Clock::now();
@@ -372,6 +374,7 @@ void Runner::write_checkpoint() {
   a["pr_next_creep"] = i64(pr_.next_creep);
   a["pr_next_snapshot"] = i64(pr_.next_snapshot);
   a["pr_relaxing"] = i64(pr_.relaxing);
+  a["pr_no_equilibrium"] = i64(pr_.no_equilibrium);
   cp.arrays["pr_values"] = std::vector<double>{
       pr_.q_start,      pr_.q_target,     pr_.hold[0],      pr_.hold[1],      pr_.episode_t0,
       pr_.eps_stage[0], pr_.eps_stage[1], pr_.eps_stage[2], pr_.eps_state[0], pr_.eps_state[1],
@@ -502,14 +505,28 @@ int Runner::stages() {
     stage_final_.push_back(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_));
     stage_steps_.push_back(static_cast<std::int64_t>(pr_.steps));
     const Strains e = strains(m.l1, m.l2, ref_);
-    if (spec.kind == StageKind::sic && pr_.state == 0) {
+    if (pr_.no_equilibrium) {
+      no_equilibrium_ = fmt::format(
+          "stage {} (sic): no equilibrium at q = {:.6g} (within {} steps, or the state strained "
+          "by more than {}; last equilibrium q = {:.6g}; now fmax = {:.3g} aP, stress error "
+          "{:.3g}): the sample fails under this load, the stage and the study end here",
+          stage_ + 1, pr_.q_target, spec.max_steps_per_state, spec.max_strain_per_state,
+          pr_.q_target - spec.dq, m.fmax, m.stress_error);
+      say(no_equilibrium_);
+    }
+    if (spec.kind == StageKind::sic && pr_.state == 0 && !pr_.no_equilibrium) {
       say(fmt::format("note: stage {} had no state to reach: it starts at q = {:.4g}, already "
                       "beyond its last target {} = {:.4g}",
                       stage_ + 1, pr_.q_start, spec.dq > 0 ? "q_max" : "q_min", spec.q_end));
     }
     say(fmt::format("stage {} done after {} steps: eps2 = {:.5f}, epsv = {:.5f}, q = {:.5f}, z = {:.3f}",
                     stage_ + 1, pr_.steps, e.eps2, e.epsv, m.q, m.z));
+    const bool stop = pr_.no_equilibrium;
     pr_ = StageProgress{};
+    if (stop) {
+      ++stage_;
+      break;  // later stages would start from a failing sample
+    }
     if (stage_ + 1 < study_.stages.size()) {
       ++stage_;
       write_checkpoint();  // at the boundary: the next stage starts from here
@@ -549,6 +566,7 @@ void Runner::write_summary(const std::string& error) {
     stages.push_back(std::move(st));
   }
   summary.set("stages", std::move(stages));
+  if (!no_equilibrium_.empty()) summary.set("ended_early", no_equilibrium_);
   if (!error.empty()) summary.set("error", error);
   io::write_file_atomic(out_ / "summary.json", summary.dump() + "\n");
 }
@@ -658,6 +676,7 @@ int Runner::resume() {
   pr_.next_creep = static_cast<std::uint64_t>(i64("pr_next_creep"));
   pr_.next_snapshot = static_cast<std::uint64_t>(i64("pr_next_snapshot"));
   pr_.relaxing = i64("pr_relaxing") != 0;
+  pr_.no_equilibrium = i64("pr_no_equilibrium") != 0;
   const std::vector<double> v = doubles("pr_values");
   if (v.size() != 11) throw io::IoError("checkpoint: pr_values has the wrong size");
   pr_.q_start = v[0];

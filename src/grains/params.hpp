@@ -42,7 +42,7 @@ struct IntegrationParams {
   // Grains per domain of the force stage (about; the count is a power of two).
   // Fixes the summation order, so results depend on it, never on `threads`;
   // threads beyond the number of domains idle in the force stage.
-  int domain_grains = 1024;
+  int domain_grains = 512;
   void validate() const;
 };
 

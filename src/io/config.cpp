@@ -299,6 +299,10 @@ const std::vector<StageKey>& stage_key_table() {
       stage_text<&C::stress_measure>("stress_measure", {"cauchy", "nominal"}, "sic",
                                      "stresses controlled as force / current face length (cauchy) "
                                      "or / initial face length (nominal)"),
+      stage_real<&C::max_strain_per_state>(
+          "max_strain_per_state", open(0), closed(1), "sic", "",
+          "a state whose eps_1 or eps_2 changes by more is flowing: the sample fails, the stage "
+          "and the study end there"),
       stage_int<&C::snapshot_every>("snapshot_every", 0, 1000000000000, "sic perturb",
                                     "a snapshot every that many states or repeats; 0: none"),
       stage_real<&C::f0>("f0", closed(0), closed(1), "perturb", "aP",

@@ -84,6 +84,7 @@ struct StageConfig {
   double q_max = 0.5;                    // last q of a loading stage (dq > 0)
   double q_min = 0.0;                    // last q of an unloading stage (dq < 0)
   std::string stress_measure = "cauchy"; // "cauchy" or "nominal"
+  double max_strain_per_state = 0.05;    // a SIC state straining more flows: the stage ends
   std::int64_t snapshot_every = 0;       // snapshot every that many states / repeats; 0: none
   // perturb
   double f0 = 2.5e-3;        // force components uniform in [-f0, f0], aP

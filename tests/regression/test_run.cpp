@@ -216,6 +216,51 @@ class RunInput : public Run {
   }
 };
 
+// The same with walls (SPEC 5b): an interrupted and resumed run writes the
+// bytes of an uninterrupted one, wall columns and wall snapshots included.
+TEST_F(RunInput, WalledRunInterruptedAndResumedWritesTheSameBytes) {
+  std::ofstream(root_ / "walls.toml") << R"([sample]
+n = 100
+seed = 2
+boundary = "walls"
+[contact]
+mu = 0.3
+wall_mu = 0.1
+[preparation]
+mu = 0.0
+record_every = 1000
+[[stage]]
+kind = "sic"
+dq = 0.1
+q_max = 0.2
+[[stage]]
+kind = "src"
+gamma = 2e-3
+eps2_max = 0.002
+record_every = 400
+)";
+  Result r = grains("run walls.toml --out wref -q");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::string summary = slurp(root_ / "wref" / "summary.json");
+  const double total = json_number(summary, "steps");
+  const std::string series = slurp(root_ / "wref" / "series.csv");
+  EXPECT_NE(series.find(",sigma1_wall,sigma2_wall\n"), std::string::npos);
+  EXPECT_TRUE(fs::exists(root_ / "wref" / "snapshots" / "stage2_end_walls.vtp"));
+  r = grains("run walls.toml --out wcut -q --interrupt-after " +
+             std::to_string(static_cast<long>(0.8 * total)));
+  ASSERT_EQ(r.code, 130) << r.err;
+  r = grains("resume wcut -q --interrupt-after " + std::to_string(static_cast<long>(0.95 * total)));
+  ASSERT_EQ(r.code, 130) << r.err;
+  r = grains("resume wcut -q");
+  ASSERT_EQ(r.code, 0) << r.err;
+  for (const auto& e : fs::recursive_directory_iterator(root_ / "wref")) {
+    if (!e.is_regular_file()) continue;
+    const fs::path rel = fs::relative(e.path(), root_ / "wref");
+    if (rel == "log.txt" || rel == "summary.json") continue;
+    EXPECT_TRUE(slurp(e.path()) == slurp(root_ / "wcut" / rel)) << rel << " differs";
+  }
+}
+
 // [sample] from: the stages start on a prepared sample, without a preparation.
 TEST_F(RunInput, StagesStartFromASampleFile) {
   Result r = grains("prepare --out prep -q --set sample.n=100");

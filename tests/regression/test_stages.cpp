@@ -143,6 +143,26 @@ TEST_F(Stages, SicStatesAreEquilibriaAtTheirTargetsAndUnloadingLowersQ) {
   EXPECT_LT(rec.states[4].q, rec.states[3].q);
 }
 
+TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = 0.4;
+  spec.q_end = 4.0;  // far beyond the strength of the sample (mu = 0.5)
+  spec.max_steps_per_state = 100000;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  EXPECT_TRUE(pr.no_equilibrium);
+  ASSERT_GE(rec.states.size(), 1u);
+  EXPECT_LT(rec.states.size(), 10u);
+  for (const Measurements& m : rec.states) EXPECT_TRUE(is_equilibrium(m, spec.tol));
+  EXPECT_NEAR(pr.q_target, 0.4 * static_cast<double>(rec.states.size() + 1), 1e-12);
+  EXPECT_EQ(rec.snapshots.back(), "end");
+}
+
 TEST_F(Stages, NominalControlHoldsNominalStresses) {
   ASSERT_TRUE(ok_);
   auto sys = prepared();

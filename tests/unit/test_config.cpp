@@ -399,7 +399,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 24u + 20u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 24u + 21u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
@@ -481,6 +481,7 @@ TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
       {"src", "creep_at", "[2]"},            {"src", "snapshot_at", "[-1]"},
       {"sic", "dq", "1.5"},                  {"sic", "q_max", "-1"},
       {"sic", "q_min", "101"},               {"sic", "stress_measure", "\"true\""},
+      {"sic", "max_strain_per_state", "0"},
       {"sic", "snapshot_every", "-1"},       {"perturb", "f0", "1.5"},
       {"perturb", "repeats", "0"},           {"perturb", "seed", "-3"},
       {"src", "resume_after_creep", "\"yes\""}, {"src", "kind", "\"x\""},

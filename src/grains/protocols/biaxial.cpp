@@ -57,6 +57,11 @@ void StageSpec::validate(const std::string& name) const {
     require(std::isfinite(q_end) && q_end > -1.0 && q_end <= 100.0,
             key(dq > 0 ? "q_max" : "q_min"), q_end, "in (-1, 100]");
   }
+  if (kind == StageKind::sic) {
+    require(std::isfinite(max_strain_per_state) && max_strain_per_state > 0.0 &&
+                max_strain_per_state <= 1.0,
+            key("max_strain_per_state"), max_strain_per_state, "in (0, 1]");
+  }
   if (kind == StageKind::perturb) {
     require(std::isfinite(f0) && f0 >= 0.0 && f0 <= 1.0, key("f0"), f0, "in [0, 1]");
     require(repeats >= 1, key("repeats"), repeats, ">= 1");
@@ -307,11 +312,24 @@ StageStatus Runner::sic() {
       pr_.q_target = next;
       pr_.in_state = true;
       pr_.state_steps = 0;
+      const Strains e = eps();
+      pr_.eps_state[0] = e.eps1;
+      pr_.eps_state[1] = e.eps2;
+      pr_.eps_state[2] = e.epsv;
     }
     set_sic_targets(sys_, s_, ref_, pr_.q_target);  // nominal: follows the faces
     step();
     if (pr_.state_steps % s_.check_every == 0) {
+      const Strains e = eps();
+      const bool flowing = std::abs(e.eps1 - pr_.eps_state[0]) > s_.max_strain_per_state ||
+                           std::abs(e.eps2 - pr_.eps_state[1]) > s_.max_strain_per_state;
       Measurements mm;
+      if (flowing) {
+        pr_.no_equilibrium = true;
+        pr_.in_state = false;
+        finish();
+        return StageStatus::done;
+      }
       if (equilibrium(mm)) {
         obs_.state(mm, pr_.state_steps, pr_.q_target);
         ++pr_.state;
@@ -321,9 +339,11 @@ StageStatus Runner::sic() {
         }
         obs_.progress(fraction(), mm);
       } else if (pr_.state_steps >= s_.max_steps_per_state) {
-        std::ostringstream what;
-        what << "state " << pr_.state + 1 << " (q = " << pr_.q_target << ")";
-        no_equilibrium(sys_, s_, name_, what.str(), mm);
+        // No equilibrium at this load: the stability range ends below q_target.
+        pr_.no_equilibrium = true;
+        pr_.in_state = false;
+        finish();
+        return StageStatus::done;
       }
     }
     if (obs_.stop_requested()) return StageStatus::interrupted;

@@ -59,6 +59,9 @@ struct StageSpec {
   double dq = 0.01;                   // negative: unloading
   double q_end = 0.5;                 // q_max (dq > 0) or q_min (dq < 0)
   StressMeasure stress_measure = StressMeasure::cauchy;
+  // A SIC state whose strain increment exceeds this is flowing: the sample
+  // fails under that load, and the stage ends as if equilibrium were missed.
+  double max_strain_per_state = 0.05;
   std::uint64_t snapshot_every = 0;   // states (sic) or repeats (perturb); 0: none
   // perturb
   double f0 = 2.5e-3;                 // force components uniform in [-f0, f0] aP
@@ -85,6 +88,9 @@ struct StageProgress {
   double eps_stage[3] = {0, 0, 0};  // strains at the stage start (perturb)
   double eps_state[3] = {0, 0, 0};  // strains at the start of the repeat
   bool relaxing = false;          // perturb: forces removed, final equilibrium
+  // SIC: a state missed equilibrium within max_steps_per_state: the end of the
+  // sample's stability range under stress control (the stage ended there).
+  bool no_equilibrium = false;
 };
 
 // What a stage reports; the driver writes files. Measurements carry the cell
@@ -111,7 +117,9 @@ enum class StageStatus { done, interrupted };
 
 // Runs (or continues) one stage. q_prev: the last SIC target of an earlier
 // stage (NaN if none), where a SIC stage starts its staircase. Throws
-// SimulationError on instability or when a state misses equilibrium.
+// SimulationError on instability, or when a creep episode or perturbation
+// misses equilibrium; a SIC state that misses it ends the stage with
+// progress.no_equilibrium set (the sample fails under that load).
 StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& name,
                       const Reference& ref, double q_prev, StageProgress& progress,
                       StageObserver& observer);
