@@ -734,7 +734,14 @@ int run(const RunOptions& o) {
     throw ParameterError("--out is required with a study file");
   }
   // The default job replaces its own earlier output; anything else needs --force.
-  prepare_output_dir(out, o.force || (is_default && o.out.empty()));
+  const bool replace = o.force || (is_default && o.out.empty());
+  if (!replace && fs::exists(out / "checkpoint.h5")) {
+    throw ParameterError(fmt::format(
+        "--out {}: holds an interrupted run; continue it with `grains resume {}`, or start "
+        "again with --force",
+        out.string(), out.string()));
+  }
+  prepare_output_dir(out, replace);
   SignalScope signals;
   Runner r(out, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every);
   return r.fresh();

@@ -169,6 +169,9 @@ TEST_F(Run, InterruptedAndResumedRunsWriteTheSameBytes) {
   EXPECT_NE(r.err.find("grains resume cut"), std::string::npos) << r.err;
   EXPECT_TRUE(fs::exists(root_ / "cut" / "checkpoint.h5"));
   EXPECT_TRUE(fs::exists(root_ / "cut" / "series.csv.partial"));
+  r = grains("run study.toml --out cut -q");  // not over an interrupted run
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("grains resume cut"), std::string::npos) << r.err;
   for (std::size_t k = 1; k < points.size(); ++k) {
     // Periodic checkpoints (every 0.2 s here) must not change the run either.
     r = grains("resume cut -q --checkpoint-every 0.2 --interrupt-after " + std::to_string(points[k]));
