@@ -32,6 +32,7 @@ grains_test(physics_tests
   physics/test_stress.cpp
   physics/test_domains.cpp
   physics/test_walls.cpp
+  physics/test_stiffness.cpp
 )
 
 grains_test(regression_tests

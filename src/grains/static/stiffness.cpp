@@ -1,0 +1,142 @@
+// Closed-form Jacobian of the contact forces; see stiffness.hpp.
+#include "grains/static/stiffness.hpp"
+
+#include <cmath>
+#include <limits>
+
+#include "grains/contact.hpp"
+#include "grains/system.hpp"
+
+namespace grains {
+
+StaticNetwork static_network(const System& sys) {
+  const Grains& g = sys.grains();
+  const PairList& pl = sys.pairs();
+  StaticNetwork net;
+  net.grains = g.size();
+  net.kn = sys.contact().kn;
+  net.kt = sys.contact().kt;
+  net.mu = sys.contact().mu;
+  net.lever = sys.contact().lever_arm;
+  for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
+    for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+      const std::uint32_t j = pl.j[p];
+      const Vec2 r = sys.branch(i, p);
+      const double rs = g.radius[i] + g.radius[j];
+      if (dot(r, r) >= rs * rs) continue;
+      net.contacts.push_back({i, j, r, g.radius[i], g.radius[j], pl.ft[p], pl.sliding[p] != 0});
+    }
+  }
+  return net;
+}
+
+namespace {
+
+using Triplets = std::vector<Eigen::Triplet<double>>;
+
+void add_block(Triplets& t, std::uint32_t row_grain, std::uint32_t col_grain, int row, int col,
+               double v) {
+  if (v != 0.0) t.emplace_back(3 * row_grain + row, 3 * col_grain + col, v);
+}
+
+}  // namespace
+
+Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
+  Triplets t;
+  t.reserve(net.contacts.size() * 36);
+  const bool cp = net.lever == LeverArm::contact_point;
+  for (const StaticContact& c : net.contacts) {
+    const double d = std::sqrt(dot(c.r0, c.r0));
+    const Vec2 n = (1.0 / d) * c.r0;
+    const Vec2 tv = perp(n);
+    const double h = c.ri + c.rj - d;
+    const double fn = net.kn * h;
+    const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
+    const double ft = c.sliding ? s * net.mu * fn : c.ft0;
+    const double li = cp ? c.ri - 0.5 * h : c.ri;
+    const double lj = cp ? c.rj - 0.5 * h : c.rj;
+    // dF_T/dδ (a row vector) and dF_T/dθ_i, dF_T/dθ_j.
+    const Vec2 dft = c.sliding ? (-s * net.mu * net.kn) * n : (-net.kt) * tv;
+    const double dft_ti = c.sliding ? 0.0 : net.kt * li;
+    const double dft_tj = c.sliding ? 0.0 : net.kt * lj;
+    // df/dδ = −K_N n nᵀ + (F_N/d) t tᵀ − (F_T/d) n tᵀ + t dF_Tᵀ   (2 x 2, [row][col])
+    double A[2][2];
+    const double nv[2] = {n.x, n.y}, tw[2] = {tv.x, tv.y}, dv[2] = {dft.x, dft.y};
+    for (int a = 0; a < 2; ++a) {
+      for (int b = 0; b < 2; ++b) {
+        A[a][b] = -net.kn * nv[a] * nv[b] + (fn / d) * tw[a] * tw[b] - (ft / d) * nv[a] * tw[b] +
+                  tw[a] * dv[b];
+      }
+    }
+    // Torques τ_i = −l_i F_T, τ_j = −l_j F_T; with l = R − h/2, dl/dδ = nᵀ/2.
+    double Ti[2], Tj[2];
+    for (int b = 0; b < 2; ++b) {
+      Ti[b] = -li * dv[b] - (cp ? 0.5 * ft * nv[b] : 0.0);
+      Tj[b] = -lj * dv[b] - (cp ? 0.5 * ft * nv[b] : 0.0);
+    }
+    const std::uint32_t i = c.i, j = c.j;
+    for (int a = 0; a < 2; ++a) {
+      for (int b = 0; b < 2; ++b) {
+        // f on j, −f on i; δ = Δu_j − Δu_i.
+        add_block(t, j, j, a, b, A[a][b]);
+        add_block(t, j, i, a, b, -A[a][b]);
+        add_block(t, i, j, a, b, -A[a][b]);
+        add_block(t, i, i, a, b, A[a][b]);
+      }
+      // Forces against rotations: df/dθ = t dF_T/dθ.
+      add_block(t, j, i, a, 2, tw[a] * dft_ti);
+      add_block(t, j, j, a, 2, tw[a] * dft_tj);
+      add_block(t, i, i, a, 2, -tw[a] * dft_ti);
+      add_block(t, i, j, a, 2, -tw[a] * dft_tj);
+    }
+    for (int b = 0; b < 2; ++b) {
+      add_block(t, i, j, 2, b, Ti[b]);
+      add_block(t, i, i, 2, b, -Ti[b]);
+      add_block(t, j, j, 2, b, Tj[b]);
+      add_block(t, j, i, 2, b, -Tj[b]);
+    }
+    add_block(t, i, i, 2, 2, -li * dft_ti);
+    add_block(t, i, j, 2, 2, -li * dft_tj);
+    add_block(t, j, i, 2, 2, -lj * dft_ti);
+    add_block(t, j, j, 2, 2, -lj * dft_tj);
+  }
+  const auto dim = static_cast<Eigen::Index>(3 * net.grains);
+  Eigen::SparseMatrix<double> J(dim, dim);
+  J.setFromTriplets(t.begin(), t.end());  // duplicates are summed
+  return J;
+}
+
+std::vector<double> network_forces(const StaticNetwork& net, const std::vector<double>& q) {
+  std::vector<double> f(3 * net.grains, 0.0);
+  constexpr double kNever = std::numeric_limits<double>::max();
+  for (const StaticContact& c : net.contacts) {
+    const std::uint32_t i = c.i, j = c.j;
+    const Vec2 delta{q[3 * j] - q[3 * i], q[3 * j + 1] - q[3 * i + 1]};
+    const Vec2 r = c.r0 + delta;
+    // Elastic: a cone that never binds; sliding: a history that always exceeds it.
+    const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
+    double ft = c.sliding ? s * kNever : c.ft0;
+    const double mu = c.sliding ? net.mu : kNever;
+    PairForce pf;
+    if (net.lever == LeverArm::contact_point) {
+      pf = contact_force<LeverArm::contact_point>(r, dot(r, r), c.ri, c.rj, delta, Vec2{0.0, 0.0},
+                                                  q[3 * i + 2], q[3 * j + 2], net.kn, net.kt, mu,
+                                                  0.0, 1.0, ft);
+    } else {
+      pf = contact_force<LeverArm::radius>(r, dot(r, r), c.ri, c.rj, delta, Vec2{0.0, 0.0},
+                                           q[3 * i + 2], q[3 * j + 2], net.kn, net.kt, mu, 0.0,
+                                           1.0, ft);
+    }
+    const Vec2 tv = perp(pf.n);
+    const Vec2 fj = pf.fn_el * pf.n + pf.ft * tv;
+    f[3 * j] += fj.x;
+    f[3 * j + 1] += fj.y;
+    f[3 * i] -= fj.x;
+    f[3 * i + 1] -= fj.y;
+    f[3 * i + 2] -= pf.li * pf.ft;
+    f[3 * j + 2] -= pf.lj * pf.ft;
+  }
+  return f;
+}
+
+}  // namespace grains

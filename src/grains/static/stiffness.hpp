@@ -1,0 +1,62 @@
+// The static method (SPEC §8), first part: the contact network of an
+// equilibrium state as a network of elastoplastic elements, and the Jacobian
+// of the grains' net forces and torques with respect to their displacement and
+// rotation increments, assembled in closed form.
+//
+// Unknowns: q = (Δu_x, Δu_y, Δθ) per grain, 3 k .. 3 k + 2 (rattlers included
+// here; the solver removes them and the rigid translation). For a contact
+// between i and j (branch r = r_j − r_i, d = |r|, n = r/d, t = perp(n),
+// h = R_i + R_j − d, relative displacement δ = Δu_j − Δu_i), force on j
+//   f = F_N n + F_T t,  F_N = K_N h,
+//   elastic: F_T = F_T0 − K_T (δ·t − l_i Δθ_i − l_j Δθ_j)
+//   sliding: F_T = s mu F_N   (s the sign of F_T0: the row is ±mu times the normal row)
+// and torques −l_i F_T on i, −l_j F_T on j. Differentiating at q = 0:
+//   df/dδ = −K_N n nᵀ + (F_N/d) t tᵀ − (F_T/d) n tᵀ + t dF_T/dδ
+//   dF_T/dδ = −K_T tᵀ (elastic) or −s mu K_N nᵀ (sliding)
+// (the middle terms are the geometric stiffness of the pre-existing forces:
+// the rotation of the normal and the tangent), and with lever arms
+// l = R − h/2 (contact_point) the torques also change as dl/dδ = nᵀ/2.
+// The matrix is symmetric only without sliding contacts.
+#pragma once
+#include <Eigen/Sparse>
+#include <cstdint>
+#include <vector>
+
+#include "grains/core/vec2.hpp"
+#include "grains/params.hpp"
+
+namespace grains {
+
+class System;
+
+struct StaticContact {
+  std::uint32_t i = 0, j = 0;  // internal grain indices
+  Vec2 r0;                     // branch vector r_j − r_i (periodic image) at the state
+  double ri = 0.0, rj = 0.0;
+  double ft0 = 0.0;            // tangential force at the state
+  bool sliding = false;        // at the Coulomb limit, F_T = sign(ft0) mu F_N
+};
+
+struct StaticNetwork {
+  std::size_t grains = 0;
+  double kn = 0.0, kt = 0.0, mu = 0.0;
+  LeverArm lever = LeverArm::radius;
+  std::vector<StaticContact> contacts;
+};
+
+// The touching contacts of the system's current state, with their statuses
+// (sliding as flagged by the last force evaluation).
+StaticNetwork static_network(const System& sys);
+
+// dF/dq: rows and columns 3 k + {0, 1, 2} for grain k (forces x, y, torque).
+Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net);
+
+// The net contact forces and torques (3 per grain) at increments q, with every
+// contact evaluated by the dynamic code's kernel (contact_force: the same
+// geometry and tangential update, q playing the displacement increment of a
+// step of dt = 1) and its status kept (elastic contacts never projected,
+// sliding ones always). Its finite differences are what force_jacobian
+// assembles in closed form.
+std::vector<double> network_forces(const StaticNetwork& net, const std::vector<double>& q);
+
+}  // namespace grains

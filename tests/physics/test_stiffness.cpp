@@ -1,0 +1,126 @@
+// The static method's tangent (SPEC §8): the closed-form Jacobian of the net
+// contact forces and torques equals the finite-difference Jacobian of the
+// dynamic code's own contact kernel (network_forces) to 1e-6 relative, on a
+// prepared packing, with elastic and with sliding contacts, for both lever
+// arms; and a hand-made pair gives the hand-computed entries.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <memory>
+
+#include "grains/protocols/preparation.hpp"
+#include "grains/static/stiffness.hpp"
+#include "physics_helpers.hpp"
+
+namespace grains {
+namespace {
+
+Eigen::MatrixXd finite_differences(const StaticNetwork& net, double eps) {
+  const std::size_t dim = 3 * net.grains;
+  Eigen::MatrixXd J(dim, dim);
+  std::vector<double> q(dim, 0.0);
+  for (std::size_t c = 0; c < dim; ++c) {
+    q[c] = eps;
+    const std::vector<double> fp = network_forces(net, q);
+    q[c] = -eps;
+    const std::vector<double> fm = network_forces(net, q);
+    q[c] = 0.0;
+    for (std::size_t r = 0; r < dim; ++r) J(r, c) = (fp[r] - fm[r]) / (2.0 * eps);
+  }
+  return J;
+}
+
+double relative_difference(const Eigen::SparseMatrix<double>& a, const Eigen::MatrixXd& b) {
+  const Eigen::MatrixXd d = Eigen::MatrixXd(a) - b;
+  return d.cwiseAbs().maxCoeff() / b.cwiseAbs().maxCoeff();
+}
+
+class StiffnessOfAPacking : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    IntegrationParams ip;
+    ip.threads = 1;
+    sys_ = std::make_unique<System>(make_gas(120, 0.2, 21), test::contact_params(1e4, 5e3, 0.3, 1.0), ip);
+    PreparationParams pp;
+    pp.mu_prep = 0.3;
+    pp.mu_test = 0.3;
+    ok_ = prepare_isotropic(*sys_, pp).equilibrium;
+  }
+  static void TearDownTestSuite() { sys_.reset(); }
+  static StaticNetwork network(LeverArm lever, bool some_sliding) {
+    StaticNetwork net = static_network(*sys_);
+    net.lever = lever;
+    if (some_sliding) {
+      for (std::size_t c = 0; c < net.contacts.size(); c += 3) net.contacts[c].sliding = true;
+    }
+    return net;
+  }
+  static std::unique_ptr<System> sys_;
+  static bool ok_;
+};
+std::unique_ptr<System> StiffnessOfAPacking::sys_;
+bool StiffnessOfAPacking::ok_ = false;
+
+TEST_F(StiffnessOfAPacking, EqualsFiniteDifferencesOfTheContactKernel) {
+  ASSERT_TRUE(ok_);
+  for (LeverArm lever : {LeverArm::radius, LeverArm::contact_point}) {
+    for (bool sliding : {false, true}) {
+      const StaticNetwork net = network(lever, sliding);
+      ASSERT_GT(net.contacts.size(), 150u);
+      const Eigen::SparseMatrix<double> J = force_jacobian(net);
+      const Eigen::MatrixXd fd = finite_differences(net, 1e-7);
+      EXPECT_LT(relative_difference(J, fd), 1e-6)
+          << (lever == LeverArm::radius ? "radius" : "contact_point") << (sliding ? ", sliding" : "");
+      // Symmetric exactly when no contact slides.
+      const Eigen::MatrixXd dense(J);
+      const double asym = (dense - dense.transpose()).cwiseAbs().maxCoeff() / dense.cwiseAbs().maxCoeff();
+      if (sliding) {
+        EXPECT_GT(asym, 1e-3);
+      } else if (lever == LeverArm::radius) {
+        // (the geometric terms of F_T leave a small asymmetry: -F_T/d n tᵀ)
+        EXPECT_LT(asym, 0.05);
+      }
+    }
+  }
+}
+
+TEST_F(StiffnessOfAPacking, RigidTranslationsAreZeroModes) {
+  ASSERT_TRUE(ok_);
+  const Eigen::SparseMatrix<double> J = force_jacobian(network(LeverArm::radius, true));
+  for (int a = 0; a < 2; ++a) {
+    Eigen::VectorXd u = Eigen::VectorXd::Zero(J.cols());
+    for (Eigen::Index k = 0; k < J.cols() / 3; ++k) u(3 * k + a) = 1.0;
+    EXPECT_LT((J * u).cwiseAbs().maxCoeff(), 1e-9 * Eigen::MatrixXd(J).cwiseAbs().maxCoeff());
+  }
+}
+
+// Two disks touching along x (R = 0.5 each, overlap h), F_T0 = 0: the entries of
+// df_j/dδ are -K_N along x and F_N/d - K_T along y; rotations couple through K_T R.
+TEST(Stiffness, HandMadePairAlongX) {
+  StaticNetwork net;
+  net.grains = 2;
+  net.kn = 1e4;
+  net.kt = 4e3;
+  net.mu = 0.5;
+  const double h = 1e-3, d = 1.0 - h;
+  net.contacts.push_back({0, 1, Vec2{d, 0.0}, 0.5, 0.5, 0.0, false});
+  const Eigen::MatrixXd J(force_jacobian(net));
+  const double fn = net.kn * h;
+  // rows/cols: grain 1 (j) x = 3, y = 4, theta = 5; grain 0 (i) x = 0, y = 1, theta = 2
+  EXPECT_NEAR(J(3, 3), -net.kn, 1e-9);
+  EXPECT_NEAR(J(4, 4), fn / d - net.kt, 1e-9);
+  EXPECT_NEAR(J(3, 4), 0.0, 1e-12);
+  EXPECT_NEAR(J(4, 5), net.kt * 0.5, 1e-9);  // t = (0, 1): d f_y / d theta_j = K_T l_j
+  EXPECT_NEAR(J(5, 4), -0.5 * -net.kt, 1e-9);  // torque on j: -l_j dF_T/d delta_y
+  EXPECT_NEAR(J(5, 5), -0.5 * net.kt * 0.5, 1e-9);
+  EXPECT_NEAR(J(0, 3), net.kn, 1e-9);  // equal and opposite on i
+  // Sliding: the tangential row becomes ±mu times the normal row.
+  net.contacts[0].sliding = true;
+  net.contacts[0].ft0 = -1.0;  // negative: s = -1
+  const Eigen::MatrixXd S(force_jacobian(net));
+  EXPECT_NEAR(S(4, 3), -(-1.0) * net.mu * net.kn, 1e-9);  // t (dF_T/dδ_x) = s mu kn... on y
+  EXPECT_NEAR(S(4, 5), 0.0, 1e-12);  // no rotational stiffness while sliding
+}
+
+}  // namespace
+}  // namespace grains
