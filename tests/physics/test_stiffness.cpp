@@ -16,7 +16,7 @@ namespace grains {
 namespace {
 
 Eigen::MatrixXd finite_differences(const StaticNetwork& net, double eps) {
-  const std::size_t dim = 3 * net.grains;
+  const std::size_t dim = net.dofs();
   Eigen::MatrixXd J(dim, dim);
   std::vector<double> q(dim, 0.0);
   for (std::size_t c = 0; c < dim; ++c) {
@@ -47,9 +47,10 @@ class StiffnessOfAPacking : public ::testing::Test {
     ok_ = prepare_isotropic(*sys_, pp).equilibrium;
   }
   static void TearDownTestSuite() { sys_.reset(); }
-  static StaticNetwork network(LeverArm lever, bool some_sliding) {
+  static StaticNetwork network(LeverArm lever, bool some_sliding, bool with_cell = false) {
     StaticNetwork net = static_network(*sys_);
     net.lever = lever;
+    if (!with_cell) net.cell_dof[0] = net.cell_dof[1] = false;
     if (some_sliding) {
       for (std::size_t c = 0; c < net.contacts.size(); c += 3) net.contacts[c].sliding = true;
     }
@@ -82,6 +83,34 @@ TEST_F(StiffnessOfAPacking, EqualsFiniteDifferencesOfTheContactKernel) {
       }
     }
   }
+}
+
+// With the two stress-controlled sides of the cell as unknowns.
+TEST_F(StiffnessOfAPacking, CellUnknownsEqualFiniteDifferences) {
+  ASSERT_TRUE(ok_);
+  for (LeverArm lever : {LeverArm::radius, LeverArm::contact_point}) {
+    for (bool sliding : {false, true}) {
+      const StaticNetwork net = network(lever, sliding, true);
+      ASSERT_TRUE(net.cell_dof[0] && net.cell_dof[1]);
+      ASSERT_EQ(net.dofs(), 3 * net.grains + 2);
+      const Eigen::SparseMatrix<double> J = force_jacobian(net);
+      const Eigen::MatrixXd fd = finite_differences(net, 1e-7);
+      // Cell rows and columns are of order K_N L^2: compare them on their own scale.
+      const Eigen::Index c0 = static_cast<Eigen::Index>(3 * net.grains);
+      const Eigen::MatrixXd dense(J);
+      const double scale = fd.bottomRows(2).cwiseAbs().maxCoeff();
+      EXPECT_LT((dense.bottomRows(2) - fd.bottomRows(2)).cwiseAbs().maxCoeff(), 1e-6 * scale);
+      const double cscale = fd.rightCols(2).cwiseAbs().maxCoeff();
+      EXPECT_LT((dense.rightCols(2) - fd.rightCols(2)).cwiseAbs().maxCoeff(), 1e-6 * cscale);
+      EXPECT_LT((dense.topLeftCorner(c0, c0) - fd.topLeftCorner(c0, c0)).cwiseAbs().maxCoeff(),
+                1e-6 * fd.topLeftCorner(c0, c0).cwiseAbs().maxCoeff());
+    }
+  }
+  // At the prepared state the cell residuals vanish (equilibrium at P = 1).
+  const StaticNetwork net = network(LeverArm::radius, false, true);
+  const std::vector<double> r = network_forces(net, std::vector<double>(net.dofs(), 0.0));
+  EXPECT_LT(std::abs(r[3 * net.grains]), 1e-3 * net.area);
+  EXPECT_LT(std::abs(r[3 * net.grains + 1]), 1e-3 * net.area);
 }
 
 TEST_F(StiffnessOfAPacking, RigidTranslationsAreZeroModes) {

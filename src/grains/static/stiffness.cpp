@@ -27,6 +27,12 @@ StaticNetwork static_network(const System& sys) {
       net.contacts.push_back({i, j, r, g.radius[i], g.radius[j], pl.ft[p], pl.sliding[p] != 0});
     }
   }
+  const Cell& cell = sys.cell();
+  net.area = cell.area();
+  for (int a = 0; a < 2; ++a) {
+    net.cell_dof[a] = !cell.walls && cell.control[a] == AxisControl::stress;
+    net.sigma_ext[a] = cell.target_stress[a];
+  }
   return net;
 }
 
@@ -37,6 +43,10 @@ using Triplets = std::vector<Eigen::Triplet<double>>;
 void add_block(Triplets& t, std::uint32_t row_grain, std::uint32_t col_grain, int row, int col,
                double v) {
   if (v != 0.0) t.emplace_back(3 * row_grain + row, 3 * col_grain + col, v);
+}
+
+void add_cell(Triplets& t, Eigen::Index row, Eigen::Index col, double v) {
+  if (v != 0.0) t.emplace_back(row, col, v);
 }
 
 }  // namespace
@@ -99,19 +109,63 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
     add_block(t, i, j, 2, 2, -li * dft_tj);
     add_block(t, j, i, 2, 2, -lj * dft_ti);
     add_block(t, j, j, 2, 2, -lj * dft_tj);
+    // Cell unknowns: δ gains ε_b r0_b along b; rows R_a = Σ f_a r_a.
+    const double r0[2] = {c.r0.x, c.r0.y};
+    const Vec2 fvec = fn * n + ft * tv;
+    const double f0[2] = {fvec.x, fvec.y};
+    for (int b = 0; b < 2; ++b) {
+      if (!net.cell_dof[b]) continue;
+      const auto col = static_cast<Eigen::Index>(net.cell_index(b));
+      for (int a = 0; a < 2; ++a) {
+        add_cell(t, 3 * j + a, col, A[a][b] * r0[b]);
+        add_cell(t, 3 * i + a, col, -A[a][b] * r0[b]);
+      }
+      add_cell(t, 3 * i + 2, col, Ti[b] * r0[b]);
+      add_cell(t, 3 * j + 2, col, Tj[b] * r0[b]);
+    }
+    for (int a = 0; a < 2; ++a) {
+      if (!net.cell_dof[a]) continue;
+      const auto row = static_cast<Eigen::Index>(net.cell_index(a));
+      for (int b = 0; b < 2; ++b) {
+        const double v = A[a][b] * r0[a] + (a == b ? f0[a] : 0.0);
+        add_cell(t, row, 3 * j + b, v);
+        add_cell(t, row, 3 * i + b, -v);
+        if (net.cell_dof[b]) {
+          add_cell(t, row, static_cast<Eigen::Index>(net.cell_index(b)),
+                   r0[a] * A[a][b] * r0[b] + (a == b ? f0[a] * r0[b] : 0.0));
+        }
+      }
+      add_cell(t, row, 3 * i + 2, r0[a] * tw[a] * dft_ti);
+      add_cell(t, row, 3 * j + 2, r0[a] * tw[a] * dft_tj);
+    }
   }
-  const auto dim = static_cast<Eigen::Index>(3 * net.grains);
+  // −A σ^ext_a with A = A0 (1 + ε_1)(1 + ε_2).
+  for (int a = 0; a < 2; ++a) {
+    if (!net.cell_dof[a]) continue;
+    for (int b = 0; b < 2; ++b) {
+      if (!net.cell_dof[b]) continue;
+      add_cell(t, static_cast<Eigen::Index>(net.cell_index(a)),
+               static_cast<Eigen::Index>(net.cell_index(b)), -net.area * net.sigma_ext[a]);
+    }
+  }
+  const auto dim = static_cast<Eigen::Index>(net.dofs());
   Eigen::SparseMatrix<double> J(dim, dim);
   J.setFromTriplets(t.begin(), t.end());  // duplicates are summed
   return J;
 }
 
 std::vector<double> network_forces(const StaticNetwork& net, const std::vector<double>& q) {
-  std::vector<double> f(3 * net.grains, 0.0);
+  std::vector<double> f(net.dofs(), 0.0);
   constexpr double kNever = std::numeric_limits<double>::max();
+  double eps[2] = {0.0, 0.0};
+  for (int a = 0; a < 2; ++a) {
+    if (net.cell_dof[a]) eps[a] = q[net.cell_index(a)];
+  }
+  double virial[2] = {0.0, 0.0};
   for (const StaticContact& c : net.contacts) {
     const std::uint32_t i = c.i, j = c.j;
-    const Vec2 delta{q[3 * j] - q[3 * i], q[3 * j + 1] - q[3 * i + 1]};
+    // Fluctuating increments plus the affine part of the cell's strain.
+    const Vec2 delta{q[3 * j] - q[3 * i] + eps[0] * c.r0.x, q[3 * j + 1] - q[3 * i + 1] + eps[1] * c.r0.y};
     const Vec2 r = c.r0 + delta;
     // Elastic: a cone that never binds; sliding: a history that always exceeds it.
     const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
@@ -135,6 +189,12 @@ std::vector<double> network_forces(const StaticNetwork& net, const std::vector<d
     f[3 * i + 1] -= fj.y;
     f[3 * i + 2] -= pf.li * pf.ft;
     f[3 * j + 2] -= pf.lj * pf.ft;
+    virial[0] += fj.x * r.x;
+    virial[1] += fj.y * r.y;
+  }
+  const double area = net.area * (1.0 + eps[0]) * (1.0 + eps[1]);
+  for (int a = 0; a < 2; ++a) {
+    if (net.cell_dof[a]) f[net.cell_index(a)] = virial[a] - area * net.sigma_ext[a];
   }
   return f;
 }

@@ -17,6 +17,13 @@
 // the rotation of the normal and the tangent), and with lever arms
 // l = R − h/2 (contact_point) the torques also change as dl/dδ = nᵀ/2.
 // The matrix is symmetric only without sliding contacts.
+//
+// Periodic cell: each stress-controlled side a adds an unknown, the strain
+// increment ε_a = ΔL_a / L_a (columns and rows 3 N, 3 N + 1 in axis order).
+// Grains then move by their fluctuating increments plus the affine field, so
+// a branch vector becomes r = r0 + diag(ε) r0 + δ, and the side's equation is
+// the virial balance R_a = Σ_c f_a r_a − A σ^ext_a = 0 with A = A0 (1+ε_1)(1+ε_2)
+// (σ_aa A of the static Love–Weber stress against the prescribed stress).
 #pragma once
 #include <Eigen/Sparse>
 #include <cstdint>
@@ -42,13 +49,21 @@ struct StaticNetwork {
   double kn = 0.0, kt = 0.0, mu = 0.0;
   LeverArm lever = LeverArm::radius;
   std::vector<StaticContact> contacts;
+  bool cell_dof[2] = {false, false};  // stress-controlled sides of a periodic cell
+  double area = 0.0;                  // A0
+  double sigma_ext[2] = {0.0, 0.0};   // prescribed stresses of those sides
+  std::size_t dofs() const { return 3 * grains + cell_dof[0] + cell_dof[1]; }
+  // Index of the unknown ε_a (requires cell_dof[a]).
+  std::size_t cell_index(int a) const { return 3 * grains + (a == 1 && cell_dof[0] ? 1 : 0); }
 };
 
 // The touching contacts of the system's current state, with their statuses
-// (sliding as flagged by the last force evaluation).
+// (sliding as flagged by the last force evaluation), and the stress-controlled
+// sides of a periodic cell as unknowns.
 StaticNetwork static_network(const System& sys);
 
-// dF/dq: rows and columns 3 k + {0, 1, 2} for grain k (forces x, y, torque).
+// dR/dq: rows and columns 3 k + {0, 1, 2} for grain k (forces x, y, torque),
+// then one per cell unknown.
 Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net);
 
 // The net contact forces and torques (3 per grain) at increments q, with every
@@ -57,6 +72,7 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net);
 // step of dt = 1) and its status kept (elastic contacts never projected,
 // sliding ones always). Its finite differences are what force_jacobian
 // assembles in closed form.
+// Returns the residuals R (net.dofs() values): forces, torques, cell balances.
 std::vector<double> network_forces(const StaticNetwork& net, const std::vector<double>& q);
 
 }  // namespace grains
