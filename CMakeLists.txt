@@ -40,6 +40,7 @@ add_library(grains_core
   src/grains/protocols/preparation.cpp
   src/grains/protocols/biaxial.cpp
   src/grains/static/stiffness.cpp
+  src/grains/static/increment.cpp
 )
 target_include_directories(grains_core PUBLIC src)
 target_link_libraries(grains_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)

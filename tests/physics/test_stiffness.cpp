@@ -3,6 +3,9 @@
 // dynamic code's own contact kernel (network_forces) to 1e-6 relative, on a
 // prepared packing, with elastic and with sliding contacts, for both lever
 // arms; and a hand-made pair gives the hand-computed entries.
+// GCC 12 reports maybe-uninitialized inside Eigen's AVX-512 kernels with
+// -march=native (a false positive in the library's code, not ours).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <gtest/gtest.h>
 
 #include <cmath>

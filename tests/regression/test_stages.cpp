@@ -11,6 +11,7 @@
 
 #include "grains/protocols/biaxial.hpp"
 #include "grains/protocols/preparation.hpp"
+#include "grains/static/increment.hpp"
 #include "grains/system.hpp"
 
 namespace grains {
@@ -161,6 +162,37 @@ TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {
   for (const Measurements& m : rec.states) EXPECT_TRUE(is_equilibrium(m, spec.tol));
   EXPECT_NEAR(pr.q_target, 0.4 * static_cast<double>(rec.states.size() + 1), 1e-12);
   EXPECT_EQ(rec.snapshots.back(), "end");
+}
+
+// SPEC §8: inside the stable range the static increment of a small load step
+// matches the dynamic SIC increment from the same state.
+TEST_F(Stages, StaticIncrementMatchesTheDynamicSicIncrement) {
+  ASSERT_TRUE(ok_);
+  const double dq = 0.01;
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StaticNetwork net = static_network(*sys);
+  ASSERT_TRUE(net.cell_dof[0] && net.cell_dof[1]);
+  const double dsigma[2] = {0.0, dq};
+  const IncrementResult st = static_increment(net, dsigma);
+  ASSERT_TRUE(st.converged) << st.message;
+  const double s_eps1 = -st.dq[net.cell_index(0)], s_eps2 = -st.dq[net.cell_index(1)];
+
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = dq;
+  spec.q_end = dq;
+  spec.tol.force = spec.tol.torque = 1e-6;  // a tight equilibrium for the comparison
+  spec.tol.stress = 1e-6;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_EQ(rec.states.size(), 1u);
+  const Strains d = strains(rec.states[0].l1, rec.states[0].l2, ref);
+  ASSERT_GT(d.eps2, 1e-6);
+  EXPECT_NEAR(s_eps2, d.eps2, 0.01 * std::abs(d.eps2));
+  EXPECT_NEAR(s_eps1, d.eps1, 0.01 * std::abs(d.eps2));
+  EXPECT_LT(s_eps1, 0.0);  // lateral extension under axial loading
 }
 
 TEST_F(Stages, NominalControlHoldsNominalStresses) {

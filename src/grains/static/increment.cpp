@@ -1,0 +1,139 @@
+// One static load increment with consistent contact statuses; see increment.hpp.
+// GCC 12 reports maybe-uninitialized inside Eigen's AVX-512 kernels with
+// -march=native (a false positive in the library's code, not ours).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include "grains/static/increment.hpp"
+
+#include <cmath>
+
+#include <Eigen/SparseLU>
+
+#include "grains/analysis.hpp"
+
+namespace grains {
+namespace {
+
+// Grains that carry force (not rattlers), from the network's contacts.
+std::vector<std::uint8_t> rattlers_of(const StaticNetwork& net) {
+  std::vector<std::uint32_t> ci, cj;
+  for (const StaticContact& c : net.contacts) {
+    ci.push_back(c.i);
+    cj.push_back(c.j);
+  }
+  return find_rattlers(net.grains, ci, cj);
+}
+
+}  // namespace
+
+IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2],
+                                 int max_iterations) {
+  IncrementResult res;
+  for (int it = 0; it < max_iterations; ++it) {
+    res.iterations = it + 1;
+    const std::vector<std::uint8_t> rattler = rattlers_of(net);
+    // Unknowns kept: grains that are not rattlers, minus the translation of
+    // the first of them; cell unknowns.
+    const std::size_t dim = net.dofs();
+    std::vector<Eigen::Index> keep_index(dim, -1);
+    Eigen::Index m = 0;
+    bool pinned = false;
+    for (std::size_t k = 0; k < net.grains; ++k) {
+      if (rattler[k]) continue;
+      for (int a = 0; a < 3; ++a) {
+        if (!pinned && a < 2) continue;  // the pinned grain keeps its rotation
+        keep_index[3 * k + a] = m++;
+      }
+      pinned = true;
+    }
+    for (std::size_t d = 3 * net.grains; d < dim; ++d) keep_index[d] = m++;
+    const Eigen::SparseMatrix<double> J = force_jacobian(net);
+    std::vector<Eigen::Triplet<double>> t;
+    for (Eigen::Index col = 0; col < J.outerSize(); ++col) {
+      for (Eigen::SparseMatrix<double>::InnerIterator e(J, col); e; ++e) {
+        const Eigen::Index r = keep_index[e.row()], c = keep_index[e.col()];
+        if (r >= 0 && c >= 0) t.emplace_back(r, c, e.value());
+      }
+    }
+    Eigen::SparseMatrix<double> K(m, m);
+    K.setFromTriplets(t.begin(), t.end());
+    // R(0) + J dq - A d(sigma) = 0 on the kept rows.
+    const std::vector<double> r0 = network_forces(net, std::vector<double>(dim, 0.0));
+    Eigen::VectorXd rhs(m);
+    for (std::size_t d = 0; d < dim; ++d) {
+      if (keep_index[d] >= 0) rhs(keep_index[d]) = -r0[d];
+    }
+    for (int a = 0; a < 2; ++a) {
+      if (net.cell_dof[a]) rhs(keep_index[net.cell_index(a)]) += net.area * delta_sigma[a];
+    }
+    Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
+    lu.compute(K);
+    if (lu.info() != Eigen::Success) {
+      res.singular = true;
+      res.message = "the stiffness matrix is singular: the network is not stable under this load";
+      return res;
+    }
+    const Eigen::VectorXd x = lu.solve(rhs);
+    if (lu.info() != Eigen::Success || !x.allFinite()) {
+      res.singular = true;
+      res.message = "the solve failed: the network is not stable under this load";
+      return res;
+    }
+    res.dq.assign(dim, 0.0);
+    for (std::size_t d = 0; d < dim; ++d) {
+      if (keep_index[d] >= 0) res.dq[d] = x(keep_index[d]);
+    }
+    // Status checks with the trial forces of the increment.
+    const bool cp = net.lever == LeverArm::contact_point;
+    double eps[2] = {0.0, 0.0};
+    for (int a = 0; a < 2; ++a) {
+      if (net.cell_dof[a]) eps[a] = res.dq[net.cell_index(a)];
+    }
+    bool changed = false;
+    std::vector<StaticContact> kept;
+    kept.reserve(net.contacts.size());
+    for (StaticContact c : net.contacts) {
+      const std::uint32_t i = c.i, j = c.j;
+      const Vec2 delta{res.dq[3 * j] - res.dq[3 * i] + eps[0] * c.r0.x,
+                       res.dq[3 * j + 1] - res.dq[3 * i + 1] + eps[1] * c.r0.y};
+      const Vec2 r = c.r0 + delta;
+      const double d = std::sqrt(dot(r, r));
+      const double h = c.ri + c.rj - d;
+      if (h <= 0.0) {  // the contact opens
+        ++res.opened;
+        changed = true;
+        continue;
+      }
+      const Vec2 n = (1.0 / d) * r;
+      const double fn = net.kn * h;
+      const double li = cp ? c.ri - 0.5 * h : c.ri, lj = cp ? c.rj - 0.5 * h : c.rj;
+      const double slip = dot(delta, perp(n)) - (li * res.dq[3 * i + 2] + lj * res.dq[3 * j + 2]);
+      const double trial = c.ft0 - net.kt * slip;  // elastic trial from the state
+      if (!c.sliding && std::abs(trial) > net.mu * fn * (1.0 + 1e-9)) {
+        c.sliding = true;
+        c.ft0 = std::copysign(std::abs(c.ft0) > 0.0 ? std::abs(c.ft0) : 1.0, trial);
+        ++res.to_sliding;
+        changed = true;
+      } else if (c.sliding) {
+        const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
+        // The slip must go on in the direction of F_T: -K_T slip along s.
+        if (-s * slip < 0.0) {
+          c.sliding = false;
+          c.ft0 = s * net.mu * net.kn * (c.ri + c.rj - std::sqrt(dot(c.r0, c.r0)));
+          ++res.to_elastic;
+          changed = true;
+        }
+      }
+      kept.push_back(c);
+    }
+    net.contacts.swap(kept);
+    if (!changed) {
+      res.converged = true;
+      for (const StaticContact& c : net.contacts) res.sliding += c.sliding;
+      return res;
+    }
+  }
+  res.message = "no consistent set of contact statuses within the iterations";
+  return res;
+}
+
+}  // namespace grains
