@@ -170,6 +170,12 @@ EngineState System::save() const {
   return st;
 }
 
+void System::set_pair_forces(const std::vector<double>& ft) {
+  require(ft.size() == pairs_.ft.size(), "pair forces", ft.size(),
+          "one per listed pair (" + std::to_string(pairs_.ft.size()) + ")");
+  pairs_.ft = ft;
+}
+
 void System::set_mu(double mu) {
   require(mu >= 0.0 && std::isfinite(mu), "contact.mu", mu, ">= 0");
   contact_.mu = mu;

@@ -100,6 +100,9 @@ class System {
   // Damping coefficients depend on zeta and K_N: recomputed at the next rebuild.
   void set_contact(const ContactParams& c);
   void invalidate_neighbors() { force_rebuild_ = true; }
+  // Replaces the tangential force of every listed pair (ft.size() == pairs().size()),
+  // e.g. after a static increment; the list is kept.
+  void set_pair_forces(const std::vector<double>& ft);
   // Evaluates forces and stress for the current positions without moving anything
   // (after construction or after a by-hand change); keeps the contact history.
   void compute_forces();

@@ -135,7 +135,7 @@ TEST(Stiffness, HandMadePairAlongX) {
   net.kt = 4e3;
   net.mu = 0.5;
   const double h = 1e-3, d = 1.0 - h;
-  net.contacts.push_back({0, 1, Vec2{d, 0.0}, 0.5, 0.5, 0.0, false});
+  net.contacts.push_back({0, 1, 0, Vec2{d, 0.0}, 0.5, 0.5, 0.0, false});
   const Eigen::MatrixXd J(force_jacobian(net));
   const double fn = net.kn * h;
   // rows/cols: grain 1 (j) x = 3, y = 4, theta = 5; grain 0 (i) x = 0, y = 1, theta = 2

@@ -193,6 +193,20 @@ TEST_F(Stages, StaticIncrementMatchesTheDynamicSicIncrement) {
   EXPECT_NEAR(s_eps2, d.eps2, 0.01 * std::abs(d.eps2));
   EXPECT_NEAR(s_eps1, d.eps1, 0.01 * std::abs(d.eps2));
   EXPECT_LT(s_eps1, 0.0);  // lateral extension under axial loading
+
+  // The static increment applied to the state: the dynamic code finds it in
+  // equilibrium at the new load (to the default tolerances).
+  auto moved = prepared();
+  StaticNetwork net2 = static_network(*moved);
+  const IncrementResult st2 = static_increment(net2, dsigma);
+  ASSERT_TRUE(st2.converged);
+  apply_increment(*moved, net2, st2.dq, dsigma);
+  const Measurements m = measure(*moved);
+  EXPECT_TRUE(is_equilibrium(m, EquilibriumTolerances{})) << "fmax " << m.fmax << " torque "
+                                                          << m.torque_max << " stress error "
+                                                          << m.stress_error;
+  EXPECT_NEAR(m.q, dq, 2e-4);
+  EXPECT_NEAR(strains(m.l1, m.l2, ref).eps2, s_eps2, 1e-12);
 }
 
 TEST_F(Stages, NominalControlHoldsNominalStresses) {

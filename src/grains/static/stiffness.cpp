@@ -24,7 +24,7 @@ StaticNetwork static_network(const System& sys) {
       const Vec2 r = sys.branch(i, p);
       const double rs = g.radius[i] + g.radius[j];
       if (dot(r, r) >= rs * rs) continue;
-      net.contacts.push_back({i, j, r, g.radius[i], g.radius[j], pl.ft[p], pl.sliding[p] != 0});
+      net.contacts.push_back({i, j, p, r, g.radius[i], g.radius[j], pl.ft[p], pl.sliding[p] != 0});
     }
   }
   const Cell& cell = sys.cell();
@@ -34,6 +34,44 @@ StaticNetwork static_network(const System& sys) {
     net.sigma_ext[a] = cell.target_stress[a];
   }
   return net;
+}
+
+void apply_increment(System& sys, const StaticNetwork& net, const std::vector<double>& dq,
+                     const double delta_sigma[2]) {
+  Grains& g = sys.grains();
+  Cell& cell = sys.cell();
+  double eps[2] = {0.0, 0.0};
+  for (int a = 0; a < 2; ++a) {
+    if (!net.cell_dof[a]) continue;
+    eps[a] = dq[net.cell_index(a)];
+    cell.length[a] *= 1.0 + eps[a];
+    cell.target_stress[a] += delta_sigma[a];
+    cell.velocity[a] = cell.acceleration[a] = 0.0;
+  }
+  // New tangential forces, from the geometry before the grains move.
+  const bool cp = net.lever == LeverArm::contact_point;
+  std::vector<double> ft(sys.pairs().size(), 0.0);
+  for (const StaticContact& c : net.contacts) {
+    const std::uint32_t i = c.i, j = c.j;
+    const Vec2 delta{dq[3 * j] - dq[3 * i] + eps[0] * c.r0.x, dq[3 * j + 1] - dq[3 * i + 1] + eps[1] * c.r0.y};
+    const Vec2 r = c.r0 + delta;
+    const double d = std::sqrt(dot(r, r));
+    const double h = c.ri + c.rj - d;
+    const Vec2 n = (1.0 / d) * r;
+    const double li = cp ? c.ri - 0.5 * h : c.ri, lj = cp ? c.rj - 0.5 * h : c.rj;
+    const double slip = dot(delta, perp(n)) - (li * dq[3 * i + 2] + lj * dq[3 * j + 2]);
+    const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
+    ft[c.pair] = c.sliding ? s * net.mu * net.kn * h : c.ft0 - net.kt * slip;
+  }
+  for (std::size_t k = 0; k < net.grains; ++k) {
+    g.sx[k] += dq[3 * k] / cell.length[0];  // fluctuating increment in the new cell
+    g.sy[k] += dq[3 * k + 1] / cell.length[1];
+    g.theta[k] += dq[3 * k + 2];
+    g.ux[k] = g.uy[k] = g.omega[k] = 0.0;
+  }
+  sys.set_pair_forces(ft);
+  sys.invalidate_neighbors();  // increments add up over a path: check the list anew
+  sys.compute_forces();
 }
 
 namespace {

@@ -38,6 +38,7 @@ class System;
 
 struct StaticContact {
   std::uint32_t i = 0, j = 0;  // internal grain indices
+  std::uint32_t pair = 0;      // its entry in the System's pair list
   Vec2 r0;                     // branch vector r_j − r_i (periodic image) at the state
   double ri = 0.0, rj = 0.0;
   double ft0 = 0.0;            // tangential force at the state
@@ -61,6 +62,15 @@ struct StaticNetwork {
 // (sliding as flagged by the last force evaluation), and the stress-controlled
 // sides of a periodic cell as unknowns.
 StaticNetwork static_network(const System& sys);
+
+// Moves the system by the increments dq of a solved increment: positions
+// (fluctuating increments in the new cell plus the affine field), rotations,
+// stress-controlled cell sides and their target stresses (sigma_ext +
+// delta_sigma), and every contact's tangential force (elastic: F_T0 − K_T slip,
+// sliding: ±mu F_N at the new overlap; 0 for contacts no longer in net).
+// Velocities are set to zero. Then the System evaluates its forces.
+void apply_increment(System& sys, const StaticNetwork& net, const std::vector<double>& dq,
+                     const double delta_sigma[2]);
 
 // dR/dq: rows and columns 3 k + {0, 1, 2} for grain k (forces x, y, torque),
 // then one per cell unknown.
