@@ -76,6 +76,7 @@ StageSpec stage_spec(const io::Study& study, std::size_t k) {
   if (c.kind == "sic") s.kind = StageKind::sic;
   if (c.kind == "creep") s.kind = StageKind::creep;
   if (c.kind == "perturb") s.kind = StageKind::perturb;
+  // (kind "static" is not offered by the study files yet: see docs/theory.md)
   s.pressure = study.preparation.pressure;
   s.record_every = static_cast<std::uint64_t>(c.record_every);
   s.check_every = static_cast<std::uint64_t>(c.check_every);
@@ -152,7 +153,14 @@ class Runner final : public StageObserver {
   void state(const Measurements& m, std::uint64_t steps, double q_target) override {
     ++states_written_;
     states_->row(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_,
-                           {static_cast<double>(steps), q_target}));
+                           {static_cast<double>(steps), q_target, 0, 0, 0, 0, 0, 0}));
+  }
+  void static_state(const Measurements& m, double q_target, const StaticStateInfo& i) override {
+    ++states_written_;
+    states_->row(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_,
+                           {0.0, q_target, 1.0, static_cast<double>(i.iterations),
+                            static_cast<double>(i.sliding), static_cast<double>(i.to_sliding),
+                            static_cast<double>(i.to_elastic), static_cast<double>(i.opened)}));
   }
   void creep(const Measurements& m, std::uint64_t episode, double t_creep) override {
     creep_->row(stage_row(walls(), {static_cast<double>(stage_ + 1), static_cast<double>(episode), t_creep},
@@ -213,6 +221,8 @@ class Runner final : public StageObserver {
   Clock::time_point last_log_ = Clock::now() - std::chrono::hours(1);
   std::string last_line_;
   std::string no_equilibrium_;  // why the study ended early (SIC), or empty
+  std::string range_end_;       // static stage: why its stability range ended
+  double q1_ = std::numeric_limits<double>::quiet_NaN();
   bool preparing_ = false;
   std::uint64_t rate_steps0_ = 0;
   Clock::time_point rate_t0_ = Clock::now();
@@ -243,7 +253,7 @@ void Runner::progress(double fraction, const Measurements& m) {
                               : 0.0;
   const io::StageConfig& c = study_.stages[stage_];
   const Strains e = strains(m.l1, m.l2, ref_);
-  std::string what = c.kind == "sic" || c.kind == "perturb"
+  std::string what = c.kind == "sic" || c.kind == "perturb" || c.kind == "static"
                          ? fmt::format("q {:.4f}", m.q)
                          : fmt::format("eps2 {:.5f}", e.eps2);
   if (c.kind == "creep" || pr_.in_state) what += fmt::format("  fmax {:.1e}", m.fmax);
@@ -280,7 +290,10 @@ void Runner::open_tables(bool resume, const io::Checkpoint* cp) {
                                     static_cast<std::uint64_t>(std::get<std::int64_t>(it->second))));
   };
   open(series_, "series.csv", stage_columns(walls(), {"stage"}));
-  open(states_, "states.csv", stage_columns(walls(), {"stage"}, {"steps_to_equilibrium", "q_target"}));
+  open(states_, "states.csv",
+       stage_columns(walls(), {"stage"},
+                     {"steps_to_equilibrium", "q_target", "method", "status_iterations",
+                      "static_sliding", "to_sliding", "to_elastic", "opened"}));
   if (creep) open(creep_, "creep.csv", stage_columns(walls(), {"stage", "episode", "t_creep"}));
   if (perturb) {
     open(perturb_, "perturb.csv",
@@ -374,6 +387,8 @@ void Runner::write_checkpoint() {
   a["pr_next_creep"] = i64(pr_.next_creep);
   a["pr_next_snapshot"] = i64(pr_.next_snapshot);
   a["pr_relaxing"] = i64(pr_.relaxing);
+  a["pr_range_end"] = pr_.range_end;
+  a["pr_last_deps2"] = pr_.last_deps2;
   a["pr_no_equilibrium"] = i64(pr_.no_equilibrium);
   cp.arrays["pr_values"] = std::vector<double>{
       pr_.q_start,      pr_.q_target,     pr_.hold[0],      pr_.hold[1],      pr_.episode_t0,
@@ -500,11 +515,16 @@ int Runner::stages() {
       write_checkpoint();  // periodic: the run goes on
     }
     progress_.done();
-    if (spec.kind == StageKind::sic) q_prev_ = pr_.q_target;
+    if (spec.kind == StageKind::sic || spec.kind == StageKind::static_method) q_prev_ = pr_.q_target;
     const Measurements m = measure(*sys_, study_.preparation.pressure);
     stage_final_.push_back(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_));
     stage_steps_.push_back(static_cast<std::int64_t>(pr_.steps));
     const Strains e = strains(m.l1, m.l2, ref_);
+    if (!pr_.range_end.empty()) {
+      range_end_ = fmt::format("stage {} (static): {}", stage_ + 1, pr_.range_end);
+      q1_ = pr_.q_target;
+      say(range_end_);
+    }
     if (pr_.no_equilibrium) {
       no_equilibrium_ = fmt::format(
           "stage {} (sic): no equilibrium at q = {:.6g} (within {} steps, or the state strained "
@@ -567,6 +587,7 @@ void Runner::write_summary(const std::string& error) {
   }
   summary.set("stages", std::move(stages));
   if (!no_equilibrium_.empty()) summary.set("ended_early", no_equilibrium_);
+  if (!range_end_.empty()) summary.set("q1", q1_).set("range_end", range_end_);
   if (!error.empty()) summary.set("error", error);
   io::write_file_atomic(out_ / "summary.json", summary.dump() + "\n");
 }
@@ -676,6 +697,10 @@ int Runner::resume() {
   pr_.next_creep = static_cast<std::uint64_t>(i64("pr_next_creep"));
   pr_.next_snapshot = static_cast<std::uint64_t>(i64("pr_next_snapshot"));
   pr_.relaxing = i64("pr_relaxing") != 0;
+  pr_.last_deps2 = dbl("pr_last_deps2");
+  if (const auto it = a.find("pr_range_end"); it != a.end() && std::holds_alternative<std::string>(it->second)) {
+    pr_.range_end = std::get<std::string>(it->second);
+  }
   pr_.no_equilibrium = i64("pr_no_equilibrium") != 0;
   const std::vector<double> v = doubles("pr_values");
   if (v.size() != 11) throw io::IoError("checkpoint: pr_values has the wrong size");

@@ -79,7 +79,9 @@ inline PairForce contact_force(Vec2 rij, double d2, double ri, double rj, Vec2 d
   const double vn = dot(dv_pred, f.n);
   f.fn_v = -c * vn;
   const double avn = std::abs(vn) * dt;
-  if (f.h < 0.5 * avn) f.fn_v *= 0.5 + f.h / avn;  // contact formed or ends within the step
+  // contact formed or ends within the step (avn > 0: a pair evaluated at rest, as
+  // the static method does for a closing gap, has no such share and no 0/0)
+  if (avn > 0.0 && f.h < 0.5 * avn) f.fn_v *= 0.5 + f.h / avn;
   const double vt = dot(dv_half, t) - (wi * f.li + wj * f.lj);
   double trial = ft - kt * vt * dt;
   const double limit = mu * f.fn_el;
@@ -113,7 +115,7 @@ inline PairForce wall_force(Vec2 nw, double d, double r, Vec2 dv_half, Vec2 dv_p
   const double vn = dot(dv_pred, nw);
   f.fn_v = -c * vn;
   const double avn = std::abs(vn) * dt;
-  if (f.h < 0.5 * avn) f.fn_v *= 0.5 + f.h / avn;
+  if (avn > 0.0 && f.h < 0.5 * avn) f.fn_v *= 0.5 + f.h / avn;
   const double vt = dot(dv_half, t) - w_grain * f.lj;
   double trial = ft - kt * vt * dt;
   const double limit = mu * f.fn_el;

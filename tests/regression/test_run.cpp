@@ -137,7 +137,9 @@ TEST_F(Run, InterruptedAndResumedRunsWriteTheSameBytes) {
   ASSERT_EQ(reference_.code, 0) << reference_.err;
   const std::string states = slurp(root_ / "ref" / "states.csv");
   EXPECT_EQ(states.rfind("stage,step,t,eps1,eps2,epsv,", 0), 0u);
-  EXPECT_NE(states.find("steps_to_equilibrium,q_target\n"), std::string::npos);
+  EXPECT_NE(states.find("steps_to_equilibrium,q_target,method,status_iterations,static_sliding,"
+                        "to_sliding,to_elastic,opened\n"),
+            std::string::npos);
   EXPECT_FALSE(fs::exists(root_ / "ref" / "checkpoint.h5"));  // removed at the end
   const std::string summary = slurp(root_ / "ref" / "summary.json");
   EXPECT_NE(summary.find("\"kind\": \"perturb\""), std::string::npos);

@@ -31,6 +31,13 @@ struct Recorder : StageObserver {
     state_steps.push_back(steps);
     targets.push_back(q);
   }
+  void static_state(const Measurements& m, double q, const StaticStateInfo& i) override {
+    states.push_back(m);
+    targets.push_back(q);
+    state_steps.push_back(0);
+    statics.push_back(i);
+  }
+  std::vector<StaticStateInfo> statics;
   void creep(const Measurements& m, std::uint64_t, double) override { creeps.push_back(m); }
   void perturb(const Measurements& m, std::uint64_t, const Strains& inc, const Strains& tot,
                std::uint64_t) override {
@@ -207,6 +214,47 @@ TEST_F(Stages, StaticIncrementMatchesTheDynamicSicIncrement) {
                                                           << m.stress_error;
   EXPECT_NEAR(m.q, dq, 2e-4);
   EXPECT_NEAR(strains(m.l1, m.l2, ref).eps2, s_eps2, 1e-12);
+}
+
+// The static stage's first increment: a state in equilibrium for the dynamic
+// code at the new load, recorded with its diagnostics.
+TEST_F(Stages, StaticStageIncrementIsAnEquilibriumState) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::static_method;
+  spec.dq = 0.02;
+  spec.q_end = 0.02;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_TRUE(pr.range_end.empty()) << pr.range_end;
+  ASSERT_EQ(rec.states.size(), 1u);
+  ASSERT_EQ(rec.statics.size(), 1u);
+  EXPECT_TRUE(is_equilibrium(rec.states[0], spec.tol)) << rec.states[0].fmax;
+  EXPECT_NEAR(rec.states[0].q, 0.02, 3e-4);
+  EXPECT_GE(rec.statics[0].iterations, 1);
+  EXPECT_GT(strains(rec.states[0].l1, rec.states[0].l2, ref).eps2, 0.0);
+}
+
+// Loading far beyond the sample's strength: the static method reports the end
+// of the stability range, with states only where the network holds.
+TEST_F(Stages, StaticStageReportsTheEndOfTheStabilityRange) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::static_method;
+  spec.dq = 0.05;
+  spec.q_end = 5.0;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  EXPECT_FALSE(pr.range_end.empty());
+  EXPECT_LT(rec.states.size(), 99u);
+  for (const Measurements& m : rec.states) EXPECT_LT(m.fmax, 1e-2);
+  EXPECT_EQ(rec.snapshots.back(), "end");
 }
 
 TEST_F(Stages, NominalControlHoldsNominalStresses) {

@@ -13,6 +13,7 @@
 #include "grains/core/error.hpp"
 #include "grains/core/random.hpp"
 #include "grains/protocols/preparation.hpp"
+#include "grains/static/increment.hpp"
 #include "grains/system.hpp"
 
 namespace grains {
@@ -23,6 +24,7 @@ const char* to_string(StageKind k) {
     case StageKind::sic: return "sic";
     case StageKind::creep: return "creep";
     case StageKind::perturb: return "perturb";
+    case StageKind::static_method: return "static";
   }
   return "?";
 }
@@ -51,7 +53,7 @@ void StageSpec::validate(const std::string& name) const {
     require(std::isfinite(eps2_max) && eps2_max > -1.0 && eps2_max < 1.0, key("eps2_max"),
             eps2_max, "in (-1, 1)");
   }
-  if (kind == StageKind::sic) {
+  if (kind == StageKind::sic || kind == StageKind::static_method) {
     require(std::isfinite(dq) && dq != 0.0 && std::abs(dq) <= 1.0, key("dq"), dq,
             "nonzero, in [-1, 1]");
     require(std::isfinite(q_end) && q_end > -1.0 && q_end <= 100.0,
@@ -188,7 +190,8 @@ class Runner {
         const double e0 = pr_.eps_stage[1], span = s_.eps2_max - e0;
         return span > 0.0 ? std::clamp((eps().eps2 - e0) / span, 0.0, 1.0) : 1.0;
       }
-      case StageKind::sic: {
+      case StageKind::sic:
+      case StageKind::static_method: {
         const double total = std::floor((s_.q_end - pr_.q_start) / s_.dq + 1e-9);
         return total > 0.0 ? std::min(1.0, static_cast<double>(pr_.state) / total) : 1.0;
       }
@@ -212,6 +215,7 @@ class Runner {
   StageStatus sic();
   StageStatus creep();
   StageStatus perturb();
+  StageStatus static_method();
 
  private:
   void start_episode();
@@ -432,6 +436,76 @@ StageStatus Runner::perturb() {
   }
 }
 
+// SPEC 8: q stepped by dq on the contact network without inertia, each
+// increment solved with consistent statuses and applied; the stage ends at the
+// last target or where the stability range ends.
+StageStatus Runner::static_method() {
+  Cell& c = sys_.cell();
+  if (!pr_.started) {
+    if (c.walls) {
+      throw SimulationError(name_ + " (static): the static method does not handle walls yet");
+    }
+    pr_.started = true;
+    pr_.q_start = pr_.q_target;
+    // Start from the current state's stresses in equilibrium at q_start.
+    c.hold_stress(0, s_.pressure);
+    c.hold_stress(1, s_.pressure * (1.0 + pr_.q_start));
+    sys_.compute_forces();
+    obs_.series(m());
+  }
+  for (;;) {
+    const double next = pr_.q_start + static_cast<double>(pr_.state + 1) * s_.dq;
+    const double slack = 1e-9 * std::abs(s_.dq);
+    if (s_.dq > 0.0 ? next > s_.q_end + slack : next < s_.q_end - slack) {
+      finish();
+      return StageStatus::done;
+    }
+    StaticNetwork net = static_network(sys_);
+    const double dsigma[2] = {0.0, s_.pressure * s_.dq};
+    const IncrementResult inc = static_increment(net, dsigma, s_.max_status_iterations);
+    std::string end;
+    if (inc.singular) end = inc.message;
+    if (!inc.converged && end.empty()) end = inc.message;
+    double deps2 = 0.0;
+    if (end.empty()) {
+      deps2 = -inc.dq[net.cell_index(1)];
+      // A response much larger than the last one: the network is about to fail.
+      if (pr_.state > 0 && std::abs(deps2) > 20.0 * std::abs(pr_.last_deps2) &&
+          std::abs(deps2) > 1e-9) {
+        std::ostringstream os;
+        os << "the response jumps: |d eps_2| = " << std::abs(deps2) << " against "
+           << std::abs(pr_.last_deps2) << " for the increment before";
+        end = os.str();
+      }
+    }
+    if (!end.empty()) {
+      std::ostringstream os;
+      os << "stability range ends at q = " << pr_.q_target << " (next target " << next << "): " << end;
+      pr_.range_end = os.str();
+      finish();
+      return StageStatus::done;
+    }
+    apply_increment(sys_, net, inc.dq, dsigma);
+    pr_.q_target = next;
+    pr_.last_deps2 = deps2;
+    ++pr_.state;
+    const Measurements mm = m();
+    StaticStateInfo info;
+    info.iterations = inc.iterations;
+    info.sliding = inc.sliding;
+    info.to_sliding = inc.to_sliding;
+    info.to_elastic = inc.to_elastic;
+    info.opened = inc.opened;
+    obs_.static_state(mm, pr_.q_target, info);
+    obs_.series(mm);
+    if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
+      obs_.snapshot("state_" + std::to_string(pr_.state));
+    }
+    obs_.progress(fraction(), mm);
+    if (obs_.stop_requested()) return StageStatus::interrupted;
+  }
+}
+
 }  // namespace
 
 StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& name,
@@ -440,7 +514,7 @@ StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& nam
   spec.validate(name);
   if (progress.done) return StageStatus::done;
   Runner r(sys, spec, name, ref, progress, observer);
-  if (!progress.started && spec.kind == StageKind::sic) {
+  if (!progress.started && (spec.kind == StageKind::sic || spec.kind == StageKind::static_method)) {
     // The staircase starts at the previous SIC target, else at the measured q
     // rounded to a multiple of |dq| (q = 0 after an isotropic preparation).
     double q0 = q_prev;
@@ -455,6 +529,7 @@ StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& nam
     case StageKind::sic: return r.sic();
     case StageKind::creep: return r.creep();
     case StageKind::perturb: return r.perturb();
+    case StageKind::static_method: return r.static_method();
   }
   return StageStatus::done;
 }

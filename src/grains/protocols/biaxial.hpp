@@ -23,7 +23,7 @@ namespace grains {
 
 class System;
 
-enum class StageKind { src, sic, creep, perturb };
+enum class StageKind { src, sic, creep, perturb, static_method };
 const char* to_string(StageKind k);
 
 // Control of the stresses in SIC (SPEC §7c): Cauchy (force / current face
@@ -63,6 +63,8 @@ struct StageSpec {
   // fails under that load, and the stage ends as if equilibrium were missed.
   double max_strain_per_state = 0.05;
   std::uint64_t snapshot_every = 0;   // states (sic) or repeats (perturb); 0: none
+  // static (SPEC 8; uses dq, q_end): status iterations allowed per increment
+  int max_status_iterations = 20;
   // perturb
   double f0 = 2.5e-3;                 // force components uniform in [-f0, f0] aP
   std::uint64_t repeats = 10;
@@ -91,6 +93,15 @@ struct StageProgress {
   // SIC: a state missed equilibrium within max_steps_per_state: the end of the
   // sample's stability range under stress control (the stage ended there).
   bool no_equilibrium = false;
+  // static: the end of the stability range, its reason, the last increment's |Δeps_2|
+  std::string range_end;
+  double last_deps2 = 0.0;
+};
+
+// Diagnostics of one static increment, reported with its state.
+struct StaticStateInfo {
+  int iterations = 0;
+  std::size_t sliding = 0, to_sliding = 0, to_elastic = 0, opened = 0;
 };
 
 // What a stage reports; the driver writes files. Measurements carry the cell
@@ -102,6 +113,8 @@ class StageObserver {
   // An equilibrium state: end of a SIC step, a creep episode or a perturbation
   // repeat; steps = steps it took; target q for SIC (NaN otherwise).
   virtual void state(const Measurements& m, std::uint64_t steps, double q_target) = 0;
+  // A state reached by the static method (steps = 0), with its diagnostics.
+  virtual void static_state(const Measurements& m, double q_target, const StaticStateInfo& info) = 0;
   virtual void creep(const Measurements& m, std::uint64_t episode, double t_creep) = 0;
   virtual void perturb(const Measurements& m, std::uint64_t repeat, const Strains& increment,
                        const Strains& since_stage, std::uint64_t steps) = 0;

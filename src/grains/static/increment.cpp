@@ -34,6 +34,13 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
     // Unknowns kept: grains that are not rattlers, minus the translation of
     // the first of them; cell unknowns.
     const std::size_t dim = net.dofs();
+    // A grain whose contacts all slide has no rotational stiffness (its sliding
+    // forces do not depend on its rotation): its rotation is held, and the
+    // status check then tells whether that is consistent.
+    std::vector<std::uint8_t> elastic(net.grains, 0);
+    for (const StaticContact& c : net.contacts) {
+      if (!c.sliding) elastic[c.i] = elastic[c.j] = 1;
+    }
     std::vector<Eigen::Index> keep_index(dim, -1);
     Eigen::Index m = 0;
     bool pinned = false;
@@ -41,6 +48,7 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
       if (rattler[k]) continue;
       for (int a = 0; a < 3; ++a) {
         if (!pinned && a < 2) continue;  // the pinned grain keeps its rotation
+        if (a == 2 && !elastic[k]) continue;
         keep_index[3 * k + a] = m++;
       }
       pinned = true;
@@ -91,6 +99,7 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
     bool changed = false;
     std::vector<StaticContact> kept;
     kept.reserve(net.contacts.size());
+    std::vector<StaticContact> opened_now;
     for (StaticContact c : net.contacts) {
       const std::uint32_t i = c.i, j = c.j;
       const Vec2 delta{res.dq[3 * j] - res.dq[3 * i] + eps[0] * c.r0.x,
@@ -101,6 +110,9 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
       if (h <= 0.0) {  // the contact opens
         ++res.opened;
         changed = true;
+        c.ft0 = 0.0;
+        c.sliding = false;
+        opened_now.push_back(c);
         continue;
       }
       const Vec2 n = (1.0 / d) * r;
@@ -125,6 +137,23 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
       }
       kept.push_back(c);
     }
+    // Gaps the increment would close become new (elastic, unloaded) contacts.
+    std::vector<StaticContact> still_apart;
+    for (const StaticContact& c : net.gaps) {
+      const Vec2 delta{res.dq[3 * c.j] - res.dq[3 * c.i] + eps[0] * c.r0.x,
+                       res.dq[3 * c.j + 1] - res.dq[3 * c.i + 1] + eps[1] * c.r0.y};
+      const Vec2 r = c.r0 + delta;
+      const double rs = c.ri + c.rj;
+      if (dot(r, r) < rs * rs) {
+        kept.push_back(c);
+        ++res.closed;
+        changed = true;
+      } else {
+        still_apart.push_back(c);
+      }
+    }
+    still_apart.insert(still_apart.end(), opened_now.begin(), opened_now.end());
+    net.gaps.swap(still_apart);
     net.contacts.swap(kept);
     if (!changed) {
       res.converged = true;

@@ -6,8 +6,8 @@
 // re-solve until none changes:
 //   elastic whose trial force leaves the Coulomb cone -> sliding (sign of F_T),
 //   sliding whose slip would reverse (|F_T| would fall)  -> elastic,
-//   a contact whose normal force would become negative  -> open (removed).
-// (Gaps that would close are not yet detected: new contacts are a later step.)
+//   a contact whose normal force would become negative  -> open (removed),
+//   a listed pair whose gap would close                 -> a new elastic contact.
 #pragma once
 #include <string>
 #include <vector>
@@ -20,7 +20,7 @@ struct IncrementResult {
   bool converged = false;       // statuses consistent
   bool singular = false;        // the matrix could not be factorized
   int iterations = 0;           // solves made
-  std::size_t sliding = 0, opened = 0, to_sliding = 0, to_elastic = 0;
+  std::size_t sliding = 0, opened = 0, closed = 0, to_sliding = 0, to_elastic = 0;
   std::vector<double> dq;       // net.dofs() increments (0 for rattlers)
   std::string message;
 };

@@ -23,8 +23,16 @@ StaticNetwork static_network(const System& sys) {
       const std::uint32_t j = pl.j[p];
       const Vec2 r = sys.branch(i, p);
       const double rs = g.radius[i] + g.radius[j];
-      if (dot(r, r) >= rs * rs) continue;
-      net.contacts.push_back({i, j, p, r, g.radius[i], g.radius[j], pl.ft[p], pl.sliding[p] != 0});
+      if (dot(r, r) >= rs * rs) {
+        net.gaps.push_back({i, j, p, r, g.radius[i], g.radius[j], 0.0, false});
+        continue;
+      }
+      // Sliding: flagged by the last evaluation, or exactly at the Coulomb limit
+      // (a static increment leaves sliding contacts there).
+      const double fn = sys.contact().kn * (rs - std::sqrt(dot(r, r)));
+      const bool at_limit = std::abs(pl.ft[p]) >= sys.contact().mu * fn * (1.0 - 1e-12) && fn > 0.0;
+      net.contacts.push_back(
+          {i, j, p, r, g.radius[i], g.radius[j], pl.ft[p], pl.sliding[p] != 0 || at_limit});
     }
   }
   const Cell& cell = sys.cell();

@@ -50,6 +50,9 @@ struct StaticNetwork {
   double kn = 0.0, kt = 0.0, mu = 0.0;
   LeverArm lever = LeverArm::radius;
   std::vector<StaticContact> contacts;
+  // Listed pairs that are apart (within the Verlet skin): candidates for new
+  // contacts when an increment closes their gap.
+  std::vector<StaticContact> gaps;
   bool cell_dof[2] = {false, false};  // stress-controlled sides of a periodic cell
   double area = 0.0;                  // A0
   double sigma_ext[2] = {0.0, 0.0};   // prescribed stresses of those sides
