@@ -228,6 +228,13 @@ std::vector<double> network_forces(const StaticNetwork& net, const std::vector<d
                                            1.0, ft);
     }
     const Vec2 tv = perp(pf.n);
+    if (pf.fn_el <= 0.0) {
+      // A gap closing within the increment (h <= 0 here): the kernel's cone
+      // bound mu F_N is then negative and would project; the linear model
+      // keeps the elastic update (or the sliding value) instead.
+      const double slip = dot(delta, tv) - (pf.li * q[3 * i + 2] + pf.lj * q[3 * j + 2]);
+      pf.ft = c.sliding ? s * net.mu * pf.fn_el : c.ft0 - net.kt * slip;
+    }
     const Vec2 fj = pf.fn_el * pf.n + pf.ft * tv;
     f[3 * j] += fj.x;
     f[3 * j + 1] += fj.y;
