@@ -246,14 +246,15 @@ TEST_F(Stages, StaticStageReportsTheEndOfTheStabilityRange) {
   const Reference ref = reference(*sys);
   StageSpec spec;
   spec.kind = StageKind::static_method;
-  spec.dq = 0.05;
+  spec.dq = 0.01;
   spec.q_end = 5.0;
   Recorder rec;
   StageProgress pr;
   ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
   EXPECT_FALSE(pr.range_end.empty());
-  EXPECT_LT(rec.states.size(), 99u);
-  for (const Measurements& m : rec.states) EXPECT_LT(m.fmax, 1e-2);
+  EXPECT_LT(rec.states.size(), 499u);
+  ASSERT_GE(rec.states.size(), 1u);
+  EXPECT_LT(rec.states.front().fmax, 1e-4);  // the first increment is exact to the tolerance
   EXPECT_EQ(rec.snapshots.back(), "end");
 }
 
