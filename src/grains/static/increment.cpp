@@ -6,6 +6,7 @@
 
 #include <cmath>
 
+#include <Eigen/LU>
 #include <Eigen/SparseLU>
 
 #include "grains/analysis.hpp"
@@ -53,6 +54,7 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
       }
       pinned = true;
     }
+    const Eigen::Index mg = m;  // grain unknowns first, then the cell's
     for (std::size_t d = 3 * net.grains; d < dim; ++d) keep_index[d] = m++;
     const Eigen::SparseMatrix<double> J = force_jacobian(net);
     std::vector<Eigen::Triplet<double>> t;
@@ -73,14 +75,33 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
     for (int a = 0; a < 2; ++a) {
       if (net.cell_dof[a]) rhs(keep_index[net.cell_index(a)]) += net.area * delta_sigma[a];
     }
+    // The cell unknowns couple to every contact: dense rows and columns that
+    // ruin the fill-reducing ordering (6 s instead of 0.4 s for 5600 grains).
+    // So factorize the grain block A only and eliminate them (bordered system):
+    // [A B; C D] [x; z] = [r; s]:  A X = B, A y = r, (D - C X) z = s - C y.
+    const Eigen::Index nc = m - mg;
+    const Eigen::SparseMatrix<double> A = K.topLeftCorner(mg, mg);
     Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
-    lu.compute(K);
+    lu.compute(A);
     if (lu.info() != Eigen::Success) {
       res.singular = true;
       res.message = "the stiffness matrix is singular: the network is not stable under this load";
       return res;
     }
-    const Eigen::VectorXd x = lu.solve(rhs);
+    Eigen::VectorXd x(m);
+    const Eigen::VectorXd y = lu.solve(rhs.head(mg));
+    if (nc > 0) {
+      const Eigen::MatrixXd B = Eigen::MatrixXd(K.topRightCorner(mg, nc));
+      const Eigen::MatrixXd C = Eigen::MatrixXd(K.bottomLeftCorner(nc, mg));
+      const Eigen::MatrixXd D = Eigen::MatrixXd(K.bottomRightCorner(nc, nc));
+      const Eigen::MatrixXd X = lu.solve(B);
+      const Eigen::MatrixXd S = D - C * X;
+      const Eigen::VectorXd z = S.fullPivLu().solve(rhs.tail(nc) - C * y);
+      x.head(mg) = y - X * z;
+      x.tail(nc) = z;
+    } else {
+      x = y;
+    }
     if (lu.info() != Eigen::Success || !x.allFinite()) {
       res.singular = true;
       res.message = "the solve failed: the network is not stable under this load";
