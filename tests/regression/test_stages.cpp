@@ -149,6 +149,9 @@ TEST_F(Stages, SicStatesAreEquilibriaAtTheirTargetsAndUnloadingLowersQ) {
   }
   EXPECT_LT(rec.states[3].q, rec.states[2].q);
   EXPECT_LT(rec.states[4].q, rec.states[3].q);
+  // Targets are the decimal values, not accumulated sums (3 x 0.05 = 0.15000000000000002).
+  EXPECT_EQ(rec.targets[2], 0.15);
+  EXPECT_EQ(rec.targets[3], 0.1);
 }
 
 TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {

@@ -105,6 +105,21 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
+// Target k (1, 2, ...) of a staircase from q_start in steps dq. When 1/|dq| is
+// an integer (0.05, 1e-3, ...) and q_start a multiple of dq, the target is the
+// correctly rounded (n / (1/|dq|)), so a row says 0.15 rather than
+// 0.15000000000000002; otherwise q_start + k dq.
+double staircase_q(double q_start, double dq, std::uint64_t k) {
+  const double inv = 1.0 / std::abs(dq);
+  const double steps = std::round(inv);
+  const double n0 = q_start * steps;
+  if (std::abs(inv - steps) < 1e-9 * inv && std::abs(n0 - std::round(n0)) < 1e-6) {
+    const double n = std::round(n0) + (dq > 0 ? 1.0 : -1.0) * static_cast<double>(k);
+    return n / steps;
+  }
+  return q_start + static_cast<double>(k) * dq;
+}
+
 // Strain rate of SRC: gamma / tau with tau = sqrt(m / P), m = 1.
 double strain_rate(const StageSpec& s) { return s.gamma * std::sqrt(s.pressure); }
 
@@ -307,7 +322,7 @@ StageStatus Runner::sic() {
   }
   for (;;) {
     if (!pr_.in_state) {
-      const double next = pr_.q_start + static_cast<double>(pr_.state + 1) * s_.dq;
+      const double next = staircase_q(pr_.q_start, s_.dq, pr_.state + 1);
       const double slack = 1e-9 * std::abs(s_.dq);
       if (s_.dq > 0.0 ? next > s_.q_end + slack : next < s_.q_end - slack) {
         finish();
@@ -454,7 +469,7 @@ StageStatus Runner::static_method() {
     obs_.series(m());
   }
   for (;;) {
-    const double next = pr_.q_start + static_cast<double>(pr_.state + 1) * s_.dq;
+    const double next = staircase_q(pr_.q_start, s_.dq, pr_.state + 1);
     const double slack = 1e-9 * std::abs(s_.dq);
     if (s_.dq > 0.0 ? next > s_.q_end + slack : next < s_.q_end - slack) {
       finish();
