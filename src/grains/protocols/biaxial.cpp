@@ -475,15 +475,14 @@ StageStatus Runner::static_method() {
       finish();
       return StageStatus::done;
     }
-    StaticNetwork net = static_network(sys_);
     const double dsigma[2] = {0.0, s_.pressure * s_.dq};
-    const IncrementResult inc = static_increment(net, dsigma, s_.max_status_iterations);
+    const double l2_before = sys_.cell().box(1);
+    const IncrementResult inc = static_load_step(sys_, dsigma, s_.max_status_iterations);
     std::string end;
-    if (inc.singular) end = inc.message;
-    if (!inc.converged && end.empty()) end = inc.message;
+    if (!inc.converged) end = inc.message;
     double deps2 = 0.0;
     if (end.empty()) {
-      deps2 = -inc.dq[net.cell_index(1)];
+      deps2 = (l2_before - sys_.cell().box(1)) / ref_.l2;
       // A response much larger than the last one: the network is about to fail.
       if (pr_.state > 0 && std::abs(deps2) > 20.0 * std::abs(pr_.last_deps2) &&
           std::abs(deps2) > 1e-9) {
@@ -500,7 +499,6 @@ StageStatus Runner::static_method() {
       finish();
       return StageStatus::done;
     }
-    apply_increment(sys_, net, inc.dq, dsigma);
     pr_.q_target = next;
     pr_.last_deps2 = deps2;
     ++pr_.state;

@@ -5,6 +5,7 @@
 #include "grains/static/increment.hpp"
 
 #include <cmath>
+#include <cstdlib>
 
 #include <Eigen/LU>
 #include <Eigen/SparseLU>
@@ -27,21 +28,15 @@ std::vector<std::uint8_t> rattlers_of(const StaticNetwork& net) {
 }  // namespace
 
 IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2],
-                                 int max_iterations) {
+                                 int max_iterations, bool events) {
   IncrementResult res;
+  constexpr double kImmediate = 1e-9;  // a change this early counts as at the start
   for (int it = 0; it < max_iterations; ++it) {
     res.iterations = it + 1;
     const std::vector<std::uint8_t> rattler = rattlers_of(net);
     // Unknowns kept: grains that are not rattlers, minus the translation of
     // the first of them; cell unknowns.
     const std::size_t dim = net.dofs();
-    // A grain whose contacts all slide has no rotational stiffness (its sliding
-    // forces do not depend on its rotation): its rotation is held, and the
-    // status check then tells whether that is consistent.
-    std::vector<std::uint8_t> elastic(net.grains, 0);
-    for (const StaticContact& c : net.contacts) {
-      if (!c.sliding) elastic[c.i] = elastic[c.j] = 1;
-    }
     std::vector<Eigen::Index> keep_index(dim, -1);
     Eigen::Index m = 0;
     bool pinned = false;
@@ -49,7 +44,6 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
       if (rattler[k]) continue;
       for (int a = 0; a < 3; ++a) {
         if (!pinned && a < 2) continue;  // the pinned grain keeps its rotation
-        if (a == 2 && !elastic[k]) continue;
         keep_index[3 * k + a] = m++;
       }
       pinned = true;
@@ -118,6 +112,7 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
       if (net.cell_dof[a]) eps[a] = res.dq[net.cell_index(a)];
     }
     bool changed = false;
+    double first_event = 1.0;
     std::vector<StaticContact> kept;
     kept.reserve(net.contacts.size());
     std::vector<StaticContact> opened_now;
@@ -128,6 +123,12 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
       const Vec2 r = c.r0 + delta;
       const double d = std::sqrt(dot(r, r));
       const double h = c.ri + c.rj - d;
+      const double h0 = c.ri + c.rj - std::sqrt(dot(c.r0, c.r0));
+      if (h <= 0.0 && events && h0 > 0.0 && h0 / (h0 - h) > kImmediate) {
+        first_event = std::min(first_event, h0 / (h0 - h));  // opens part-way
+        kept.push_back(c);
+        continue;
+      }
       if (h <= 0.0) {  // the contact opens
         ++res.opened;
         changed = true;
@@ -141,6 +142,17 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
       const double li = cp ? c.ri - 0.5 * h : c.ri, lj = cp ? c.rj - 0.5 * h : c.rj;
       const double slip = dot(delta, perp(n)) - (li * res.dq[3 * i + 2] + lj * res.dq[3 * j + 2]);
       const double trial = c.ft0 - net.kt * slip;  // elastic trial from the state
+      if (!c.sliding && std::abs(trial) > net.mu * fn * (1.0 + 1e-9) && events) {
+        // Where on the way |F_T0 - a K_T slip| = mu (F_N0 + a dF_N).
+        const double s = trial < 0.0 ? -1.0 : 1.0;
+        const double fn0 = net.kn * h0;
+        const double a = (c.ft0 - s * net.mu * fn0) / (net.kt * slip + s * net.mu * (fn - fn0));
+        if (a > kImmediate && a < 1.0) {
+          first_event = std::min(first_event, a);
+          kept.push_back(c);
+          continue;
+        }
+      }
       if (!c.sliding && std::abs(trial) > net.mu * fn * (1.0 + 1e-9)) {
         c.sliding = true;
         c.ft0 = std::copysign(std::abs(c.ft0) > 0.0 ? std::abs(c.ft0) : 1.0, trial);
@@ -165,6 +177,15 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
                        res.dq[3 * c.j + 1] - res.dq[3 * c.i + 1] + eps[1] * c.r0.y};
       const Vec2 r = c.r0 + delta;
       const double rs = c.ri + c.rj;
+      if (dot(r, r) < rs * rs && events) {
+        const double g0 = std::sqrt(dot(c.r0, c.r0)) - rs, g1 = std::sqrt(dot(r, r)) - rs;
+        const double a = g0 / (g0 - g1);
+        if (a > kImmediate) {
+          first_event = std::min(first_event, a);
+          still_apart.push_back(c);
+          continue;
+        }
+      }
       if (dot(r, r) < rs * rs) {
         kept.push_back(c);
         ++res.closed;
@@ -178,12 +199,48 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
     net.contacts.swap(kept);
     if (!changed) {
       res.converged = true;
+      res.event_fraction = first_event;
       for (const StaticContact& c : net.contacts) res.sliding += c.sliding;
       return res;
     }
   }
   res.message = "no consistent set of contact statuses within the iterations";
   return res;
+}
+
+IncrementResult static_load_step(System& sys, const double delta_sigma[2], int max_iterations,
+                                 int max_substeps) {
+  IncrementResult total;
+  double remaining = 1.0;
+  for (int sub = 0; sub < max_substeps; ++sub) {
+    StaticNetwork net = static_network(sys);
+    const double ds[2] = {delta_sigma[0] * remaining, delta_sigma[1] * remaining};
+    IncrementResult part = static_increment(net, ds, max_iterations, true);
+    total.iterations += part.iterations;
+    total.to_sliding += part.to_sliding;
+    total.to_elastic += part.to_elastic;
+    total.opened += part.opened;
+    total.closed += part.closed;
+    if (!part.converged) {
+      total.singular = part.singular;
+      total.message = part.message;
+      return total;
+    }
+    // Just past the event, so that the next part starts with it done.
+    const double a = part.event_fraction < 1.0 ? std::min(1.0, part.event_fraction * (1.0 + 1e-9)) : 1.0;
+    for (double& v : part.dq) v *= a;
+    const double dsa[2] = {ds[0] * a, ds[1] * a};
+    apply_increment(sys, net, part.dq, dsa);
+    total.sliding = part.sliding;
+    remaining *= 1.0 - a;
+    if (remaining <= 1e-12) {
+      total.converged = true;
+      return total;
+    }
+  }
+  total.message = "more than " + std::to_string(max_substeps) +
+                  " status changes within one increment: the network is rearranging";
+  return total;
 }
 
 }  // namespace grains
