@@ -147,8 +147,11 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
         const double s = trial < 0.0 ? -1.0 : 1.0;
         const double fn0 = net.kn * h0;
         const double a = (c.ft0 - s * net.mu * fn0) / (net.kt * slip + s * net.mu * (fn - fn0));
-        if (a > kImmediate && a < 1.0) {
-          first_event = std::min(first_event, a);
+        // (a rounds to 1 or beyond only for a crossing at the very end: then the
+        // whole step is taken and the next one starts on the cone. Switching it
+        // now would charge the step with mu F_N0 - F_T0 that was never there.)
+        if (a > kImmediate || !(a == a)) {
+          first_event = std::min(first_event, std::min(a, 1.0));
           kept.push_back(c);
           continue;
         }
