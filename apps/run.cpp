@@ -127,6 +127,17 @@ std::string duration_text(double s) {
   return fmt::format("{:.0f}h{:02.0f}m", std::floor(s / 3600), std::fmod(s / 60, 60));
 }
 
+// One of the driver's entries of a checkpoint (attribute or array), checked.
+template <class T, class Map>
+const T& checkpoint_entry(const Map& map, const char* key, const fs::path& file) {
+  const auto it = map.find(key);
+  if (it == map.end() || !std::holds_alternative<T>(it->second)) {
+    throw io::IoError(
+        fmt::format("{}: checkpoint entry '{}' is missing or of the wrong type", file.string(), key));
+  }
+  return std::get<T>(it->second);
+}
+
 class Runner final : public StageObserver {
  public:
   Runner(fs::path out, io::Study study, bool quiet, std::uint64_t interrupt_after,
@@ -657,29 +668,11 @@ int Runner::resume() {
   const io::Checkpoint cp = io::read_checkpoint(out_ / "checkpoint.h5");
   open_log(true);
   const auto& a = cp.attributes;
-  const auto i64 = [&](const char* k) {
-    const auto it = a.find(k);
-    if (it == a.end() || !std::holds_alternative<std::int64_t>(it->second)) {
-      throw io::IoError(fmt::format("{}: checkpoint attribute '{}' is missing",
-                                    (out_ / "checkpoint.h5").string(), k));
-    }
-    return std::get<std::int64_t>(it->second);
-  };
-  const auto dbl = [&](const char* k) {
-    const auto it = a.find(k);
-    if (it == a.end() || !std::holds_alternative<double>(it->second)) {
-      throw io::IoError(fmt::format("{}: checkpoint attribute '{}' is missing",
-                                    (out_ / "checkpoint.h5").string(), k));
-    }
-    return std::get<double>(it->second);
-  };
+  const fs::path file = out_ / "checkpoint.h5";
+  const auto i64 = [&](const char* k) { return checkpoint_entry<std::int64_t>(a, k, file); };
+  const auto dbl = [&](const char* k) { return checkpoint_entry<double>(a, k, file); };
   const auto doubles = [&](const char* k) {
-    const auto it = cp.arrays.find(k);
-    if (it == cp.arrays.end() || !std::holds_alternative<std::vector<double>>(it->second)) {
-      throw io::IoError(fmt::format("{}: checkpoint array '{}' is missing",
-                                    (out_ / "checkpoint.h5").string(), k));
-    }
-    return std::get<std::vector<double>>(it->second);
+    return checkpoint_entry<std::vector<double>>(cp.arrays, k, file);
   };
   stage_ = static_cast<std::size_t>(i64("run_stage"));
   have_ref_ = i64("run_have_ref") != 0;
@@ -713,8 +706,7 @@ int Runner::resume() {
     pr_.eps_stage[k] = v[5 + k];
     pr_.eps_state[k] = v[8 + k];
   }
-  const auto it = cp.arrays.find("run_stage_steps");
-  if (it != cp.arrays.end()) stage_steps_ = std::get<std::vector<std::int64_t>>(it->second);
+  stage_steps_ = checkpoint_entry<std::vector<std::int64_t>>(cp.arrays, "run_stage_steps", file);
   sys_ = std::make_unique<System>(cp.engine, contact_params(study_, cp.engine.mu),
                                   integration_params(study_));
   const std::vector<double> finals = doubles("run_stage_final");

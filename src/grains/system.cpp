@@ -55,14 +55,12 @@ System::System(const SampleState& sample, const ContactParams& contact,
     g_.vpy[k] = sample.vy[k];
     g_.omega[k] = sample.omega[k];
     g_.theta[k] = sample.theta[k];
-    const double r = sample.radius[k];
-    g_.radius[k] = r;
-    g_.mass[k] = disk_mass(r);
-    g_.inv_mass[k] = 1.0 / disk_mass(r);
-    g_.inv_inertia[k] = 1.0 / disk_inertia(r);
+    g_.radius[k] = sample.radius[k];
+  }
+  set_mass_properties();
+  for (std::size_t k = 0; k < n; ++k) {
     total_mass += g_.mass[k];
     min_mass = std::min(min_mass, g_.mass[k]);
-    rmax_ = std::max(rmax_, r);
   }
   cell_.length[0] = sample.lx;
   cell_.length[1] = sample.ly;
@@ -93,16 +91,14 @@ System::System(const SampleState& sample, const ContactParams& contact,
   compute_forces();
 }
 
-System::System(const EngineState& st, const ContactParams& contact,
-               const IntegrationParams& integration)
-    : g_(st.grains), cell_(st.cell), pairs_(st.pairs), contact_(contact), integ_(integration) {
-  contact_.mu = st.mu;
-  contact_.validate();
-  integ_.validate();
+// Masses, inverse masses and inertias of homogeneous disks from the radii
+// (SPEC §2), and the largest radius.
+void System::set_mass_properties() {
   const std::size_t n = g_.size();
   g_.mass.resize(n);
   g_.inv_mass.resize(n);
   g_.inv_inertia.resize(n);
+  rmax_ = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
     const double r = g_.radius[k];
     g_.mass[k] = disk_mass(r);
@@ -110,6 +106,16 @@ System::System(const EngineState& st, const ContactParams& contact,
     g_.inv_inertia[k] = 1.0 / disk_inertia(r);
     rmax_ = std::max(rmax_, r);
   }
+}
+
+System::System(const EngineState& st, const ContactParams& contact,
+               const IntegrationParams& integration)
+    : g_(st.grains), cell_(st.cell), pairs_(st.pairs), contact_(contact), integ_(integration) {
+  contact_.mu = st.mu;
+  contact_.validate();
+  integ_.validate();
+  const std::size_t n = g_.size();
+  set_mass_properties();
   for (auto& v : g_.wall_ft) v.resize(n, 0.0);
   g_.vpx.resize(n);  // recomputed by the first half kick before any use
   g_.vpy.resize(n);

@@ -138,7 +138,8 @@ class System {
   template <LeverArm Lever>
   void evaluate_forces_impl();
   void build_domains();
-  void derive_pair_data();  // damping, domains and block arrays from the pair list
+  void derive_pair_data();
+  void set_mass_properties();  // damping, domains and block arrays from the pair list
   struct Kinetic {  // partial sums of m u_a u_b of a block of grains
     double xx = 0.0, yy = 0.0, xy = 0.0, probe = 0.0;
   };

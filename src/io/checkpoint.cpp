@@ -3,6 +3,9 @@
 
 #include <fmt/format.h>
 
+#include <array>
+#include <type_traits>
+
 namespace grains::io {
 namespace {
 
@@ -32,6 +35,28 @@ T scalar(const ArraysFile& f, const std::filesystem::path& path, const char* nam
   return *v;
 }
 
+// The per-grain and per-pair float arrays of the engine, one list for writing
+// and reading (G, P const or not).
+template <class G, class P>
+auto double_entries(G& g, P& pairs) {
+  using V = std::conditional_t<std::is_const_v<G>, const std::vector<double>*, std::vector<double>*>;
+  return std::array<std::pair<const char*, V>, 15>{{{"sx", &g.sx},
+                                                     {"sy", &g.sy},
+                                                     {"ux", &g.ux},
+                                                     {"uy", &g.uy},
+                                                     {"omega", &g.omega},
+                                                     {"theta", &g.theta},
+                                                     {"fx", &g.fx},
+                                                     {"fy", &g.fy},
+                                                     {"torque", &g.torque},
+                                                     {"fx_prev", &g.fx_prev},
+                                                     {"fy_prev", &g.fy_prev},
+                                                     {"ext_fx", &g.ext_fx},
+                                                     {"ext_fy", &g.ext_fy},
+                                                     {"radius", &g.radius},
+                                                     {"pair_ft", &pairs.ft}}};
+}
+
 }  // namespace
 
 void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c) {
@@ -45,12 +70,7 @@ void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c) {
   for (const auto& [name, v] : c.attributes) {
     if (name.starts_with(kPrefix)) throw IoError(fmt::format("{}: reserved checkpoint attribute '{}'", path.string(), name));
   }
-  const std::pair<const char*, const std::vector<double>*> doubles[] = {
-      {"sx", &g.sx},         {"sy", &g.sy},         {"ux", &g.ux},         {"uy", &g.uy},
-      {"omega", &g.omega},   {"theta", &g.theta},   {"fx", &g.fx},         {"fy", &g.fy},
-      {"torque", &g.torque}, {"fx_prev", &g.fx_prev}, {"fy_prev", &g.fy_prev},
-      {"ext_fx", &g.ext_fx}, {"ext_fy", &g.ext_fy}, {"radius", &g.radius}, {"pair_ft", &e.pairs.ft}};
-  for (const auto& [name, v] : doubles) a[key(name)] = *v;
+  for (const auto& [name, v] : double_entries(g, e.pairs)) a[key(name)] = *v;
   a[key("id")] = g.id;
   a[key("pair_start")] = e.pairs.start;
   a[key("pair_i")] = e.pairs.i;
@@ -108,11 +128,7 @@ Checkpoint read_checkpoint(const std::filesystem::path& path) {
   Checkpoint c;
   EngineState& e = c.engine;
   Grains& g = e.grains;
-  const std::pair<const char*, std::vector<double>*> doubles[] = {
-      {"sx", &g.sx},         {"sy", &g.sy},         {"ux", &g.ux},         {"uy", &g.uy},
-      {"omega", &g.omega},   {"theta", &g.theta},   {"fx", &g.fx},         {"fy", &g.fy},
-      {"torque", &g.torque}, {"fx_prev", &g.fx_prev}, {"fy_prev", &g.fy_prev},
-      {"ext_fx", &g.ext_fx}, {"ext_fy", &g.ext_fy}, {"radius", &g.radius}, {"pair_ft", &e.pairs.ft}};
+  const auto doubles = double_entries(g, e.pairs);
   for (const auto& [name, v] : doubles) *v = array<double>(f, path, name);
   g.id = array<std::uint32_t>(f, path, "id");
   const std::size_t n = g.radius.size();

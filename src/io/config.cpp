@@ -219,8 +219,6 @@ struct StageKey {
   std::string_view kinds;  // space separated, or "all"
 };
 
-constexpr std::string_view kStageKinds[] = {"src", "sic", "creep", "perturb"};
-
 bool applies(const StageKey& k, std::string_view kind) {
   if (k.kinds == "all") return true;
   std::string_view rest = k.kinds;

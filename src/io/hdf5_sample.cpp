@@ -198,11 +198,27 @@ void check_sample_sizes(const Context& ctx, const SampleState& s) {
     ctx.fail(fmt::format("steps = {} does not fit the int64 attribute", s.steps));
 }
 
-void write_contents(const Context& ctx, const fs::path& tmp, const SampleState& s,
-                    const Attributes& attrs) {
-  Hid file = ctx.own(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
-                     fmt::format("cannot create temporary file {}", tmp.filename().string()));
-  const hid_t f = file.get();
+// Creates temporary_path(path), lets fill(file) write into it, closes it and
+// renames it onto path; on any failure the temporary file is removed.
+template <class Fill>
+void write_atomically(const Context& ctx, const fs::path& path, Fill&& fill) {
+  init_hdf5();
+  const fs::path tmp = temporary_path(path);
+  try {
+    Hid file = ctx.own(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+                       fmt::format("cannot create temporary file {}", tmp.filename().string()));
+    fill(file.get());
+    if (file.close() < 0)
+      ctx.fail_hdf5(fmt::format("cannot close temporary file {}", tmp.filename().string()));
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  commit_file(tmp, path);
+}
+
+void write_contents(const Context& ctx, hid_t f, const SampleState& s, const Attributes& attrs) {
   const hsize_t n = s.size(), m = s.contact_i.size();
   const hsize_t dims_n2[] = {n, 2}, dims_n[] = {n}, dims_2[] = {2}, dims_m[] = {m};
   write_doubles(ctx, f, "position", interleave(s.x, s.y), dims_n2);
@@ -231,9 +247,6 @@ void write_contents(const Context& ctx, const fs::path& tmp, const SampleState& 
   write_attribute(ctx, f, "format", std::string(kSampleFormat));
   write_attribute(ctx, f, "format_version", kSampleFormatVersion);
   for (const auto& [name, value] : attrs) write_attribute(ctx, f, name, value);
-
-  if (file.close() < 0)
-    ctx.fail_hdf5(fmt::format("cannot close temporary file {}", tmp.filename().string()));
 }
 
 bool is_reserved(const std::string& name) {
@@ -365,6 +378,13 @@ Hid open_for_reading(const Context& ctx, const fs::path& path) {
   return ctx.own(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
 }
 
+std::vector<std::string> root_attribute_names(const Context& ctx, hid_t f) {
+  std::vector<std::string> names;
+  ctx.check(H5Aiterate2(f, H5_INDEX_NAME, H5_ITER_INC, nullptr, collect_name, &names),
+            "cannot list the root attributes");
+  return names;
+}
+
 herr_t collect_link(hid_t, const char* name, const H5L_info_t*, void* data) {
   static_cast<std::vector<std::string>*>(data)->emplace_back(name);
   return 0;
@@ -391,23 +411,12 @@ void write_array(const Context& ctx, hid_t f, const std::string& name, const std
 
 void write_arrays_h5(const fs::path& path, const Arrays& arrays, const Attributes& attrs) {
   const Context ctx(path);
-  init_hdf5();
-  const fs::path tmp = temporary_path(path);
-  try {
-    Hid file = ctx.own(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
-                       fmt::format("cannot create temporary file {}", tmp.filename().string()));
+  write_atomically(ctx, path, [&](hid_t f) {
     for (const auto& [name, value] : arrays) {
-      std::visit([&](const auto& v) { write_array(ctx, file.get(), name, v); }, value);
+      std::visit([&](const auto& v) { write_array(ctx, f, name, v); }, value);
     }
-    for (const auto& [name, value] : attrs) write_attribute(ctx, file.get(), name, value);
-    if (file.close() < 0)
-      ctx.fail_hdf5(fmt::format("cannot close temporary file {}", tmp.filename().string()));
-  } catch (...) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw;
-  }
-  commit_file(tmp, path);
+    for (const auto& [name, value] : attrs) write_attribute(ctx, f, name, value);
+  });
 }
 
 ArraysFile read_arrays_h5(const fs::path& path) {
@@ -415,9 +424,7 @@ ArraysFile read_arrays_h5(const fs::path& path) {
   Hid file = open_for_reading(ctx, path);
   const hid_t f = file.get();
   ArraysFile out;
-  std::vector<std::string> names;
-  ctx.check(H5Aiterate2(f, H5_INDEX_NAME, H5_ITER_INC, nullptr, collect_name, &names),
-            "cannot list the root attributes");
+  const std::vector<std::string> names = root_attribute_names(ctx, f);
   for (const std::string& name : names) {
     if (auto v = read_attribute(ctx, f, name)) out.attributes.emplace(name, std::move(*v));
   }
@@ -450,23 +457,13 @@ ArraysFile read_arrays_h5(const fs::path& path) {
   return out;
 }
 
-
 void write_sample_h5(const fs::path& path, const SampleState& s, const Attributes& attrs) {
   const Context ctx(path);
   check_sample_sizes(ctx, s);
   for (const auto& entry : attrs)
     if (is_reserved(entry.first))
       ctx.fail(fmt::format("attribute name '{}' is reserved", entry.first));
-  init_hdf5();
-  const fs::path tmp = temporary_path(path);
-  try {
-    write_contents(ctx, tmp, s, attrs);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw;
-  }
-  commit_file(tmp, path);
+  write_atomically(ctx, path, [&](hid_t f) { write_contents(ctx, f, s, attrs); });
 }
 
 SampleFile read_sample_h5(const fs::path& path) {
@@ -475,9 +472,7 @@ SampleFile read_sample_h5(const fs::path& path) {
   const hid_t f = file.get();
 
   SampleFile out;
-  std::vector<std::string> names;
-  ctx.check(H5Aiterate2(f, H5_INDEX_NAME, H5_ITER_INC, nullptr, collect_name, &names),
-            "cannot list the root attributes");
+  const std::vector<std::string> names = root_attribute_names(ctx, f);
   std::optional<AttributeValue> format, version, time, steps, count;
   for (const std::string& name : names) {
     std::optional<AttributeValue> v = read_attribute(ctx, f, name);
