@@ -187,10 +187,9 @@ class Runner final : public StageObserver {
     write_snapshot(fmt::format("stage{}_{}", stage_ + 1, label));
   }
   void progress(double fraction, const Measurements& m) override;
+  // Interrupted (signal, --interrupt-after), or a periodic checkpoint is due.
   bool stop_requested() override {
-    if (g_signal != 0) return true;
-    if (interrupt_after_ > 0 && sys_->steps() >= interrupt_after_) return true;
-    return seconds_since(last_checkpoint_) > checkpoint_seconds_;
+    return interrupted() || seconds_since(last_checkpoint_) > checkpoint_seconds_;
   }
 
  private:

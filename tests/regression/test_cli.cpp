@@ -17,17 +17,13 @@
 
 #include "io/config.hpp"
 #include "io/hdf5_sample.hpp"
+#include "file_helpers.hpp"
 
 namespace grains {
 namespace {
 namespace fs = std::filesystem;
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+using test::slurp;
 
 void spit(const fs::path& p, const std::string& text) { std::ofstream(p, std::ios::binary) << text; }
 

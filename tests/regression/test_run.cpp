@@ -20,16 +20,13 @@
 #include <thread>
 #include <vector>
 
+#include "file_helpers.hpp"
+
 namespace grains {
 namespace {
 namespace fs = std::filesystem;
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+using test::slurp;
 
 // Three stages of different kinds, each with events (states, a creep episode,
 // snapshots, perturbation repeats): about 540 000 steps of 120 disks.
