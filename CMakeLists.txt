@@ -41,6 +41,7 @@ add_library(grains_core
   src/grains/protocols/biaxial.cpp
   src/grains/static/stiffness.cpp
   src/grains/static/increment.cpp
+  src/grains/static/solver.cpp
 )
 target_include_directories(grains_core PUBLIC src)
 target_link_libraries(grains_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
@@ -73,6 +74,10 @@ add_executable(bench_step bench/bench_step.cpp)
 target_link_libraries(bench_step PRIVATE grains_io benchmark::benchmark)
 target_compile_definitions(bench_step PRIVATE GRAINS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_options(bench_step PRIVATE ${GRAINS_OPT})
+
+add_executable(bench_static bench/bench_static.cpp)
+target_link_libraries(bench_static PRIVATE grains_core benchmark::benchmark)
+target_compile_options(bench_static PRIVATE ${GRAINS_OPT})
 
 enable_testing()
 add_subdirectory(tests)

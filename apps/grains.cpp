@@ -24,7 +24,7 @@ int main(int argc, char** argv) {
 
   grains::app::RunOptions run;
   auto* cmd_run = app.add_subcommand(
-      "run", "a whole study: preparation, then its [[stage]] tables (SRC, SIC, creep, perturb)");
+      "run", "a whole study: preparation, then its [[stage]] tables (SRC, SIC, creep, perturb, static)");
   cmd_run->add_option("study", run.study,
                       "study file (TOML); omitted: the built-in default study, output in "
                       "results/default");

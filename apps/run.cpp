@@ -76,7 +76,7 @@ StageSpec stage_spec(const io::Study& study, std::size_t k) {
   if (c.kind == "sic") s.kind = StageKind::sic;
   if (c.kind == "creep") s.kind = StageKind::creep;
   if (c.kind == "perturb") s.kind = StageKind::perturb;
-  // (kind "static" is not offered by the study files yet: see docs/theory.md)
+  if (c.kind == "static") s.kind = StageKind::static_method;
   s.pressure = study.preparation.pressure;
   s.record_every = static_cast<std::uint64_t>(c.record_every);
   s.check_every = static_cast<std::uint64_t>(c.check_every);
@@ -95,6 +95,10 @@ StageSpec stage_spec(const io::Study& study, std::size_t k) {
   s.f0 = c.f0;
   s.repeats = static_cast<std::uint64_t>(c.repeats);
   s.seed = static_cast<std::uint64_t>(c.seed);
+  s.max_status_iterations = static_cast<int>(c.max_status_iterations);
+  s.max_events = static_cast<int>(c.max_events);
+  s.require_positive = c.require_positive;
+  s.events = c.status_changes == "events";
   return s;
 }
 
@@ -164,14 +168,19 @@ class Runner final : public StageObserver {
   void state(const Measurements& m, std::uint64_t steps, double q_target) override {
     ++states_written_;
     states_->row(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_,
-                           {static_cast<double>(steps), q_target, 0, 0, 0, 0, 0, 0}));
+                           {static_cast<double>(steps), q_target, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0}));
   }
   void static_state(const Measurements& m, double q_target, const StaticStateInfo& i) override {
     ++states_written_;
     states_->row(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_,
-                           {0.0, q_target, 1.0, static_cast<double>(i.iterations),
+                           {static_cast<double>(i.relax_steps), q_target, 1.0,
+                            static_cast<double>(i.iterations),
                             static_cast<double>(i.sliding), static_cast<double>(i.to_sliding),
-                            static_cast<double>(i.to_elastic), static_cast<double>(i.opened)}));
+                            static_cast<double>(i.to_elastic), static_cast<double>(i.opened),
+                            static_cast<double>(i.closed), static_cast<double>(i.substeps),
+                            static_cast<double>(i.corrections), i.imbalance,
+                            static_cast<double>(i.negative_modes), i.min_pivot,
+                            static_cast<double>(i.frozen)}));
   }
   void creep(const Measurements& m, std::uint64_t episode, double t_creep) override {
     creep_->row(stage_row(walls(), {static_cast<double>(stage_ + 1), static_cast<double>(episode), t_creep},
@@ -303,7 +312,9 @@ void Runner::open_tables(bool resume, const io::Checkpoint* cp) {
   open(states_, "states.csv",
        stage_columns(walls(), {"stage"},
                      {"steps_to_equilibrium", "q_target", "method", "status_iterations",
-                      "static_sliding", "to_sliding", "to_elastic", "opened"}));
+                      "static_sliding", "to_sliding", "to_elastic", "opened", "closed",
+                      "substeps", "corrections", "imbalance", "negative_modes", "min_pivot",
+                      "frozen"}));
   if (creep) open(creep_, "creep.csv", stage_columns(walls(), {"stage", "episode", "t_creep"}));
   if (perturb) {
     open(perturb_, "perturb.csv",

@@ -261,14 +261,14 @@ StageKey stage_text(std::string_view name, std::vector<std::string_view> choices
 const std::vector<StageKey>& stage_key_table() {
   using C = StageConfig;
   static const std::vector<StageKey> keys = {
-      stage_text<&C::kind>("kind", {"src", "sic", "creep", "perturb"}, "all",
-                           "the test: src, sic, creep or perturb"),
-      stage_int<&C::record_every>("record_every", 1, 1000000000, "all",
+      stage_text<&C::kind>("kind", {"src", "sic", "creep", "perturb", "static"}, "all",
+                           "the test: src, sic, creep, perturb or static"),
+      stage_int<&C::record_every>("record_every", 1, 1000000000, "src sic creep perturb",
                                   "steps between rows of series.csv"),
-      stage_int<&C::check_every>("check_every", 1, 1000000000, "all",
+      stage_int<&C::check_every>("check_every", 1, 1000000000, "src sic creep perturb static",
                                  "steps between equilibrium checks"),
       stage_int<&C::max_steps_per_state>(
-          "max_steps_per_state", 1, 1000000000000, "all",
+          "max_steps_per_state", 1, 1000000000000, "src sic creep perturb static",
           "a state (SIC step, creep episode, perturbation) not in equilibrium after that many steps "
           "stops the run with a report"),
       stage_real<&C::tol_force>("tol_force", open(0), closed(1), "all", "aP",
@@ -288,11 +288,11 @@ const std::vector<StageKey>& stage_key_table() {
           "after a creep episode, go on with SRC (false: the stage ends there)"),
       stage_list<&C::snapshot_at>("snapshot_at", open(-1), open(1), "src",
                                   "eps_2 values where a snapshot is written"),
-      stage_real<&C::dq>("dq", closed(-1), closed(1), "sic", "",
+      stage_real<&C::dq>("dq", closed(-1), closed(1), "sic static", "",
                          "step of q = (sigma_2 - sigma_1)/sigma_1; negative: unloading; nonzero"),
-      stage_real<&C::q_max>("q_max", open(-1), closed(100), "sic", "",
+      stage_real<&C::q_max>("q_max", open(-1), closed(100), "sic static", "",
                             "last target q of a loading stage (dq > 0)"),
-      stage_real<&C::q_min>("q_min", open(-1), closed(100), "sic", "",
+      stage_real<&C::q_min>("q_min", open(-1), closed(100), "sic static", "",
                             "last target q of an unloading stage (dq < 0)"),
       stage_text<&C::stress_measure>("stress_measure", {"cauchy", "nominal"}, "sic",
                                      "stresses controlled as force / current face length (cauchy) "
@@ -301,8 +301,24 @@ const std::vector<StageKey>& stage_key_table() {
           "max_strain_per_state", open(0), closed(1), "sic", "",
           "a state whose eps_1 or eps_2 changes by more is flowing: the sample fails, the stage "
           "and the study end there"),
-      stage_int<&C::snapshot_every>("snapshot_every", 0, 1000000000000, "sic perturb",
+      stage_int<&C::snapshot_every>("snapshot_every", 0, 1000000000000, "sic perturb static",
                                     "a snapshot every that many states or repeats; 0: none"),
+      stage_int<&C::max_status_iterations>(
+          "max_status_iterations", 1, 10000, "static",
+          "solves allowed per part of an increment until the contact statuses are consistent"),
+      stage_int<&C::max_events>(
+          "max_events", 1, 1000000, "static",
+          "status changes (parts) allowed within one increment; more: the network is rearranging, "
+          "the stability range ends"),
+      stage_text<&C::status_changes>(
+          "status_changes", {"events", "iterate"}, "static",
+          "iterate: the statuses are iterated over the whole increment, halved where they do not "
+          "settle; events: each increment is cut where a contact reaches its cone, opens or "
+          "closes, and followed part by part"),
+      stage_bool<&C::require_positive>(
+          "require_positive", "static",
+          "also end the stability range where the symmetric part of the stiffness is not positive "
+          "definite (a sufficient condition of stability, lost early once contacts slide)"),
       stage_real<&C::f0>("f0", closed(0), closed(1), "perturb", "aP",
                          "random force components uniform in [-f0, f0]"),
       stage_int<&C::repeats>("repeats", 1, 1000000000, "perturb",
@@ -329,7 +345,7 @@ std::string stage_keys_for(std::string_view kind) {
 
 // Checks that need more than one key.
 void check_stage(const StageConfig& st, std::size_t index) {
-  if (st.kind == "sic" && st.dq == 0.0) {
+  if ((st.kind == "sic" || st.kind == "static") && st.dq == 0.0) {
     fail(fmt::format("stage.{}.dq = 0: must be nonzero, in [-1, 1]", index));
   }
 }
@@ -623,9 +639,9 @@ void apply_stage_override(toml::table& doc, const std::string& text, std::string
   }
   const StageKey* key = find_stage_key(name);
   if (!key) {
-    fail(fmt::format("override '{}': unknown stage key '{}' (stage keys: {})", text, name,
-                     stage_keys_for("src") + ", " + stage_keys_for("sic") + ", " +
-                         stage_keys_for("perturb")));
+    std::string all;
+    for (const auto& k : stage_key_table()) all += fmt::format("{}{}", all.empty() ? "" : ", ", k.key.name);
+    fail(fmt::format("override '{}': unknown stage key '{}' (stage keys: {})", text, name, all));
   }
   toml::table* table = (*arr)[index - 1].as_table();
   if (!table) fail(fmt::format("override '{}': stage {} is not a table", text, index));
@@ -835,7 +851,7 @@ std::vector<KeyInfo> study_keys() {
   for (const auto& sk : stage_key_table()) {
     const Key<StageConfig>& key = sk.key;
     std::string kinds;
-    for (char c : sk.kinds == "all" ? std::string_view("src sic creep perturb") : sk.kinds) {
+    for (char c : sk.kinds == "all" ? std::string_view("src sic creep perturb static") : sk.kinds) {
       kinds += c == ' ' ? std::string(", ") : std::string(1, c);
     }
     out.push_back({"stage", std::string(key.name), std::string(type_name(key.rule)),

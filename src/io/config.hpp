@@ -65,7 +65,7 @@ struct PreparationConfig {
 // One [[stage]] table (SPEC §7b-7d). Which keys apply depends on `kind`; the
 // others keep their defaults and are not written back.
 struct StageConfig {
-  std::string kind = "src";  // "src", "sic", "creep" or "perturb"
+  std::string kind = "src";  // "src", "sic", "creep", "perturb" or "static"
   // every kind
   std::int64_t record_every = 1000;            // steps between rows of series.csv
   std::int64_t check_every = 100;              // steps between equilibrium checks
@@ -86,6 +86,11 @@ struct StageConfig {
   std::string stress_measure = "cauchy"; // "cauchy" or "nominal"
   double max_strain_per_state = 0.05;    // a SIC state straining more flows: the stage ends
   std::int64_t snapshot_every = 0;       // snapshot every that many states / repeats; 0: none
+  // static (uses dq, q_max, q_min, snapshot_every, tol_*)
+  std::int64_t max_status_iterations = 20; // solves per part until the statuses are consistent
+  std::int64_t max_events = 500;           // parts (status changes) per increment
+  bool require_positive = false;           // end the range where the symmetric part is not PD
+  std::string status_changes = "iterate";  // "iterate" (over the whole increment) or "events"
   // perturb
   double f0 = 2.5e-3;        // force components uniform in [-f0, f0], aP
   std::int64_t repeats = 10; // number of random force sets

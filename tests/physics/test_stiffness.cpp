@@ -12,6 +12,7 @@
 #include <memory>
 
 #include "grains/protocols/preparation.hpp"
+#include "grains/static/increment.hpp"
 #include "grains/static/stiffness.hpp"
 #include "physics_helpers.hpp"
 
@@ -135,7 +136,7 @@ TEST(Stiffness, HandMadePairAlongX) {
   net.kt = 4e3;
   net.mu = 0.5;
   const double h = 1e-3, d = 1.0 - h;
-  net.contacts.push_back({0, 1, 0, Vec2{d, 0.0}, 0.5, 0.5, 0.0, false});
+  net.contacts.push_back({0, 1, 0, Vec2{d, 0.0}, 0.5, 0.5, 0.0, false, 0.0, false});
   const Eigen::MatrixXd J(force_jacobian(net));
   const double fn = net.kn * h;
   // rows/cols: grain 1 (j) x = 3, y = 4, theta = 5; grain 0 (i) x = 0, y = 1, theta = 2
@@ -152,6 +153,128 @@ TEST(Stiffness, HandMadePairAlongX) {
   const Eigen::MatrixXd S(force_jacobian(net));
   EXPECT_NEAR(S(4, 3), -(-1.0) * net.mu * net.kn, 1e-9);  // t (dF_T/dδ_x) = s mu kn... on y
   EXPECT_NEAR(S(4, 5), 0.0, 1e-12);  // no rotational stiffness while sliding
+}
+
+// An n x n square lattice of equal disks (diameter 1) at spacings dx, dy in a
+// periodic cell, each touching its four neighbours, both sides stress
+// controlled at the stresses that balance the contact forces:
+//   sigma_1 = K_N (1 - dx) / dy,  sigma_2 = K_N (1 - dy) / dx.
+// A stress increment d sigma_1 compresses the horizontal chains only; from
+// R_1 = n^2 (F_x dx - sigma_1 dx dy), R_2 = n^2 (F_y dy - sigma_2 dx dy):
+//   dR_1/d eps_1 = -n^2 K_N dx^2,  dR_2/d eps_1 = -n^2 sigma_2 dx dy,
+//   dR_2/d eps_2 = -n^2 K_N dy^2,  dR_a/d sigma_a = -n^2 dx dy,
+// so eps_1 = -d sigma_1 dy / (K_N dx) and eps_2 = -sigma_2 dx eps_1 / (K_N dy)
+// (cell strains, extension positive), to first order in d sigma_1.
+class SquareLattice : public ::testing::Test {
+ protected:
+  static constexpr int kSide = 4;
+  static constexpr double kKn = 1e4, kDx = 1.0 - 1e-4, kDy = 1.0 - 2e-4;
+  static std::unique_ptr<System> lattice(double mu = 0.5) {
+    std::vector<double> x, y, r;
+    for (int a = 0; a < kSide; ++a) {
+      for (int b = 0; b < kSide; ++b) {
+        x.push_back((a + 0.5) * kDx);
+        y.push_back((b + 0.5) * kDy);
+        r.push_back(0.5);
+      }
+    }
+    auto sys = std::make_unique<System>(test::make_sample(kSide * kDx, kSide * kDy, x, y, r),
+                                        test::contact_params(kKn, 0.5 * kKn, mu, 1.0),
+                                        test::serial_integration());
+    sys->cell().hold_stress(0, kKn * (1.0 - kDx) / kDy);
+    sys->cell().hold_stress(1, kKn * (1.0 - kDy) / kDx);
+    sys->compute_forces();
+    return sys;
+  }
+};
+
+TEST_F(SquareLattice, StressIncrementCompressesTheLoadedChainsAsComputedByHand) {
+  auto sys = lattice();
+  StaticNetwork net = static_network(*sys);
+  ASSERT_EQ(net.contacts.size(), 2u * kSide * kSide);
+  ASSERT_TRUE(net.cell_dof[0] && net.cell_dof[1]);
+  // The state is in equilibrium: no residual anywhere.
+  const std::vector<double> r0 = network_forces(net, std::vector<double>(net.dofs(), 0.0));
+  for (double v : r0) EXPECT_NEAR(v, 0.0, 1e-9);
+  const double ds1 = 1e-3;
+  const double dsigma[2] = {ds1, 0.0};
+  const IncrementResult inc = static_increment(net, dsigma);
+  ASSERT_TRUE(inc.converged) << inc.message;
+  EXPECT_EQ(inc.opened + inc.closed + inc.to_sliding, 0u);
+  const double eps1 = inc.dq[net.cell_index(0)], eps2 = inc.dq[net.cell_index(1)];
+  const double sigma2 = kKn * (1.0 - kDy) / kDx;
+  const double e1 = -ds1 * kDy / (kKn * kDx);
+  EXPECT_NEAR(eps1, e1, 1e-6 * std::abs(e1));
+  EXPECT_NEAR(eps2, -sigma2 * kDx * e1 / (kKn * kDy), 1e-6 * std::abs(e1));
+  // No grain moves relative to the affine field, none rotates.
+  for (std::size_t k = 0; k < 3 * net.grains; ++k) EXPECT_NEAR(inc.dq[k], 0.0, 1e-12);
+  // Applied, the state is in equilibrium at the new stress, with the chains'
+  // overlap grown by d sigma_1 dy / K_N.
+  apply_increment(*sys, net, inc.dq, dsigma);
+  const Measurements m = measure(*sys, 1.0);
+  EXPECT_LT(m.fmax, 1e-9);
+  EXPECT_NEAR(sys->cell().target_stress[0], kKn * (1.0 - kDx) / kDy + ds1, 1e-12);
+  EXPECT_NEAR(sys->cell().length[0], kSide * kDx * (1.0 + eps1), 1e-12);
+}
+
+// Frictionless (every contact sliding at the start, mu = 0), the lattice
+// still carries an axial stress increment: no contact needs to slip. Each
+// disk, free to spin with all its contacts sliding, has one contact made to
+// stick (elastic, F_T = 0), which it keeps as nothing slips; the response is
+// the frictional one.
+TEST_F(SquareLattice, FrictionlessLatticeCarriesAnAxialIncrementWithoutSlip) {
+  auto sys = lattice(0.0);
+  StaticNetwork net = static_network(*sys);
+  for (StaticContact& c : net.contacts) c.sliding = true;
+  const double ds1 = 1e-3;
+  const double dsigma[2] = {ds1, 0.0};
+  const IncrementResult inc = static_increment(net, dsigma);
+  ASSERT_TRUE(inc.converged) << inc.message;
+  EXPECT_GT(inc.to_elastic, 0u);  // the sticking contacts
+  const double e1 = -ds1 * kDy / (kKn * kDx);
+  EXPECT_NEAR(inc.dq[net.cell_index(0)], e1, 1e-6 * std::abs(e1));
+  for (std::size_t k = 0; k < 3 * net.grains; ++k) EXPECT_NEAR(inc.dq[k], 0.0, 1e-12);
+}
+
+// The direct solve and the iterative solve preconditioned with an earlier
+// factorization give the same increments.
+TEST_F(StiffnessOfAPacking, PreconditionedSolveMatchesTheDirectOne) {
+  ASSERT_TRUE(ok_);
+  StaticNetwork net = static_network(*sys_);
+  const double dsigma[2] = {0.0, 0.01};
+  StaticNetwork a = net, b = net;
+  const IncrementResult direct = static_increment(a, dsigma);
+  StaticSolver solver;
+  StaticNetwork warm = net;
+  const double other[2] = {0.0, 0.005};
+  ASSERT_TRUE(static_increment(warm, other, 20, false, &solver).converged);
+  const std::size_t factorizations = solver.factorizations;
+  const IncrementResult iterative = static_increment(b, dsigma, 20, false, &solver);
+  ASSERT_TRUE(direct.converged && iterative.converged);
+  EXPECT_GT(solver.iterative_solves, 0u);
+  EXPECT_EQ(solver.factorizations, factorizations);  // no new factorization needed
+  double scale = 0.0, diff = 0.0;
+  for (std::size_t k = 0; k < direct.dq.size(); ++k) {
+    scale = std::max(scale, std::abs(direct.dq[k]));
+    diff = std::max(diff, std::abs(direct.dq[k] - iterative.dq[k]));
+  }
+  EXPECT_LT(diff, 1e-8 * scale);
+}
+
+// The symmetric part of the stiffness of a prepared packing (all contacts
+// elastic) is positive definite; with most contacts forced to slide, not.
+TEST_F(StiffnessOfAPacking, StabilityOfTheSymmetricPart) {
+  ASSERT_TRUE(ok_);
+  StaticNetwork net = static_network(*sys_);
+  for (StaticContact& c : net.contacts) c.sliding = false;
+  const Stability elastic = stability_of(net);
+  EXPECT_TRUE(elastic.positive);
+  EXPECT_EQ(elastic.negative, 0u);
+  EXPECT_GT(elastic.min_pivot, 0.0);
+  for (std::size_t c = 0; c < net.contacts.size(); ++c) net.contacts[c].sliding = c % 4 != 0;
+  const Stability sliding = stability_of(net);
+  EXPECT_FALSE(sliding.positive);
+  EXPECT_GT(sliding.negative, 0u);
 }
 
 }  // namespace

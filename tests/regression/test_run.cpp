@@ -135,7 +135,8 @@ TEST_F(Run, InterruptedAndResumedRunsWriteTheSameBytes) {
   const std::string states = slurp(root_ / "ref" / "states.csv");
   EXPECT_EQ(states.rfind("stage,step,t,eps1,eps2,epsv,", 0), 0u);
   EXPECT_NE(states.find("steps_to_equilibrium,q_target,method,status_iterations,static_sliding,"
-                        "to_sliding,to_elastic,opened\n"),
+                        "to_sliding,to_elastic,opened,closed,substeps,corrections,imbalance,"
+                        "negative_modes,min_pivot,frozen\n"),
             std::string::npos);
   EXPECT_FALSE(fs::exists(root_ / "ref" / "checkpoint.h5"));  // removed at the end
   const std::string summary = slurp(root_ / "ref" / "summary.json");
@@ -264,6 +265,41 @@ record_every = 400
 }
 
 // [sample] from: the stages start on a prepared sample, without a preparation.
+// A static stage from a study file: its states in states.csv (method 1, a
+// state per target), and in summary.json the load where the stability range
+// ended (q1) with the reason.
+TEST_F(RunInput, StaticStageWritesItsStatesAndTheEndOfTheRange) {
+  std::ofstream(root_ / "static.toml") << R"([sample]
+n = 100
+seed = 2
+[integration]
+threads = 1
+[[stage]]
+kind = "static"
+dq = 0.05
+q_max = 20
+)";
+  const Result r = grains("run static.toml --out st -q");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::string states = slurp(root_ / "st" / "states.csv");
+  std::istringstream lines(states);
+  std::string header, line;
+  std::getline(lines, header);
+  std::size_t rows = 0;
+  while (std::getline(lines, line)) {
+    ++rows;
+    EXPECT_NE(line.find(",1,"), std::string::npos) << line;  // method = 1
+  }
+  EXPECT_GE(rows, 1u);
+  const std::string summary = slurp(root_ / "st" / "summary.json");
+  EXPECT_NE(summary.find("\"range_end\": \"stage 1 (static): stability range ends at q = "),
+            std::string::npos)
+      << summary;
+  const double q1 = json_number(summary, "q1");
+  EXPECT_NEAR(q1, 0.05 * static_cast<double>(rows), 1e-9);
+  EXPECT_TRUE(fs::exists(root_ / "st" / "stage1_static.png"));
+}
+
 TEST_F(RunInput, StagesStartFromASampleFile) {
   Result r = grains("prepare --out prep -q --set sample.n=100");
   ASSERT_EQ(r.code, 0) << r.err;

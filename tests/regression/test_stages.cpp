@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <memory>
+#include <sstream>
 #include <vector>
 
 #include "grains/protocols/biaxial.hpp"
@@ -63,6 +64,13 @@ IntegrationParams integration() {
   IntegrationParams ip;
   ip.threads = 1;
   return ip;
+}
+
+// q as the stage's messages print it (an ostream, default precision).
+std::string fmt_q(double q) {
+  std::ostringstream os;
+  os << q;
+  return os.str();
 }
 
 class Stages : public ::testing::Test {
@@ -259,6 +267,70 @@ TEST_F(Stages, StaticStageReportsTheEndOfTheStabilityRange) {
   ASSERT_GE(rec.states.size(), 1u);
   EXPECT_LT(rec.states.front().fmax, 1e-4);  // the first increment is exact to the tolerance
   EXPECT_EQ(rec.snapshots.back(), "end");
+}
+
+// Loading until contacts slide, then unloading: sliding contacts stick again,
+// so the first unloading step is stiffer (|dq / d eps_2| larger) than the last
+// loading step. Every static state is an equilibrium state for the dynamic code.
+TEST_F(Stages, StaticUnloadingIsSteeperThanLoading) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec load;
+  load.kind = StageKind::static_method;
+  load.dq = 0.02;
+  load.q_end = 0.2;
+  Recorder rl;
+  StageProgress pl;
+  ASSERT_EQ(run(*sys, load, ref, rl, pl), StageStatus::done);
+  ASSERT_TRUE(pl.range_end.empty()) << pl.range_end;
+  ASSERT_EQ(rl.states.size(), 10u);
+  EXPECT_GT(rl.statics.back().sliding, 0u);  // the loading made contacts slide
+  StageSpec unload = load;
+  unload.dq = -0.02;
+  unload.q_end = 0.1;
+  Recorder ru;
+  StageProgress pu;
+  ASSERT_EQ(run(*sys, unload, ref, ru, pu, pl.q_target), StageStatus::done);
+  ASSERT_EQ(ru.states.size(), 5u);
+  EXPECT_NEAR(ru.targets.front(), 0.18, 1e-12);
+  const auto eps2 = [&](const Measurements& m) { return strains(m.l1, m.l2, ref).eps2; };
+  const double de_load = eps2(rl.states[9]) - eps2(rl.states[8]);
+  const double de_unload = eps2(rl.states[9]) - eps2(ru.states[0]);
+  ASSERT_GT(de_load, 0.0);
+  ASSERT_GT(de_unload, 0.0);
+  EXPECT_GT(0.02 / de_unload, 1.02 * (0.02 / de_load));
+  EXPECT_LT(ru.statics.front().sliding, rl.statics.back().sliding);
+  for (const auto* rec : {&rl, &ru}) {
+    for (std::size_t k = 0; k < rec->states.size(); ++k) {
+      EXPECT_TRUE(is_equilibrium(rec->states[k], load.tol)) << k << ": " << rec->states[k].fmax;
+      EXPECT_NEAR(rec->states[k].q, rec->targets[k], 2e-4);
+    }
+  }
+}
+
+// Friction all but removed from the prepared packing (mu = 1e-3): its
+// network, built at mu = 0.15 with fewer contacts than a frictionless one
+// needs, cannot carry a deviatoric load. The static stage reports the end of
+// the stability range at the start, with no state.
+TEST_F(Stages, StaticStageReportsANetworkMadeUnstableOnPurpose) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  sys->set_mu(1e-3);
+  sys->compute_forces();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::static_method;
+  spec.dq = 0.01;
+  spec.q_end = 0.1;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  // (the start: q measured after the change of mu, rounded to a multiple of dq)
+  EXPECT_EQ(pr.range_end.rfind("stability range ends at q = " + fmt_q(pr.q_start) + " ", 0), 0u)
+      << pr.range_end;
+  EXPECT_NE(pr.range_end.find("singular"), std::string::npos) << pr.range_end;
+  EXPECT_TRUE(rec.states.empty());
 }
 
 TEST_F(Stages, NominalControlHoldsNominalStresses) {

@@ -399,7 +399,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 24u + 21u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 24u + 25u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
@@ -450,9 +450,11 @@ repeats = 3
 
 TEST(ConfigStages, ErrorsNameTheStageAndKey) {
   EXPECT_EQ(parse_error("[[stage]]\ngamma = 1e-3\n"),
-            "stage.1.kind is missing: must be one of \"src\", \"sic\", \"creep\", \"perturb\"");
+            "stage.1.kind is missing: must be one of \"src\", \"sic\", \"creep\", \"perturb\", "
+            "\"static\"");
   EXPECT_EQ(parse_error("[[stage]]\nkind = \"shear\"\n"),
-            "stage.1.kind = \"shear\": must be one of \"src\", \"sic\", \"creep\", \"perturb\"");
+            "stage.1.kind = \"shear\": must be one of \"src\", \"sic\", \"creep\", \"perturb\", "
+            "\"static\"");
   EXPECT_THAT(parse_error("[[stage]]\nkind = \"src\"\n[[stage]]\nkind = \"sic\"\ngamma = 1e-3\n"),
               HasSubstr("key not used by this kind: 'stage.2.gamma'"));
   EXPECT_THAT(parse_error("[[stage]]\nkind = \"src\"\nspeed = 1\n"),
@@ -463,6 +465,12 @@ TEST(ConfigStages, ErrorsNameTheStageAndKey) {
             "stage.1.resume_after_creep = 1: must be true or false");
   EXPECT_EQ(parse_error("[[stage]]\nkind = \"sic\"\ndq = 0\n"),
             "stage.1.dq = 0: must be nonzero, in [-1, 1]");
+  EXPECT_EQ(parse_error("[[stage]]\nkind = \"static\"\ndq = 0\n"),
+            "stage.1.dq = 0: must be nonzero, in [-1, 1]");
+  EXPECT_THAT(parse_error("[[stage]]\nkind = \"static\"\ngamma = 1e-3\n"),
+              HasSubstr("key not used by this kind: 'stage.1.gamma'"));
+  EXPECT_THAT(parse_error("[[stage]]\nkind = \"static\"\nrecord_every = 10\n"),
+              HasSubstr("key not used by this kind: 'stage.1.record_every'"));
   EXPECT_THAT(parse_error("[stage]\nkind = \"src\"\n"), HasSubstr("[[stage]]"));
 }
 
@@ -485,6 +493,8 @@ TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
       {"sic", "snapshot_every", "-1"},       {"perturb", "f0", "1.5"},
       {"perturb", "repeats", "0"},           {"perturb", "seed", "-3"},
       {"src", "resume_after_creep", "\"yes\""}, {"src", "kind", "\"x\""},
+      {"static", "max_status_iterations", "0"}, {"static", "max_events", "0"},
+      {"static", "require_positive", "1"},     {"static", "status_changes", "\"exact\""},
   };
   std::set<std::string> covered;
   for (const Case& c : cases) {

@@ -64,6 +64,10 @@ void StageSpec::validate(const std::string& name) const {
                 max_strain_per_state <= 1.0,
             key("max_strain_per_state"), max_strain_per_state, "in (0, 1]");
   }
+  if (kind == StageKind::static_method) {
+    require(max_status_iterations >= 1, key("max_status_iterations"), max_status_iterations, ">= 1");
+    require(max_events >= 1, key("max_events"), max_events, ">= 1");
+  }
   if (kind == StageKind::perturb) {
     require(std::isfinite(f0) && f0 >= 0.0 && f0 <= 1.0, key("f0"), f0, "in [0, 1]");
     require(repeats >= 1, key("repeats"), repeats, ">= 1");
@@ -453,7 +457,10 @@ StageStatus Runner::perturb() {
 
 // SPEC 8: q stepped by dq on the contact network without inertia, each
 // increment solved with consistent statuses and applied; the stage ends at the
-// last target or where the stability range ends.
+// last target or where the stability range ends: the matrix is singular, no
+// consistent status set exists, the increment needs more than max_events
+// parts, the response jumps, the state fails the dynamic equilibrium check,
+// or (require_positive) the symmetric part of the stiffness is not positive.
 StageStatus Runner::static_method() {
   Cell& c = sys_.cell();
   if (!pr_.started) {
@@ -475,20 +482,54 @@ StageStatus Runner::static_method() {
       finish();
       return StageStatus::done;
     }
-    const double dsigma[2] = {0.0, s_.pressure * s_.dq};
+    // Cauchy stresses: sigma_1 = P, sigma_2 = P (1 + q); the step to the next
+    // target (exact decimals, as in SIC).
+    const double dsigma[2] = {0.0, s_.pressure * (next - pr_.q_target)};
     const double l2_before = sys_.cell().box(1);
-    const IncrementResult inc = static_load_step(sys_, dsigma, s_.max_status_iterations);
+    LoadStepOptions opt;
+    opt.events = s_.events;
+    opt.max_iterations = s_.max_status_iterations;
+    opt.max_substeps = s_.max_events;
+    const IncrementResult inc = static_load_step(sys_, dsigma, opt);
     std::string end;
     if (!inc.converged) end = inc.message;
+    if (end.empty()) c.hold_stress(1, s_.pressure * (1.0 + next));  // the exact target
     double deps2 = 0.0;
+    Measurements mm;
+    Stability stab;
+    std::uint64_t polish = 0;
     if (end.empty()) {
+      // What the corrections left (a rattler caught in a cage, a contact whose
+      // statuses contradict each other) is relaxed by the dynamic code at the
+      // same stresses, if it exceeds the equilibrium criterion.
+      if (!equilibrium(mm)) {
+        sys_.cell().velocity[0] = sys_.cell().velocity[1] = 0.0;
+        while (polish < s_.max_steps_per_state) {
+          sys_.step();
+          ++polish;
+          if (polish % s_.check_every == 0 && equilibrium(mm)) break;
+        }
+        if (!is_equilibrium(mm, s_.tol)) mm = m();
+      }
       deps2 = (l2_before - sys_.cell().box(1)) / ref_.l2;
+      stab = stability_of(static_network(sys_));
       // A response much larger than the last one: the network is about to fail.
       if (pr_.state > 0 && std::abs(deps2) > 20.0 * std::abs(pr_.last_deps2) &&
           std::abs(deps2) > 1e-9) {
         std::ostringstream os;
         os << "the response jumps: |d eps_2| = " << std::abs(deps2) << " against "
            << std::abs(pr_.last_deps2) << " for the increment before";
+        end = os.str();
+      } else if (!is_equilibrium(mm, s_.tol)) {
+        std::ostringstream os;
+        os << "the state reached is not in equilibrium, even after " << polish
+           << " steps of dynamic relaxation (fmax = " << mm.fmax << " aP, torque " << mm.torque_max
+           << ", stress error " << mm.stress_error << ")";
+        end = os.str();
+      } else if (s_.require_positive && !stab.positive) {
+        std::ostringstream os;
+        os << "the symmetric part of the stiffness is not positive definite (" << stab.negative
+           << " modes <= 0)";
         end = os.str();
       }
     }
@@ -502,13 +543,20 @@ StageStatus Runner::static_method() {
     pr_.q_target = next;
     pr_.last_deps2 = deps2;
     ++pr_.state;
-    const Measurements mm = m();
     StaticStateInfo info;
     info.iterations = inc.iterations;
+    info.substeps = inc.substeps;
+    info.corrections = inc.corrections;
     info.sliding = inc.sliding;
     info.to_sliding = inc.to_sliding;
     info.to_elastic = inc.to_elastic;
     info.opened = inc.opened;
+    info.closed = inc.closed;
+    info.imbalance = inc.imbalance;
+    info.relax_steps = polish;
+    info.frozen = inc.frozen;
+    info.negative_modes = stab.negative;
+    info.min_pivot = stab.min_pivot;
     obs_.static_state(mm, pr_.q_target, info);
     obs_.series(mm);
     if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {

@@ -63,8 +63,13 @@ struct StageSpec {
   // fails under that load, and the stage ends as if equilibrium were missed.
   double max_strain_per_state = 0.05;
   std::uint64_t snapshot_every = 0;   // states (sic) or repeats (perturb); 0: none
-  // static (SPEC 8; uses dq, q_end): status iterations allowed per increment
+  // static (SPEC 8; uses dq, q_end, snapshot_every, tol): status iterations
+  // allowed per part, parts (status changes) per increment, and whether the
+  // loss of positive definiteness of the symmetric part ends the range
   int max_status_iterations = 20;
+  int max_events = 500;
+  bool require_positive = false;
+  bool events = false;  // cut each increment at its status changes (false: iterate them)
   // perturb
   double f0 = 2.5e-3;                 // force components uniform in [-f0, f0] aP
   std::uint64_t repeats = 10;
@@ -100,8 +105,15 @@ struct StageProgress {
 
 // Diagnostics of one static increment, reported with its state.
 struct StaticStateInfo {
-  int iterations = 0;
-  std::size_t sliding = 0, to_sliding = 0, to_elastic = 0, opened = 0;
+  int iterations = 0;             // solves, all parts together
+  std::size_t substeps = 0;       // parts (the increment is cut at each status change)
+  int corrections = 0;            // of them, at constant load
+  std::size_t sliding = 0, to_sliding = 0, to_elastic = 0, opened = 0, closed = 0;
+  double imbalance = 0.0;         // largest out-of-balance force left / mean normal force
+  std::size_t frozen = 0;         // contacts left in a status after changing back and forth
+  std::uint64_t relax_steps = 0;  // dynamic steps that relaxed what the static solve left
+  std::size_t negative_modes = 0; // eigenvalues <= 0 of the symmetric part of the stiffness
+  double min_pivot = 0.0;         // its smallest LDL pivot (grain block) / the largest
 };
 
 // What a stage reports; the driver writes files. Measurements carry the cell

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "grains/static/solver.hpp"
 #include "grains/static/stiffness.hpp"
 
 namespace grains {
@@ -26,8 +27,25 @@ struct IncrementResult {
   // change happens (an elastic contact reaching the cone, a contact opening, a
   // gap closing); dq is valid up to it. 1 if none.
   double event_fraction = 1.0;
+  // What that first gradual change is (with events).
+  enum class Event { none, to_sliding, opening, closing } event = Event::none;
+  std::size_t frozen = 0;       // contacts left in a status after changing back and forth
+  std::size_t substeps = 0;     // parts solved and applied (static_load_step)
+  int corrections = 0;          // of them, increments at constant load (static_load_step)
+  double imbalance = 0.0;       // left at the end, relative (static_load_step)
   std::string message;
 };
+
+// Whether the symmetric part of the stiffness (−dR/dq) on the admissible
+// modes (rattlers and their contacts left out, the rigid translation
+// removed; the cell unknowns included) is positive definite: counted from the
+// pivots of its LDLᵀ factorization (Sylvester's law of inertia).
+struct Stability {
+  bool positive = true;
+  std::size_t negative = 0;  // eigenvalues <= 0
+  double min_pivot = 1.0;    // smallest pivot of the grain block / the largest
+};
+Stability stability_of(const StaticNetwork& net);
 
 // delta_sigma: increments of the prescribed stresses of the cell sides (only
 // those that are unknowns count). net is updated: statuses and open contacts.
@@ -35,13 +53,31 @@ struct IncrementResult {
 // events = true: only the immediate ones do (a sliding contact whose slip would
 // reverse, a change at fraction ~0); the first gradual one is reported as
 // event_fraction, for the caller to apply that fraction and go on from there.
+// shared: a solver kept from solve to solve (its factorization preconditions
+// the next systems); null: one of its own.
 IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2],
-                                 int max_iterations = 20, bool events = false);
+                                 int max_iterations = 20, bool events = false,
+                                 StaticSolver* shared = nullptr);
 
-// A whole load increment on the system, sub-divided at every status change
-// (event by event, at most max_substeps), each part solved, checked and
-// applied. Counts add up over the parts; dq is left empty.
-IncrementResult static_load_step(System& sys, const double delta_sigma[2], int max_iterations = 20,
-                                 int max_substeps = 500);
+struct LoadStepOptions {
+  // true: the step is cut at every gradual status change (event by event),
+  // each part solved, checked and applied: the path of the network exactly.
+  // false: the statuses are iterated over the whole step (a change counts
+  // from its start), which is cut in halves where they do not settle.
+  bool events = false;
+  int max_iterations = 20;  // solves per part until the statuses are consistent
+  int max_substeps = 500;   // parts per step
+  // Afterwards, while the largest out-of-balance force (or torque / radius)
+  // exceeds tolerance x the mean normal force (or a cell balance tolerance x
+  // A sigma), at most max_corrections increments at constant load.
+  double tolerance = 1e-7;
+  int max_corrections = 5;
+};
+
+// A whole load increment on the system, as options say. Counts add up over
+// the parts; dq is left empty.
+IncrementResult static_load_step(System& sys, const double delta_sigma[2],
+                                 const LoadStepOptions& options = {},
+                                 StaticSolver* shared = nullptr);
 
 }  // namespace grains

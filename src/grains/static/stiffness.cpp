@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "grains/analysis.hpp"
 #include "grains/contact.hpp"
 #include "grains/system.hpp"
 
@@ -24,15 +25,17 @@ StaticNetwork static_network(const System& sys) {
       const Vec2 r = sys.branch(i, p);
       const double rs = g.radius[i] + g.radius[j];
       if (dot(r, r) >= rs * rs) {
-        net.gaps.push_back({i, j, p, r, g.radius[i], g.radius[j], 0.0, false});
+        net.gaps.push_back({i, j, p, r, g.radius[i], g.radius[j], 0.0, false, 0.0, false});
         continue;
       }
-      // Sliding: flagged by the last evaluation, or exactly at the Coulomb limit
-      // (a static increment leaves sliding contacts there).
+      // Sliding: flagged by the last evaluation (apply_increment leaves sliding
+      // contacts just beyond the cone, for the evaluation to project and flag
+      // them), or at the Coulomb limit.
       const double fn = sys.contact().kn * (rs - std::sqrt(dot(r, r)));
-      const bool at_limit = std::abs(pl.ft[p]) >= sys.contact().mu * fn * (1.0 - 1e-12) && fn > 0.0;
+      const bool at_limit = fn > 0.0 && std::abs(pl.ft[p]) >= sys.contact().mu * fn * (1.0 - 1e-12);
+      const bool sliding = pl.sliding[p] != 0 || at_limit;
       net.contacts.push_back(
-          {i, j, p, r, g.radius[i], g.radius[j], pl.ft[p], pl.sliding[p] != 0 || at_limit});
+          {i, j, p, r, g.radius[i], g.radius[j], pl.ft[p], sliding, pl.ft[p], sliding});
     }
   }
   const Cell& cell = sys.cell();
@@ -69,7 +72,10 @@ void apply_increment(System& sys, const StaticNetwork& net, const std::vector<do
     const double li = cp ? c.ri - 0.5 * h : c.ri, lj = cp ? c.rj - 0.5 * h : c.rj;
     const double slip = dot(delta, perp(n)) - (li * dq[3 * i + 2] + lj * dq[3 * j + 2]);
     const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
-    ft[c.pair] = c.sliding ? s * net.mu * net.kn * h : c.ft0 - net.kt * slip;
+    // A sliding contact just beyond the cone: the System's own overlap differs
+    // from h by rounding (~1e-16 (R_i + R_j), large relative to a weak contact's),
+    // and it must find the contact sliding, project it onto its cone and flag it.
+    ft[c.pair] = c.sliding ? s * net.mu * net.kn * (h + 1e-13 * (c.ri + c.rj)) : c.ft0 - net.kt * slip;
   }
   for (std::size_t k = 0; k < net.grains; ++k) {
     g.sx[k] += dq[3 * k] / cell.length[0];  // fluctuating increment in the new cell
@@ -78,8 +84,114 @@ void apply_increment(System& sys, const StaticNetwork& net, const std::vector<do
     g.ux[k] = g.uy[k] = g.omega[k] = 0.0;
   }
   sys.set_pair_forces(ft);
+  settle_rattlers(sys, net.rattler);
   sys.invalidate_neighbors();  // increments add up over a path: check the list anew
   sys.compute_forces();
+}
+
+void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int passes) {
+  Grains& g = sys.grains();
+  const PairList& pl = sys.pairs();
+  const Cell& cell = sys.cell();
+  std::vector<std::uint32_t> ci, cj;
+  std::vector<std::uint8_t> settling(g.size(), 0);
+  for (std::size_t k = 0; k < also.size(); ++k) settling[k] = also[k];
+  std::vector<double> dx(g.size()), dy(g.size());
+  std::vector<std::uint32_t> count(g.size());
+  for (int pass = 0; pass < passes; ++pass) {
+    ci.clear();
+    cj.clear();
+    for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
+      for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+        const Vec2 r = sys.branch(i, p);
+        const double rs = g.radius[i] + g.radius[pl.j[p]];
+        if (dot(r, r) >= rs * rs) continue;
+        ci.push_back(i);
+        cj.push_back(pl.j[p]);
+      }
+    }
+    // A grain once being settled stays so (pushed off one grain onto two, it
+    // is not held by them: it is caught in a cage that the next passes may
+    // find room in).
+    const std::vector<std::uint8_t> rattler = find_rattlers(g.size(), ci, cj);
+    for (std::size_t k = 0; k < g.size(); ++k) settling[k] |= rattler[k];
+    bool moved = false;
+    // Jacobi, each grain moved by the mean of its pushes: a free rattler
+    // leaves its one contact at once; grains jammed in a cage too small for
+    // them end with their overlaps shared out, touching on every side, and so
+    // become members of the network (the next solve balances them).
+    std::fill(dx.begin(), dx.end(), 0.0);
+    std::fill(dy.begin(), dy.end(), 0.0);
+    std::fill(count.begin(), count.end(), 0u);
+    for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
+      for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+        const std::uint32_t j = pl.j[p];
+        if (!settling[i] && !settling[j]) continue;
+        const Vec2 r = sys.branch(i, p);
+        const double rs = g.radius[i] + g.radius[j];
+        if (dot(r, r) >= rs * rs) continue;
+        const double d = std::sqrt(dot(r, r));
+        // Just beyond touching: the pair is a gap afterwards.
+        const double h = rs - d;
+        const double push = h * (1.0 + 1e-6);
+        const Vec2 n = (1.0 / d) * r;
+        const double wi = settling[i] ? (settling[j] ? 0.5 : 1.0) : 0.0;
+        if (wi > 0.0) {
+          dx[i] -= wi * push * n.x;
+          dy[i] -= wi * push * n.y;
+          ++count[i];
+        }
+        if (wi < 1.0) {
+          dx[j] += (1.0 - wi) * push * n.x;
+          dy[j] += (1.0 - wi) * push * n.y;
+          ++count[j];
+        }
+        moved = moved || h > 1e-12 * rs;  // (not for overlaps within rounding)
+      }
+    }
+    for (std::size_t k = 0; k < g.size(); ++k) {
+      if (count[k] == 0) continue;
+      g.sx[k] += dx[k] / (count[k] * cell.length[0]);
+      g.sy[k] += dy[k] / (count[k] * cell.length[1]);
+    }
+    if (!moved) return;
+  }
+  // Passes ran out (a cage that will not settle): whatever touches a single
+  // grain still is pushed off it outright, grain by grain.
+  for (int pass = 0; pass < passes; ++pass) {
+    std::fill(count.begin(), count.end(), 0u);
+    for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
+      for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+        const Vec2 r = sys.branch(i, p);
+        const double rs = g.radius[i] + g.radius[pl.j[p]];
+        if (dot(r, r) < rs * rs && rs - std::sqrt(dot(r, r)) > 1e-12 * rs) {
+          ++count[i];
+          ++count[pl.j[p]];
+        }
+      }
+    }
+    bool moved = false;
+    for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
+      for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+        const std::uint32_t j = pl.j[p];
+        const Vec2 r = sys.branch(i, p);
+        const double rs = g.radius[i] + g.radius[j];
+        if (dot(r, r) >= rs * rs || (count[i] != 1 && count[j] != 1)) continue;
+        const double d = std::sqrt(dot(r, r));
+        const double h = rs - d;
+        if (h <= 1e-12 * rs) continue;
+        const Vec2 n = (1.0 / d) * r;
+        const double wi = count[i] == 1 ? (count[j] == 1 ? 0.5 : 1.0) : 0.0;
+        const double push = h * (1.0 + 1e-6);
+        g.sx[i] -= wi * push * n.x / cell.length[0];
+        g.sy[i] -= wi * push * n.y / cell.length[1];
+        g.sx[j] += (1.0 - wi) * push * n.x / cell.length[0];
+        g.sy[j] += (1.0 - wi) * push * n.y / cell.length[1];
+        moved = true;
+      }
+    }
+    if (!moved) return;
+  }
 }
 
 namespace {

@@ -43,6 +43,9 @@ struct StaticContact {
   double ri = 0.0, rj = 0.0;
   double ft0 = 0.0;            // tangential force at the state
   bool sliding = false;        // at the Coulomb limit, F_T = sign(ft0) mu F_N
+  // The state's values (a solve's status checks change ft0 and sliding).
+  double ft_start = 0.0;
+  bool sliding_start = false;
 };
 
 struct StaticNetwork {
@@ -56,6 +59,8 @@ struct StaticNetwork {
   bool cell_dof[2] = {false, false};  // stress-controlled sides of a periodic cell
   double area = 0.0;                  // A0
   double sigma_ext[2] = {0.0, 0.0};   // prescribed stresses of those sides
+  // Grains left out of the last solve (static_increment): empty before one.
+  std::vector<std::uint8_t> rattler;
   std::size_t dofs() const { return 3 * grains + cell_dof[0] + cell_dof[1]; }
   // Index of the unknown ε_a (requires cell_dof[a]).
   std::size_t cell_index(int a) const { return 3 * grains + (a == 1 && cell_dof[0] ? 1 : 0); }
@@ -71,9 +76,22 @@ StaticNetwork static_network(const System& sys);
 // stress-controlled cell sides and their target stresses (sigma_ext +
 // delta_sigma), and every contact's tangential force (elastic: F_T0 − K_T slip,
 // sliding: ±mu F_N at the new overlap; 0 for contacts no longer in net).
-// Velocities are set to zero. Then the System evaluates its forces.
+// Velocities are set to zero. Rattlers (left out of the solve) are then moved
+// off their overlaps (settle_rattlers), and the System evaluates its forces.
 void apply_increment(System& sys, const StaticNetwork& net, const std::vector<double>& dq,
                      const double delta_sigma[2]);
+
+// A rattler (fewer than two contacts with non-rattlers) carries no force at
+// equilibrium: moves every rattler that overlaps a grain just beyond touching
+// along the contact normal (half each when both are rattlers; a grain with
+// several overlaps by the mean of its pushes), pass after pass until none
+// overlaps or passes run out (grains jammed in a cage too small for them then
+// share their overlaps out and join the network).
+// Rattlers are those of the current contacts, the grains flagged in also (if
+// not empty: the grains a solve left out, which may still touch two), and any
+// grain being settled in an earlier pass (pushed off one grain onto two, it
+// is caught in a cage, not held). Call compute_forces afterwards.
+void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also = {}, int passes = 200);
 
 // dR/dq: rows and columns 3 k + {0, 1, 2} for grain k (forces x, y, torque),
 // then one per cell unknown.
