@@ -251,6 +251,7 @@ SampleState System::export_state() const {
 void System::compute_forces() {
   if (force_rebuild_ || needs_rebuild()) rebuild_neighbors();
   for (int a = 0; a < 2; ++a) vpred_cell_[a] = cell_.velocity[a];
+  for (Wall& w : cell_.wall) w.vpred = w.velocity;
   g_.vpx = g_.ux;  // full-step velocities are the current ones
   g_.vpy = g_.uy;
   const double saved = dt_;

@@ -155,6 +155,94 @@ TEST(Stiffness, HandMadePairAlongX) {
   EXPECT_NEAR(S(4, 5), 0.0, 1e-12);  // no rotational stiffness while sliding
 }
 
+// Between four walls, all four stress controlled, with frictional walls (all
+// four positions are unknowns: friction holds the rigid translation, and the
+// side walls' friction enters the lower walls' balance):
+// the closed form equals finite differences of the dynamic code's kernels
+// (pairs and walls), with elastic and sliding contacts, for both lever arms.
+class StiffnessInWalls : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    ContactParams c = test::contact_params(1e4, 5e3, 0.3, 1.0);
+    c.wall_mu = 0.3;
+    sys_ = std::make_unique<System>(make_gas_in_walls(100, 0.2, 5), c, test::serial_integration());
+    PreparationParams pp;
+    pp.mu_prep = 0.3;
+    pp.mu_test = 0.3;
+    ok_ = prepare_isotropic(*sys_, pp).equilibrium;
+    sys_->cell().hold_stress(0, 1.0);
+    sys_->cell().hold_stress(1, 1.0);
+    sys_->compute_forces();
+  }
+  static void TearDownTestSuite() { sys_.reset(); }
+  static std::unique_ptr<System> sys_;
+  static bool ok_;
+};
+std::unique_ptr<System> StiffnessInWalls::sys_;
+bool StiffnessInWalls::ok_ = false;
+
+TEST_F(StiffnessInWalls, EqualsFiniteDifferencesOfTheContactKernels) {
+  ASSERT_TRUE(ok_);
+  for (LeverArm lever : {LeverArm::radius, LeverArm::contact_point}) {
+    for (bool sliding : {false, true}) {
+      StaticNetwork net = static_network(*sys_);
+      net.lever = lever;
+      ASSERT_TRUE(net.walls);
+      ASSERT_TRUE(net.wall_dof[kLeft] && net.wall_dof[kRight] && net.wall_dof[kBottom] &&
+                  net.wall_dof[kTop]);
+      ASSERT_EQ(net.dofs(), 3 * net.grains + 4);
+      ASSERT_GT(net.wall_contacts.size(), 10u);
+      for (std::size_t k = 0; k < net.wall_contacts.size(); ++k) {
+        net.wall_contacts[k].sliding = sliding && k % 2 == 0;
+        if (!net.wall_contacts[k].sliding) net.wall_contacts[k].ft0 = 0.01 * static_cast<double>(k % 3);
+      }
+      if (sliding) {
+        for (std::size_t c = 0; c < net.contacts.size(); c += 3) net.contacts[c].sliding = true;
+      }
+      const Eigen::MatrixXd dense(force_jacobian(net));
+      const Eigen::MatrixXd fd = finite_differences(net, 1e-7);
+      const Eigen::Index g = static_cast<Eigen::Index>(3 * net.grains);
+      EXPECT_LT((dense.topLeftCorner(g, g) - fd.topLeftCorner(g, g)).cwiseAbs().maxCoeff(),
+                1e-6 * fd.topLeftCorner(g, g).cwiseAbs().maxCoeff());
+      // Wall rows and columns on their own scale.
+      EXPECT_LT((dense.bottomRows(4) - fd.bottomRows(4)).cwiseAbs().maxCoeff(),
+                1e-6 * fd.bottomRows(4).cwiseAbs().maxCoeff());
+      EXPECT_LT((dense.rightCols(4) - fd.rightCols(4)).cwiseAbs().maxCoeff(),
+                1e-6 * fd.rightCols(4).cwiseAbs().maxCoeff());
+      EXPECT_GT(fd.rightCols(4).cwiseAbs().maxCoeff(), 0.0);
+    }
+  }
+  // At the prepared state each moving wall is in balance with its load.
+  const StaticNetwork net = static_network(*sys_);
+  const std::vector<double> r = network_forces(net, std::vector<double>(net.dofs(), 0.0));
+  for (int w : {kLeft, kRight, kBottom, kTop}) {
+    EXPECT_LT(std::abs(r[net.wall_index(w)]), 1e-3 * net.wall_face(w)) << w;
+  }
+}
+
+// A static increment of the axial stress between walls: the walls move to
+// balance it, and the state applied is in equilibrium for the dynamic code
+// (the wall stresses and the targets included).
+TEST_F(StiffnessInWalls, IncrementMovesTheWallsToAnEquilibrium) {
+  ASSERT_TRUE(ok_);
+  System sys = *sys_;
+  const double top0 = sys.cell().wall[kTop].position, right0 = sys.cell().wall[kRight].position;
+  const double dsigma[2] = {0.0, 0.01};
+  const IncrementResult inc = static_load_step(sys, dsigma);
+  ASSERT_TRUE(inc.converged) << inc.message;
+  // The box gets shorter and wider.
+  EXPECT_LT(sys.cell().wall[kTop].position - sys.cell().wall[kBottom].position,
+            top0 - sys_->cell().wall[kBottom].position);
+  EXPECT_GT(sys.cell().wall[kRight].position - sys.cell().wall[kLeft].position,
+            right0 - sys_->cell().wall[kLeft].position);
+  EXPECT_NEAR(sys.cell().wall[kTop].target_stress, 1.01, 1e-12);
+  EXPECT_NEAR(sys.cell().wall[kBottom].target_stress, 1.01, 1e-12);
+  const Measurements m = measure(sys, 1.0);
+  EXPECT_TRUE(is_equilibrium(m, EquilibriumTolerances{})) << m.fmax << " " << m.stress_error;
+  EXPECT_NEAR(m.sigma2_wall, 1.01, 1e-4);
+  EXPECT_NEAR(m.sigma1_wall, 1.0, 1e-4);
+}
+
 // An n x n square lattice of equal disks (diameter 1) at spacings dx, dy in a
 // periodic cell, each touching its four neighbours, both sides stress
 // controlled at the stresses that balance the contact forces:
@@ -234,6 +322,69 @@ TEST_F(SquareLattice, FrictionlessLatticeCarriesAnAxialIncrementWithoutSlip) {
   const double e1 = -ds1 * kDy / (kKn * kDx);
   EXPECT_NEAR(inc.dq[net.cell_index(0)], e1, 1e-6 * std::abs(e1));
   for (std::size_t k = 0; k < 3 * net.grains; ++k) EXPECT_NEAR(inc.dq[k], 0.0, 1e-12);
+}
+
+// External forces as the load: random forces (components uniform in
+// [-f0, f0], mean removed) on the grains of a prepared packing, the cell
+// stresses held. The state reached is in equilibrium with them for the
+// dynamic code; without them the same state is not.
+TEST_F(StiffnessOfAPacking, ExternalForcesAreALoad) {
+  ASSERT_TRUE(ok_);
+  System sys = *sys_;
+  const std::size_t n = sys.grains().size();
+  const double f0 = 1e-3;
+  std::vector<double> df(2 * n);
+  std::uint64_t x = 12345;
+  for (std::size_t k = 0; k < df.size(); ++k) {
+    x = x * 6364136223846793005ull + 1442695040888963407ull;
+    df[k] = f0 * (2.0 * static_cast<double>(x >> 11) / 9007199254740992.0 - 1.0);
+  }
+  // Only on grains held by three contacts or more, none weak (a force on a
+  // grain that loses its contacts cannot be balanced statically), with the
+  // mean removed (a periodic cell balances no resultant).
+  {
+    const StaticNetwork net = static_network(sys);
+    std::vector<int> strong(n, 0), weak(n, 0);
+    for (const StaticContact& c : net.contacts) {
+      const double h = c.ri + c.rj - std::sqrt(dot(c.r0, c.r0));
+      (h > 1e-5 ? strong : weak)[c.i]++;
+      (h > 1e-5 ? strong : weak)[c.j]++;
+    }
+    double mean[2] = {0.0, 0.0};
+    std::size_t count = 0;
+    for (std::size_t k = 0; k < n; ++k) {
+      if (strong[k] < 3 || weak[k] > 0) {
+        df[2 * k] = df[2 * k + 1] = 0.0;
+        continue;
+      }
+      mean[0] += df[2 * k];
+      mean[1] += df[2 * k + 1];
+      ++count;
+    }
+    for (std::size_t k = 0; k < n; ++k) {
+      if (df[2 * k] == 0.0 && df[2 * k + 1] == 0.0) continue;
+      df[2 * k] -= mean[0] / static_cast<double>(count);
+      df[2 * k + 1] -= mean[1] / static_cast<double>(count);
+    }
+  }
+  const double no_stress[2] = {0.0, 0.0};
+  const IncrementResult inc = static_load_step(sys, no_stress, {}, nullptr, &df);
+  ASSERT_TRUE(inc.converged) << inc.message;
+  std::size_t loaded = 0;
+  for (std::size_t k = 0; k < n; ++k) loaded += sys.grains().ext_fx[k] != 0.0;
+  EXPECT_GT(loaded, n / 3);
+  EquilibriumTolerances tight;
+  tight.force = tight.torque = 1e-6;
+  tight.stress = 1e-6;
+  Measurements m = measure(sys, 1.0);
+  EXPECT_TRUE(is_equilibrium(m, tight)) << m.fmax << " " << m.torque_max << " " << m.stress_error
+                                        << " imbalance " << inc.imbalance << " corrections "
+                                        << inc.corrections << " parts " << inc.substeps;
+  std::fill(sys.grains().ext_fx.begin(), sys.grains().ext_fx.end(), 0.0);
+  std::fill(sys.grains().ext_fy.begin(), sys.grains().ext_fy.end(), 0.0);
+  sys.compute_forces();
+  m = measure(sys, 1.0);
+  EXPECT_GT(m.fmax, 0.3 * f0);
 }
 
 // The direct solve and the iterative solve preconditioned with an earlier

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <memory>
 #include <sstream>
 #include <vector>
@@ -513,6 +514,45 @@ TEST_F(WallStages, SrcDrivesTheTopWallAndHoldsTheLateralStress) {
 // SPEC §5a: results do not depend on the cell mass within reason. The first
 // SIC state (small load: a nearly elastic response) reached with a light and a
 // heavy cell has the same strains.
+// The static stage between walls (frictionless, as prepared): the stress
+// controlled walls are unknowns; every state is an equilibrium at its target
+// by the wall stresses, and the first increment gives the SIC strain (to 3%:
+// the sample is prepared to the default 1e-4 only).
+TEST_F(WallStages, StaticStageBetweenWallsMatchesSic) {
+  ASSERT_TRUE(ok_);
+  ContactParams c = contact();
+  c.mu = 0.25;
+  System st(*engine_, c, integration());
+  const Reference ref{st.cell().box(0), st.cell().box(1)};
+  StageSpec spec;
+  spec.kind = StageKind::static_method;
+  spec.dq = 0.02;
+  spec.q_end = 0.1;
+  Recorder rs;
+  StageProgress ps;
+  ASSERT_EQ(run_stage(st, spec, "stage.1", ref, NAN, ps, rs), StageStatus::done);
+  ASSERT_TRUE(ps.range_end.empty()) << ps.range_end;
+  ASSERT_EQ(rs.states.size(), 5u);
+  for (std::size_t k = 0; k < rs.states.size(); ++k) {
+    EXPECT_TRUE(is_equilibrium(rs.states[k], spec.tol)) << k << ": " << rs.states[k].fmax << " "
+                                                        << rs.states[k].stress_error;
+    EXPECT_NEAR(rs.states[k].sigma2_wall / rs.states[k].sigma1_wall - 1.0, rs.targets[k], 1e-4);
+  }
+  System dyn(*engine_, c, integration());
+  StageSpec sic = spec;
+  sic.kind = StageKind::sic;
+  sic.q_end = 0.02;
+  sic.tol.force = sic.tol.torque = sic.tol.stress = 1e-6;
+  Recorder rd;
+  StageProgress pd;
+  ASSERT_EQ(run_stage(dyn, sic, "stage.1", ref, NAN, pd, rd), StageStatus::done);
+  ASSERT_EQ(rd.states.size(), 1u);
+  const double e_static = strains(rs.states[0].l1, rs.states[0].l2, ref).eps2;
+  const double e_sic = strains(rd.states[0].l1, rd.states[0].l2, ref).eps2;
+  ASSERT_GT(e_sic, 0.0);
+  EXPECT_NEAR(e_static, e_sic, 0.03 * e_sic);  // (1.2% apart on this sample)
+}
+
 TEST_F(Stages, EquilibriumStatesDoNotDependOnTheCellMass) {
   ASSERT_TRUE(ok_);
   std::vector<Strains> got;

@@ -464,9 +464,6 @@ StageStatus Runner::perturb() {
 StageStatus Runner::static_method() {
   Cell& c = sys_.cell();
   if (!pr_.started) {
-    if (c.walls) {
-      throw SimulationError(name_ + " (static): the static method does not handle walls yet");
-    }
     pr_.started = true;
     pr_.q_start = pr_.q_target;
     // Start from the current state's stresses in equilibrium at q_start.

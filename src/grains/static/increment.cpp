@@ -17,6 +17,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "grains/analysis.hpp"
+#include "grains/state.hpp"
 
 namespace grains {
 namespace {
@@ -39,7 +40,12 @@ std::vector<std::uint8_t> rattlers_of(const StaticNetwork& net) {
     ci.push_back(c.i);
     cj.push_back(c.j);
   }
-  return find_rattlers(net.grains, ci, cj);
+  if (!net.walls) return find_rattlers(net.grains, ci, cj);
+  std::vector<std::uint32_t> wall_degree(net.grains, 0);
+  for (const StaticWallContact& c : net.wall_contacts) {
+    if (c.r - c.d0 >= kWeak * mean_h) ++wall_degree[c.k];
+  }
+  return find_rattlers(net.grains, ci, cj, &wall_degree);
 }
 
 // The kept unknowns and rows: the grains' (rattlers decoupled), minus the
@@ -58,8 +64,9 @@ Reduced reduced(const StaticNetwork& net) {
   // Every grain keeps its unknowns (a rattler's are decoupled: a diagonal
   // entry, a zero right-hand side), so that the layout of the system changes
   // only with the pinned grain; the first grain that is not a rattler is.
+  // (With walls, the held walls fix the translation: no grain is pinned.)
   std::size_t pinned = net.grains;
-  for (std::size_t k = 0; k < net.grains && pinned == net.grains; ++k) {
+  for (std::size_t k = 0; k < net.grains && pinned == net.grains && !net.walls; ++k) {
     if (net.rattler.empty() || !net.rattler[k]) pinned = k;
   }
   red.pinned = pinned;
@@ -96,6 +103,7 @@ void remove_rattlers(StaticNetwork& net) {
   net.rattler = rattlers_of(net);
   const std::vector<std::uint8_t>& rattler = net.rattler;
   std::erase_if(net.contacts, [&](const StaticContact& c) { return rattler[c.i] || rattler[c.j]; });
+  std::erase_if(net.wall_contacts, [&](const StaticWallContact& c) { return rattler[c.k] != 0; });
 }
 
 }  // namespace
@@ -134,7 +142,8 @@ Stability stability_of(const StaticNetwork& network) {
 }
 
 IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2],
-                                 int max_iterations, bool events, StaticSolver* shared) {
+                                 int max_iterations, bool events, StaticSolver* shared,
+                                 const std::vector<double>* dforce) {
   IncrementResult res;
   StaticSolver own;
   StaticSolver& solver = shared ? *shared : own;
@@ -153,12 +162,18 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
   // imbalance, which the caller measures against the equilibrium criterion.
   constexpr int kMaxFlips = 2;
   std::unordered_map<std::uint32_t, int> flips;
-  const auto frozen = [&](const StaticContact& c) {
-    const auto f = flips.find(c.pair);
+  const auto frozen_key = [&](std::uint32_t key) {
+    const auto f = flips.find(key);
     return f != flips.end() && f->second >= kMaxFlips;
   };
-  const auto flip = [&](const StaticContact& c) {
-    if (++flips[c.pair] == kMaxFlips) ++res.frozen;
+  const auto flip_key = [&](std::uint32_t key) {
+    if (++flips[key] == kMaxFlips) ++res.frozen;
+  };
+  const auto frozen = [&](const StaticContact& c) { return frozen_key(c.pair); };
+  const auto flip = [&](const StaticContact& c) { flip_key(c.pair); };
+  // (wall contacts: keys above the pair indices)
+  const auto wall_key = [](const StaticWallContact& c) {
+    return 0x80000000u + 4u * c.k + static_cast<std::uint32_t>(c.w);
   };
   std::size_t spinning = net.grains;        // a grain none of whose contacts can stick
   for (int it = 0; it < max_iterations; ++it) {
@@ -177,6 +192,10 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
       ++contacts_of[c.j];
       sliding_of[c.i] += c.sliding;
       sliding_of[c.j] += c.sliding;
+    }
+    for (const StaticWallContact& c : net.wall_contacts) {  // (wall contacts never stick here)
+      ++contacts_of[c.k];
+      sliding_of[c.k] += c.sliding;
     }
     for (std::size_t k = 0; k < net.grains; ++k) {
       if (contacts_of[k] == 0 || sliding_of[k] < contacts_of[k]) continue;
@@ -209,8 +228,20 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
     for (std::size_t d = 0; d < dim; ++d) {
       if (keep_index[d] >= 0) rhs(keep_index[d]) = -r0[d];
     }
+    // (a rattler cannot carry a force: its rows stay decoupled)
+    for (std::size_t k = 0; dforce && k < net.grains; ++k) {
+      if (rattler[k]) continue;
+      for (int a = 0; a < 2; ++a) {
+        if (keep_index[3 * k + a] >= 0) rhs(keep_index[3 * k + a]) -= (*dforce)[2 * k + a];
+      }
+    }
     for (int a = 0; a < 2; ++a) {
       if (net.cell_dof[a]) rhs(keep_index[net.cell_index(a)]) += net.area * delta_sigma[a];
+    }
+    for (int w = 0; w < 4; ++w) {  // R_w holds + sg sigma_w face
+      if (net.wall_dof[w]) {
+        rhs(keep_index[net.wall_index(w)]) -= wall_sign(w) * net.wall_face(w) * delta_sigma[wall_axis(w)];
+      }
     }
     Eigen::VectorXd x(m);
     const StaticSolver::Result solved = solver.solve(K, mg, red.pinned, rhs, x);
@@ -356,6 +387,82 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
     still_apart.insert(still_apart.end(), opened_now.begin(), opened_now.end());
     net.gaps.swap(still_apart);
     net.contacts.swap(kept);
+    // The same checks for the grain-wall contacts and the grains near a wall.
+    std::vector<StaticWallContact> wall_kept, wall_apart, wall_opened;
+    for (StaticWallContact c : net.wall_contacts) {
+      const WallMotion wm = wall_motion(net, c, res.dq);
+      const double h0 = c.r - c.d0, h = wm.h;
+      if (h <= 0.0 && events && h0 > kNear * c.r && h0 / (h0 - h) > kImmediate) {
+        note_event(h0 / (h0 - h), IncrementResult::Event::opening);
+        wall_kept.push_back(c);
+        continue;
+      }
+      if (h <= 0.0 && !frozen_key(wall_key(c))) {
+        flip_key(wall_key(c));
+        ++res.opened;
+        changed = true;
+        c.ft0 = 0.0;
+        c.sliding = net.wall_mu == 0.0;
+        wall_opened.push_back(c);
+        continue;
+      }
+      if (net.wall_mu > 0.0 && !frozen_key(wall_key(c))) {
+        const double fn = net.kn * h, fn0 = net.kn * h0;
+        const double ft_ref =
+            c.sliding_start ? std::copysign(net.wall_mu * fn0, c.ft_start) : c.ft_start;
+        const double trial = ft_ref - net.kt * wm.slip;
+        if (!c.sliding && std::abs(trial) > net.wall_mu * fn * (1.0 + 1e-9)) {
+          const double s = trial < 0.0 ? -1.0 : 1.0;
+          const double a = (ft_ref - s * net.wall_mu * fn0) / (net.kt * wm.slip + s * net.wall_mu * (fn - fn0));
+          const bool near = s * ft_ref >= net.wall_mu * net.kn * (h0 - kNear * c.r);
+          if (events && !near && (a > kImmediate || !(a == a))) {
+            note_event(std::min(a, 1.0), IncrementResult::Event::to_sliding);
+          } else {
+            flip_key(wall_key(c));
+            c.sliding = true;
+            c.ft0 = std::copysign(std::abs(c.ft0) > 0.0 ? std::abs(c.ft0) : 1.0, trial);
+            ++res.to_sliding;
+            changed = true;
+          }
+        } else if (c.sliding) {
+          const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
+          if (s * trial < net.wall_mu * fn * (1.0 - 1e-9)) {
+            flip_key(wall_key(c));
+            c.sliding = false;
+            c.ft0 = ft_ref;
+            ++res.to_elastic;
+            changed = true;
+          }
+        }
+      }
+      wall_kept.push_back(c);
+    }
+    for (StaticWallContact c : net.wall_gaps) {
+      const WallMotion wm = wall_motion(net, c, res.dq);
+      if (rattler[c.k] || wm.h <= 0.0) {
+        wall_apart.push_back(c);
+        continue;
+      }
+      const double g0 = c.d0 - c.r, g1 = -wm.h;
+      if (events && g0 > kNear * c.r && g0 / (g0 - g1) > kImmediate) {
+        note_event(g0 / (g0 - g1), IncrementResult::Event::closing);
+        wall_apart.push_back(c);
+        continue;
+      }
+      if (frozen_key(wall_key(c))) {
+        wall_apart.push_back(c);
+        continue;
+      }
+      flip_key(wall_key(c));
+      c.ft0 = c.ft_start = 0.0;
+      c.sliding = c.sliding_start = net.wall_mu == 0.0;
+      wall_kept.push_back(c);
+      ++res.closed;
+      changed = true;
+    }
+    wall_apart.insert(wall_apart.end(), wall_opened.begin(), wall_opened.end());
+    net.wall_contacts.swap(wall_kept);
+    net.wall_gaps.swap(wall_apart);
     if (!changed) {
       res.converged = true;
       res.event_fraction = first_event;
@@ -396,13 +503,21 @@ double imbalance(const StaticNetwork& net) {
       rmax = std::max(rmax, std::abs(r[net.cell_index(a)]) / (net.area * std::abs(net.sigma_ext[a])));
     }
   }
+  for (int w = 0; w < 4; ++w) {
+    if (net.wall_dof[w]) {
+      rmax = std::max(rmax, std::abs(r[net.wall_index(w)]) /
+                                (net.wall_face(w) * std::abs(net.wall_target[w])));
+    }
+  }
   return rmax;
 }
 
 }  // namespace
 
 IncrementResult static_load_step(System& sys, const double delta_sigma[2],
-                                 const LoadStepOptions& opt, StaticSolver* shared) {
+                                 const LoadStepOptions& opt, StaticSolver* shared,
+                                 const std::vector<double>* dforce) {
+  std::vector<double> df;  // the external force increment of a part
   IncrementResult total;
   StaticSolver own;
   StaticSolver& solver = shared ? *shared : own;
@@ -427,7 +542,13 @@ IncrementResult static_load_step(System& sys, const double delta_sigma[2],
       load[0] = load[1] = 0.0;
     }
     const double ds[2] = {load[0] * remaining * take, load[1] * remaining * take};
-    IncrementResult part = static_increment(net, ds, opt.max_iterations, opt.events, &solver);
+    const bool forces = dforce && total.corrections == 0;  // (corrections add no load)
+    if (forces) {
+      df.resize(dforce->size());
+      for (std::size_t k = 0; k < df.size(); ++k) df[k] = (*dforce)[k] * remaining * take;
+    }
+    IncrementResult part =
+        static_increment(net, ds, opt.max_iterations, opt.events, &solver, forces ? &df : nullptr);
     total.iterations += part.iterations;
     total.to_sliding += part.to_sliding;
     total.to_elastic += part.to_elastic;
@@ -456,7 +577,10 @@ IncrementResult static_load_step(System& sys, const double delta_sigma[2],
     const double a = part.event_fraction < 1.0 ? std::min(1.0, part.event_fraction * (1.0 + 1e-9)) : 1.0;
     for (double& v : part.dq) v *= a;
     const double dsa[2] = {ds[0] * a, ds[1] * a};
-    apply_increment(sys, net, part.dq, dsa);
+    if (forces) {
+      for (double& v : df) v *= a;
+    }
+    apply_increment(sys, net, part.dq, dsa, forces ? &df : nullptr);
     total.sliding = part.sliding;
     ++total.substeps;
     remaining *= 1.0 - a * take;

@@ -55,9 +55,13 @@ Stability stability_of(const StaticNetwork& net);
 // event_fraction, for the caller to apply that fraction and go on from there.
 // shared: a solver kept from solve to solve (its factorization preconditions
 // the next systems); null: one of its own.
+// dforce (fx, fy per grain; null: none): increments of external forces on
+// the grains, the other kind of load (forces on rattlers cannot be carried
+// and are left out; in a periodic cell their resultant must be zero).
 IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2],
                                  int max_iterations = 20, bool events = false,
-                                 StaticSolver* shared = nullptr);
+                                 StaticSolver* shared = nullptr,
+                                 const std::vector<double>* dforce = nullptr);
 
 struct LoadStepOptions {
   // true: the step is cut at every gradual status change (event by event),
@@ -78,6 +82,7 @@ struct LoadStepOptions {
 // the parts; dq is left empty.
 IncrementResult static_load_step(System& sys, const double delta_sigma[2],
                                  const LoadStepOptions& options = {},
-                                 StaticSolver* shared = nullptr);
+                                 StaticSolver* shared = nullptr,
+                                 const std::vector<double>* dforce = nullptr);
 
 }  // namespace grains

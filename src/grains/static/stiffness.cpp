@@ -1,6 +1,7 @@
 // Closed-form Jacobian of the contact forces; see stiffness.hpp.
 #include "grains/static/stiffness.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -38,18 +39,76 @@ StaticNetwork static_network(const System& sys) {
           {i, j, p, r, g.radius[i], g.radius[j], pl.ft[p], sliding, pl.ft[p], sliding});
     }
   }
+  if (std::any_of(g.ext_fx.begin(), g.ext_fx.end(), [](double f) { return f != 0.0; }) ||
+      std::any_of(g.ext_fy.begin(), g.ext_fy.end(), [](double f) { return f != 0.0; })) {
+    net.external.resize(2 * g.size());
+    for (std::size_t k = 0; k < g.size(); ++k) {
+      net.external[2 * k] = g.ext_fx[k];
+      net.external[2 * k + 1] = g.ext_fy[k];
+    }
+  }
   const Cell& cell = sys.cell();
   net.area = cell.area();
   for (int a = 0; a < 2; ++a) {
     net.cell_dof[a] = !cell.walls && cell.control[a] == AxisControl::stress;
     net.sigma_ext[a] = cell.target_stress[a];
   }
+  if (cell.walls) {
+    net.walls = true;
+    net.wall_mu = sys.contact().wall_mu;
+    for (int w = 0; w < 4; ++w) {
+      net.wall_pos[w] = cell.wall[w].position;
+      net.wall_target[w] = cell.wall[w].target_stress;
+      const bool stress = cell.wall[w].control == AxisControl::stress;
+      const bool partner_stress = cell.wall[w ^ 1].control == AxisControl::stress;
+      net.wall_dof[w] = stress && !(w % 2 == 0 && partner_stress && net.wall_mu == 0.0);
+    }
+    const double rmax = *std::max_element(g.radius.begin(), g.radius.end());
+    for (std::uint32_t k = 0; k < g.size(); ++k) {
+      const double pos[2] = {cell.length[0] * g.sx[k], cell.length[1] * g.sy[k]};
+      for (int w = 0; w < 4; ++w) {
+        const double d = wall_sign(w) * (pos[wall_axis(w)] - cell.wall[w].position);
+        const double r = g.radius[k];
+        if (d >= r) {
+          if (d < r + 0.5 * rmax) net.wall_gaps.push_back({k, w, d, r, 0.0, false, 0.0, false});
+          continue;
+        }
+        const double ft = g.wall_ft[w][k];
+        const double fn = net.kn * (r - d);
+        const bool sliding = net.wall_mu == 0.0 || std::abs(ft) >= net.wall_mu * fn * (1.0 - 1e-12);
+        net.wall_contacts.push_back({k, w, d, r, ft, sliding, ft, sliding});
+      }
+    }
+  }
   return net;
 }
 
+WallMotion wall_motion(const StaticNetwork& net, const StaticWallContact& c,
+                       const std::vector<double>& dq) {
+  WallMotion m;
+  const int a = wall_axis(c.w);
+  const double sg = wall_sign(c.w);
+  m.nw = a == 0 ? Vec2{sg, 0.0} : Vec2{0.0, sg};
+  const Vec2 t = perp(m.nw);
+  const Vec2 du{dq[3 * c.k], dq[3 * c.k + 1]};
+  const double dp = net.wall_dof[c.w] ? dq[net.wall_index(c.w)] : 0.0;
+  m.d = c.d0 + sg * ((a == 0 ? du.x : du.y) - dp);
+  m.h = c.r - m.d;
+  m.l = net.lever == LeverArm::contact_point ? c.r - 0.5 * m.h : c.r;
+  m.slip = dot(du, t) - m.l * dq[3 * c.k + 2];
+  return m;
+}
+
 void apply_increment(System& sys, const StaticNetwork& net, const std::vector<double>& dq,
-                     const double delta_sigma[2]) {
+                     const double delta_sigma[2], const std::vector<double>* dforce) {
   Grains& g = sys.grains();
+  if (dforce) {
+    for (std::size_t k = 0; k < net.grains; ++k) {
+      if (!net.rattler.empty() && net.rattler[k]) continue;  // (left out of the solve)
+      g.ext_fx[k] += (*dforce)[2 * k];
+      g.ext_fy[k] += (*dforce)[2 * k + 1];
+    }
+  }
   Cell& cell = sys.cell();
   double eps[2] = {0.0, 0.0};
   for (int a = 0; a < 2; ++a) {
@@ -77,6 +136,22 @@ void apply_increment(System& sys, const StaticNetwork& net, const std::vector<do
     // and it must find the contact sliding, project it onto its cone and flag it.
     ft[c.pair] = c.sliding ? s * net.mu * net.kn * (h + 1e-13 * (c.ri + c.rj)) : c.ft0 - net.kt * slip;
   }
+  if (net.walls) {
+    for (int w = 0; w < 4; ++w) {
+      Wall& wl = cell.wall[w];
+      if (net.wall_dof[w]) wl.position += dq[net.wall_index(w)];
+      if (wl.control == AxisControl::stress) wl.target_stress += delta_sigma[wall_axis(w)];
+      wl.velocity = wl.acceleration = 0.0;
+    }
+    for (int w = 0; w < 4; ++w) std::fill(g.wall_ft[w].begin(), g.wall_ft[w].end(), 0.0);
+    for (const StaticWallContact& c : net.wall_contacts) {
+      const WallMotion m = wall_motion(net, c, dq);
+      const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
+      // (a sliding one just beyond its cone, as for the pairs)
+      g.wall_ft[c.w][c.k] = c.sliding ? s * net.wall_mu * net.kn * (m.h + 1e-13 * c.r)
+                                      : c.ft0 - net.kt * m.slip;
+    }
+  }
   for (std::size_t k = 0; k < net.grains; ++k) {
     g.sx[k] += dq[3 * k] / cell.length[0];  // fluctuating increment in the new cell
     g.sy[k] += dq[3 * k + 1] / cell.length[1];
@@ -97,7 +172,11 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
   std::vector<std::uint8_t> settling(g.size(), 0);
   for (std::size_t k = 0; k < also.size(); ++k) settling[k] = also[k];
   std::vector<double> dx(g.size()), dy(g.size());
-  std::vector<std::uint32_t> count(g.size());
+  std::vector<std::uint32_t> count(g.size()), wall_degree(g.size(), 0);
+  const auto wall_distance = [&](std::size_t k, int w) {
+    const double pos = wall_axis(w) == 0 ? cell.length[0] * g.sx[k] : cell.length[1] * g.sy[k];
+    return wall_sign(w) * (pos - cell.wall[w].position);
+  };
   for (int pass = 0; pass < passes; ++pass) {
     ci.clear();
     cj.clear();
@@ -113,7 +192,14 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     // A grain once being settled stays so (pushed off one grain onto two, it
     // is not held by them: it is caught in a cage that the next passes may
     // find room in).
-    const std::vector<std::uint8_t> rattler = find_rattlers(g.size(), ci, cj);
+    if (cell.walls) {
+      std::fill(wall_degree.begin(), wall_degree.end(), 0u);
+      for (std::size_t k = 0; k < g.size(); ++k) {
+        for (int w = 0; w < 4; ++w) wall_degree[k] += wall_distance(k, w) < g.radius[k];
+      }
+    }
+    const std::vector<std::uint8_t> rattler =
+        find_rattlers(g.size(), ci, cj, cell.walls ? &wall_degree : nullptr);
     for (std::size_t k = 0; k < g.size(); ++k) settling[k] |= rattler[k];
     bool moved = false;
     // Jacobi, each grain moved by the mean of its pushes: a free rattler
@@ -149,6 +235,17 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
         moved = moved || h > 1e-12 * rs;  // (not for overlaps within rounding)
       }
     }
+    for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
+      if (!settling[k]) continue;
+      for (int w = 0; w < 4; ++w) {
+        const double h = g.radius[k] - wall_distance(k, w);
+        if (h <= 0.0) continue;
+        const double push = wall_sign(w) * h * (1.0 + 1e-6);  // along the inward normal
+        (wall_axis(w) == 0 ? dx[k] : dy[k]) += push;
+        ++count[k];
+        moved = moved || h > 1e-12 * g.radius[k];
+      }
+    }
     for (std::size_t k = 0; k < g.size(); ++k) {
       if (count[k] == 0) continue;
       g.sx[k] += dx[k] / (count[k] * cell.length[0]);
@@ -170,7 +267,20 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
         }
       }
     }
+    for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
+      for (int w = 0; w < 4; ++w) count[k] += wall_distance(k, w) < g.radius[k] * (1.0 - 1e-12);
+    }
     bool moved = false;
+    for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
+      if (count[k] != 1) continue;
+      for (int w = 0; w < 4; ++w) {
+        const double h = g.radius[k] - wall_distance(k, w);
+        if (h <= 1e-12 * g.radius[k]) continue;
+        const double push = wall_sign(w) * h * (1.0 + 1e-6);
+        (wall_axis(w) == 0 ? g.sx[k] : g.sy[k]) += push / cell.length[wall_axis(w)];
+        moved = true;
+      }
+    }
     for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
       for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
         const std::uint32_t j = pl.j[p];
@@ -297,6 +407,65 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
       add_cell(t, row, 3 * j + 2, r0[a] * tw[a] * dft_tj);
     }
   }
+  // Grain-wall contacts: f = F_N nw + F_T t on the grain, τ = −l F_T; the
+  // wall's row is the force on it along +e_a, −sg F_N (+ sg σ_w × face).
+  for (const StaticWallContact& c : net.wall_contacts) {
+    const int a = wall_axis(c.w);
+    const double sg = wall_sign(c.w);
+    const Vec2 nw = a == 0 ? Vec2{sg, 0.0} : Vec2{0.0, sg};
+    const Vec2 tv = perp(nw);
+    const double h = c.r - c.d0;
+    const double fn = net.kn * h;
+    const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
+    const double ft = c.sliding ? s * net.wall_mu * fn : c.ft0;
+    const double l = cp ? c.r - 0.5 * h : c.r;
+    const double nv[2] = {nw.x, nw.y}, tw[2] = {tv.x, tv.y};
+    // dF_N/du = −K_N nw, dF_N/dp = K_N sg; dF_T/du, /dθ, /dp.
+    double dft_du[2], dft_dth, dft_dp;
+    if (c.sliding) {
+      for (int b = 0; b < 2; ++b) dft_du[b] = -s * net.wall_mu * net.kn * nv[b];
+      dft_dth = 0.0;
+      dft_dp = s * net.wall_mu * net.kn * sg;
+    } else {
+      for (int b = 0; b < 2; ++b) dft_du[b] = -net.kt * tw[b];
+      dft_dth = net.kt * l;
+      dft_dp = 0.0;
+    }
+    const std::uint32_t k = c.k;
+    const bool pw = net.wall_dof[c.w];
+    const auto col_p = pw ? static_cast<Eigen::Index>(net.wall_index(c.w)) : 0;
+    for (int r = 0; r < 2; ++r) {
+      for (int b = 0; b < 2; ++b) {
+        add_block(t, k, k, r, b, nv[r] * (-net.kn * nv[b]) + tw[r] * dft_du[b]);
+      }
+      add_block(t, k, k, r, 2, tw[r] * dft_dth);
+      if (pw) add_cell(t, 3 * k + r, col_p, nv[r] * net.kn * sg + tw[r] * dft_dp);
+    }
+    // τ = −l F_T, with l = r − h/2 for contact_point: dl/du = nw/2, dl/dp = −sg/2.
+    for (int b = 0; b < 2; ++b) add_block(t, k, k, 2, b, -l * dft_du[b] - (cp ? 0.5 * ft * nv[b] : 0.0));
+    add_block(t, k, k, 2, 2, -l * dft_dth);
+    if (pw) {
+      add_cell(t, 3 * k + 2, col_p, -l * dft_dp + (cp ? 0.5 * ft * sg : 0.0));
+      const auto row = col_p;
+      for (int b = 0; b < 2; ++b) add_cell(t, row, 3 * k + b, sg * net.kn * nv[b]);
+      add_cell(t, row, col_p, -net.kn);
+    }
+  }
+  // The load on wall w, sg σ_w (p_top − p_bottom) for a side wall (and so on),
+  // depends on the positions of the other axis' walls.
+  for (int w = 0; w < 4 && net.walls; ++w) {
+    if (!net.wall_dof[w]) continue;
+    const double sg = wall_sign(w);
+    const int lo = w < 2 ? 2 : 0;
+    if (net.wall_dof[lo + 1]) {
+      add_cell(t, static_cast<Eigen::Index>(net.wall_index(w)),
+               static_cast<Eigen::Index>(net.wall_index(lo + 1)), sg * net.wall_target[w]);
+    }
+    if (net.wall_dof[lo]) {
+      add_cell(t, static_cast<Eigen::Index>(net.wall_index(w)),
+               static_cast<Eigen::Index>(net.wall_index(lo)), -sg * net.wall_target[w]);
+    }
+  }
   // −A σ^ext_a with A = A0 (1 + ε_1)(1 + ε_2).
   for (int a = 0; a < 2; ++a) {
     if (!net.cell_dof[a]) continue;
@@ -360,6 +529,46 @@ std::vector<double> network_forces(const StaticNetwork& net, const std::vector<d
   const double area = net.area * (1.0 + eps[0]) * (1.0 + eps[1]);
   for (int a = 0; a < 2; ++a) {
     if (net.cell_dof[a]) f[net.cell_index(a)] = virial[a] - area * net.sigma_ext[a];
+  }
+  for (std::size_t k = 0; k < net.external.size() / 2; ++k) {
+    f[3 * k] += net.external[2 * k];
+    f[3 * k + 1] += net.external[2 * k + 1];
+  }
+  // Grain-wall contacts, by the dynamic code's wall kernel (a frictionless
+  // wall: mu = 0 and a history beyond any cone, so F_T = 0).
+  for (const StaticWallContact& c : net.wall_contacts) {
+    const WallMotion wm = wall_motion(net, c, q);
+    const int a = wall_axis(c.w);
+    const Vec2 du{q[3 * c.k], q[3 * c.k + 1]};
+    const double dp = net.wall_dof[c.w] ? q[net.wall_index(c.w)] : 0.0;
+    const Vec2 rel{du.x - (a == 0 ? dp : 0.0), du.y - (a == 1 ? dp : 0.0)};
+    const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
+    double ft = c.sliding ? s * kNever : c.ft0;
+    const double mu = c.sliding ? net.wall_mu : kNever;
+    PairForce pf;
+    if (wm.d < c.r) {
+      pf = net.lever == LeverArm::contact_point
+               ? wall_force<LeverArm::contact_point>(wm.nw, wm.d, c.r, rel, Vec2{0.0, 0.0}, q[3 * c.k + 2],
+                                                     net.kn, net.kt, mu, 0.0, 1.0, ft)
+               : wall_force<LeverArm::radius>(wm.nw, wm.d, c.r, rel, Vec2{0.0, 0.0}, q[3 * c.k + 2],
+                                              net.kn, net.kt, mu, 0.0, 1.0, ft);
+    } else {  // apart within the increment: the linear model goes on
+      pf.fn_el = net.kn * wm.h;
+      pf.lj = wm.l;
+      pf.ft = c.sliding ? s * net.wall_mu * pf.fn_el : c.ft0 - net.kt * wm.slip;
+    }
+    const Vec2 fg = pf.fn_el * wm.nw + pf.ft * perp(wm.nw);
+    f[3 * c.k] += fg.x;
+    f[3 * c.k + 1] += fg.y;
+    f[3 * c.k + 2] -= pf.lj * pf.ft;
+    if (net.wall_dof[c.w]) f[net.wall_index(c.w)] -= wall_sign(c.w) * pf.fn_el;
+  }
+  for (int w = 0; w < 4 && net.walls; ++w) {
+    if (!net.wall_dof[w]) continue;
+    const int lo = w < 2 ? 2 : 0;
+    const double face = net.wall_face(w) + (net.wall_dof[lo + 1] ? q[net.wall_index(lo + 1)] : 0.0) -
+                        (net.wall_dof[lo] ? q[net.wall_index(lo)] : 0.0);
+    f[net.wall_index(w)] += wall_sign(w) * net.wall_target[w] * face;
   }
   return f;
 }

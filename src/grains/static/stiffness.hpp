@@ -48,6 +48,20 @@ struct StaticContact {
   bool sliding_start = false;
 };
 
+// A grain touching a wall (SPEC §5b): the wall as a partner of zero radius
+// whose inward normal nw = ±e_a does not turn; h = r − d with d the distance
+// of the grain's centre from the wall; slip t·Δu − l Δθ (t = perp(nw)).
+struct StaticWallContact {
+  std::uint32_t k = 0;  // internal grain index
+  int w = 0;            // kLeft, kRight, kBottom, kTop
+  double d0 = 0.0;      // distance of the centre from the wall at the state
+  double r = 0.0;
+  double ft0 = 0.0;
+  bool sliding = false;  // at its cone, F_T = sign(ft0) wall_mu F_N (always, for wall_mu = 0)
+  double ft_start = 0.0;
+  bool sliding_start = false;
+};
+
 struct StaticNetwork {
   std::size_t grains = 0;
   double kn = 0.0, kt = 0.0, mu = 0.0;
@@ -56,20 +70,56 @@ struct StaticNetwork {
   // Listed pairs that are apart (within the Verlet skin): candidates for new
   // contacts when an increment closes their gap.
   std::vector<StaticContact> gaps;
+  // Walls: contacts, grains within reach of a wall (candidates), and the
+  // stress-controlled walls as unknowns (their position increments, along
+  // +e_a). With frictionless walls, where both walls of an axis are stress
+  // controlled the lower one is held (it removes the rigid translation along
+  // the axis; its balance follows from the others'); frictional walls hold the
+  // translation themselves, and the side walls' friction enters the balance
+  // of the lower wall, which is then an unknown too. No grain is pinned.
+  bool walls = false;
+  double wall_mu = 0.0;
+  std::vector<StaticWallContact> wall_contacts, wall_gaps;
+  bool wall_dof[4] = {false, false, false, false};
+  double wall_target[4] = {0.0, 0.0, 0.0, 0.0};  // prescribed stress of each wall
+  double wall_pos[4] = {0.0, 0.0, 0.0, 0.0};     // positions at the state
   bool cell_dof[2] = {false, false};  // stress-controlled sides of a periodic cell
   double area = 0.0;                  // A0
   double sigma_ext[2] = {0.0, 0.0};   // prescribed stresses of those sides
   // Grains left out of the last solve (static_increment): empty before one.
   std::vector<std::uint8_t> rattler;
-  std::size_t dofs() const { return 3 * grains + cell_dof[0] + cell_dof[1]; }
+  // Constant external forces on the grains at the state (fx, fy per grain;
+  // empty: none), part of the residual.
+  std::vector<double> external;
+  std::size_t dofs() const {
+    return 3 * grains + cell_dof[0] + cell_dof[1] + wall_dof[0] + wall_dof[1] + wall_dof[2] +
+           wall_dof[3];
+  }
   // Index of the unknown ε_a (requires cell_dof[a]).
   std::size_t cell_index(int a) const { return 3 * grains + (a == 1 && cell_dof[0] ? 1 : 0); }
+  // Index of the unknown position increment of wall w (requires wall_dof[w]).
+  std::size_t wall_index(int w) const {
+    std::size_t k = 3 * grains + cell_dof[0] + cell_dof[1];
+    for (int v = 0; v < w; ++v) k += wall_dof[v];
+    return k;
+  }
+  // The side of the box the load of wall w acts on (between the other axis' walls).
+  double wall_face(int w) const { return w < 2 ? wall_pos[3] - wall_pos[2] : wall_pos[1] - wall_pos[0]; }
 };
 
 // The touching contacts of the system's current state, with their statuses
 // (sliding as flagged by the last force evaluation), and the stress-controlled
 // sides of a periodic cell as unknowns.
 StaticNetwork static_network(const System& sys);
+
+// A wall contact moved by the increments dq: distance, overlap, lever arm,
+// slip t·Δu − l Δθ, and the wall's inward normal.
+struct WallMotion {
+  Vec2 nw;
+  double d = 0.0, h = 0.0, l = 0.0, slip = 0.0;
+};
+WallMotion wall_motion(const StaticNetwork& net, const StaticWallContact& c,
+                       const std::vector<double>& dq);
 
 // Moves the system by the increments dq of a solved increment: positions
 // (fluctuating increments in the new cell plus the affine field), rotations,
@@ -78,8 +128,11 @@ StaticNetwork static_network(const System& sys);
 // sliding: ±mu F_N at the new overlap; 0 for contacts no longer in net).
 // Velocities are set to zero. Rattlers (left out of the solve) are then moved
 // off their overlaps (settle_rattlers), and the System evaluates its forces.
+// dforce (fx, fy per grain; null: none): increments of the external forces,
+// added to the grains' ext_fx, ext_fy (not to rattlers': a solve leaves them
+// out, they could not carry them).
 void apply_increment(System& sys, const StaticNetwork& net, const std::vector<double>& dq,
-                     const double delta_sigma[2]);
+                     const double delta_sigma[2], const std::vector<double>* dforce = nullptr);
 
 // A rattler (fewer than two contacts with non-rattlers) carries no force at
 // equilibrium: moves every rattler that overlaps a grain just beyond touching
