@@ -106,6 +106,53 @@ void remove_rattlers(StaticNetwork& net) {
   std::erase_if(net.wall_contacts, [&](const StaticWallContact& c) { return rattler[c.k] != 0; });
 }
 
+// The Coulomb checks of one contact (pair or wall) after a solve, from its
+// elastic trial force at the end of the increment, F_T,ref − K_T slip (F_T,ref
+// the state's force, on its cone if it slid there), and its cone mu F_N:
+//   elastic whose trial leaves the cone -> sliding, with the trial's sign
+//     (with events: where on the way it reaches the cone, unless at once);
+//   sliding while the trial stays beyond the cone on its side,
+//     s (F_T,ref − K_T slip) >= mu F_N: for a contact that slid at the state,
+//     that the plastic slip (the slip less its elastic part −s mu dF_N / K_T)
+//     goes on in the direction F_T resists. It is the complement of the
+//     elastic check (with a band of 1e-9 mu F_N where both hold), so the two
+//     cannot send a contact back and forth.
+enum class Coulomb { keep, to_sliding, to_elastic, event };
+struct CoulombCheck {
+  Coulomb outcome = Coulomb::keep;
+  double fraction = 1.0;  // event: where on the way
+  double sign = 1.0;      // to_sliding: the sign of F_T
+};
+CoulombCheck coulomb_check(bool sliding, double ft0, double ft_ref, double slip, double mu,
+                           double kn, double kt, double h0, double h, double rs, bool events,
+                           double immediate, double near_length) {
+  CoulombCheck r;
+  const double fn = kn * h, fn0 = kn * h0;
+  const double trial = ft_ref - kt * slip;
+  if (!sliding) {
+    if (!(std::abs(trial) > mu * fn * (1.0 + 1e-9))) return r;
+    r.sign = trial < 0.0 ? -1.0 : 1.0;
+    if (events) {
+      // Where on the way |F_T,ref − a K_T slip| = mu (F_N0 + a dF_N). (a rounds
+      // to 1 or beyond only for a crossing at the very end: then the whole step
+      // is taken and the next starts on the cone; switching it now would charge
+      // the step with mu F_N0 − F_T0 that was never there.)
+      const double a = (ft_ref - r.sign * mu * fn0) / (kt * slip + r.sign * mu * (fn - fn0));
+      const bool near = r.sign * ft_ref >= mu * kn * (h0 - near_length * rs);
+      if (!near && (a > immediate || !(a == a))) {
+        r.outcome = Coulomb::event;
+        r.fraction = std::min(a, 1.0);
+        return r;
+      }
+    }
+    r.outcome = Coulomb::to_sliding;
+    return r;
+  }
+  const double s = ft0 < 0.0 ? -1.0 : 1.0;
+  if (s * trial < mu * fn * (1.0 - 1e-9)) r.outcome = Coulomb::to_elastic;
+  return r;
+}
+
 }  // namespace
 
 Stability stability_of(const StaticNetwork& network) {
@@ -308,50 +355,22 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
         continue;
       }
       const Vec2 n = (1.0 / d) * r;
-      const double fn = net.kn * h;
       const double li = cp ? c.ri - 0.5 * h : c.ri, lj = cp ? c.rj - 0.5 * h : c.rj;
       const double slip = dot(delta, perp(n)) - (li * res.dq[3 * i + 2] + lj * res.dq[3 * j + 2]);
       // The elastic trial from the state: F_T there (on its cone if it slid).
-      const double fn0 = net.kn * h0;
-      const double ft_ref = c.sliding_start ? std::copysign(net.mu * fn0, c.ft_start) : c.ft_start;
-      const double trial = ft_ref - net.kt * slip;
-      if (!c.sliding && std::abs(trial) > net.mu * fn * (1.0 + 1e-9) && events) {
-        // Where on the way |F_T0 - a K_T slip| = mu (F_N0 + a dF_N).
-        const double s = trial < 0.0 ? -1.0 : 1.0;
-        const double a = (ft_ref - s * net.mu * fn0) / (net.kt * slip + s * net.mu * (fn - fn0));
-        // (a rounds to 1 or beyond only for a crossing at the very end: then the
-        // whole step is taken and the next one starts on the cone. Switching it
-        // now would charge the step with mu F_N0 - F_T0 that was never there.)
-        const bool near = s * ft_ref >= net.mu * net.kn * (h0 - kNear * (c.ri + c.rj));
-        if (!near && (a > kImmediate || !(a == a))) {
-          note_event(std::min(a, 1.0), IncrementResult::Event::to_sliding);
-          kept.push_back(c);
-          continue;
-        }
-      }
-      if (frozen(c)) {
-        // (left as it is: the System projects an elastic one onto its cone)
-      } else if (!c.sliding && std::abs(trial) > net.mu * fn * (1.0 + 1e-9)) {
+      const double ft_ref =
+          c.sliding_start ? std::copysign(net.mu * net.kn * h0, c.ft_start) : c.ft_start;
+      const CoulombCheck cc = coulomb_check(c.sliding, c.ft0, ft_ref, slip, net.mu, net.kn, net.kt,
+                                            h0, h, c.ri + c.rj, events, kImmediate, kNear);
+      if (cc.outcome == Coulomb::event) {
+        note_event(cc.fraction, IncrementResult::Event::to_sliding);
+      } else if (cc.outcome != Coulomb::keep && !frozen(c)) {
+        // (a frozen one is left as it is: the System projects it onto its cone)
         flip(c);
-        c.sliding = true;
-        c.ft0 = std::copysign(std::abs(c.ft0) > 0.0 ? std::abs(c.ft0) : 1.0, trial);
-        ++res.to_sliding;
+        c.sliding = cc.outcome == Coulomb::to_sliding;
+        c.ft0 = c.sliding ? cc.sign * std::max(std::abs(c.ft0), 1.0) : ft_ref;
+        ++(c.sliding ? res.to_sliding : res.to_elastic);
         changed = true;
-      } else if (c.sliding) {
-        const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
-        // Sliding holds while the elastic trial stays beyond the cone on its
-        // side, s (F_T,ref - K_T slip) >= mu F_N: for a contact that slid at the
-        // state, that the plastic slip (the slip less its elastic part,
-        // -s mu dF_N / K_T) goes on in the direction F_T resists. Its complement
-        // is the elastic check above (with a band of 1e-9 mu F_N where both
-        // hold), so the two cannot send a contact back and forth.
-        if (s * trial < net.mu * fn * (1.0 - 1e-9)) {
-          flip(c);
-          c.sliding = false;
-          c.ft0 = ft_ref;
-          ++res.to_elastic;
-          changed = true;
-        }
       }
       kept.push_back(c);
     }
@@ -406,33 +425,19 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
         wall_opened.push_back(c);
         continue;
       }
-      if (net.wall_mu > 0.0 && !frozen_key(wall_key(c))) {
-        const double fn = net.kn * h, fn0 = net.kn * h0;
+      if (net.wall_mu > 0.0) {
         const double ft_ref =
-            c.sliding_start ? std::copysign(net.wall_mu * fn0, c.ft_start) : c.ft_start;
-        const double trial = ft_ref - net.kt * wm.slip;
-        if (!c.sliding && std::abs(trial) > net.wall_mu * fn * (1.0 + 1e-9)) {
-          const double s = trial < 0.0 ? -1.0 : 1.0;
-          const double a = (ft_ref - s * net.wall_mu * fn0) / (net.kt * wm.slip + s * net.wall_mu * (fn - fn0));
-          const bool near = s * ft_ref >= net.wall_mu * net.kn * (h0 - kNear * c.r);
-          if (events && !near && (a > kImmediate || !(a == a))) {
-            note_event(std::min(a, 1.0), IncrementResult::Event::to_sliding);
-          } else {
-            flip_key(wall_key(c));
-            c.sliding = true;
-            c.ft0 = std::copysign(std::abs(c.ft0) > 0.0 ? std::abs(c.ft0) : 1.0, trial);
-            ++res.to_sliding;
-            changed = true;
-          }
-        } else if (c.sliding) {
-          const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
-          if (s * trial < net.wall_mu * fn * (1.0 - 1e-9)) {
-            flip_key(wall_key(c));
-            c.sliding = false;
-            c.ft0 = ft_ref;
-            ++res.to_elastic;
-            changed = true;
-          }
+            c.sliding_start ? std::copysign(net.wall_mu * net.kn * h0, c.ft_start) : c.ft_start;
+        const CoulombCheck cc = coulomb_check(c.sliding, c.ft0, ft_ref, wm.slip, net.wall_mu, net.kn,
+                                              net.kt, h0, h, c.r, events, kImmediate, kNear);
+        if (cc.outcome == Coulomb::event) {
+          note_event(cc.fraction, IncrementResult::Event::to_sliding);
+        } else if (cc.outcome != Coulomb::keep && !frozen_key(wall_key(c))) {
+          flip_key(wall_key(c));
+          c.sliding = cc.outcome == Coulomb::to_sliding;
+          c.ft0 = c.sliding ? cc.sign * std::max(std::abs(c.ft0), 1.0) : ft_ref;
+          ++(c.sliding ? res.to_sliding : res.to_elastic);
+          changed = true;
         }
       }
       wall_kept.push_back(c);
