@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "io/config.hpp"
+
 namespace grains::app {
 
 struct PrepareOptions {
@@ -37,6 +39,26 @@ struct RunOptions {
   double checkpoint_every = 600.0;     // wall seconds between periodic checkpoints
 };
 int run(const RunOptions& o);
+
+// The study of `grains run` (a file, or the built-in default when file is
+// empty) with the overrides, every key and stage checked (ParameterError).
+io::Study load_run_study(const std::string& file, const std::vector<std::string>& overrides);
+
+// `grains ensemble`: samples of one study with seeds seed, seed + 1, ...,
+// each run by a child `grains run` into out/samples/<id>/ (at most jobs at a
+// time); a second call with the same study resumes (finished samples kept,
+// interrupted ones resumed, failed ones listed). See docs/ensembles.md.
+struct EnsembleOptions {
+  std::string study;                   // empty: the built-in default study
+  std::string out;
+  std::vector<std::string> overrides;  // --set key=value, for every sample
+  std::uint64_t samples = 1;
+  int jobs = 0;                        // 0: one per core
+  bool force = false;                  // replace another ensemble's directory
+  bool quiet = false;
+  std::string program;                 // the grains executable (argv[0] resolved)
+};
+int ensemble(const EnsembleOptions& o);
 
 struct ResumeOptions {
   std::string dir;

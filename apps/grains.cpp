@@ -3,6 +3,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
+#include <filesystem>
 
 #include "commands.hpp"
 #include "grains/core/error.hpp"
@@ -47,6 +48,17 @@ int main(int argc, char** argv) {
   cmd_resume->add_option("--checkpoint-every", resume.checkpoint_every,
                          "wall-clock seconds between periodic checkpoints")->default_val(600);
 
+  grains::app::EnsembleOptions ens;
+  auto* cmd_ens = app.add_subcommand(
+      "ensemble", "independent samples of a study (seeds seed, seed + 1, ...), several at a time");
+  cmd_ens->add_option("study", ens.study, "study file (TOML); omitted: the built-in default study");
+  cmd_ens->add_option("--out,-o", ens.out, "output directory")->required();
+  cmd_ens->add_option("--samples", ens.samples, "number of samples")->required();
+  cmd_ens->add_option("--jobs", ens.jobs, "samples run at once (0: one per core)")->default_val(0);
+  cmd_ens->add_option("--set", ens.overrides, "override a study key for every sample (repeatable)");
+  cmd_ens->add_flag("--force", ens.force, "replace a directory holding another ensemble");
+  cmd_ens->add_flag("--quiet,-q", ens.quiet, "no progress line");
+
   grains::app::BenchOptions bench;
   auto* cmd_bench = app.add_subcommand("bench", "throughput benchmark of shared/bench/README.md");
   cmd_bench->add_option("--sample", bench.sample, "packing (.txt: 'Lx Ly' then 'x y d' lines, or .h5)")->required();
@@ -66,6 +78,10 @@ int main(int argc, char** argv) {
     if (*cmd_run) return grains::app::run(run);
     if (*cmd_resume) return grains::app::resume(resume);
     if (*cmd_bench) return grains::app::bench(bench);
+    if (*cmd_ens) {
+      ens.program = std::filesystem::canonical("/proc/self/exe").string();
+      return grains::app::ensemble(ens);
+    }
   } catch (const grains::ParameterError& e) {
     std::fprintf(stderr, "grains: error: %s\n", e.what());
     return 2;

@@ -749,13 +749,18 @@ struct SignalScope {
 
 }  // namespace
 
-int run(const RunOptions& o) {
-  const bool is_default = o.study.empty();
-  io::Study study = is_default ? default_run_study(o.overrides) : io::load_study(o.study, o.overrides);
+io::Study load_run_study(const std::string& file, const std::vector<std::string>& overrides) {
+  io::Study study = file.empty() ? default_run_study(overrides) : io::load_study(file, overrides);
   io::validate(study);
   for (std::size_t k = 0; k < study.stages.size(); ++k) {
     stage_spec(study, k).validate(fmt::format("stage.{}", k + 1));
   }
+  return study;
+}
+
+int run(const RunOptions& o) {
+  const bool is_default = o.study.empty();
+  io::Study study = load_run_study(o.study, o.overrides);
   const fs::path out = !o.out.empty() ? fs::path(o.out) : fs::path("results") / "default";
   if (o.out.empty() && !is_default) {
     throw ParameterError("--out is required with a study file");

@@ -42,6 +42,7 @@ grains_test(regression_tests
   regression/test_restart.cpp
   regression/test_stages.cpp
   regression/test_run.cpp
+  regression/test_ensemble.cpp
 )
 
 # The plotting script, with Debian's Python (numpy, matplotlib).

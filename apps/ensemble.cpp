@@ -1,0 +1,306 @@
+// `grains ensemble`: independent samples of one study, each a child
+// `grains run` (so its outputs are exactly those of `grains run`), at most
+// --jobs at a time, with a state file that lets the same command resume.
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "commands.hpp"
+#include "common.hpp"
+#include "grains/core/error.hpp"
+#include "io/output.hpp"
+
+extern char** environ;
+
+namespace grains::app {
+namespace fs = std::filesystem;
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+void on_signal(int) { g_stop = true; }
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// The string value of "key": in a JSON text written by io::JsonObject (or "").
+std::string json_string(const std::string& json, const std::string& key) {
+  const std::string pat = "\"" + key + "\": \"";
+  const auto at = json.find(pat);
+  if (at == std::string::npos) return "";
+  std::string out;
+  for (std::size_t k = at + pat.size(); k < json.size() && json[k] != '"'; ++k) {
+    if (json[k] == '\\' && k + 1 < json.size()) ++k;
+    out += json[k];
+  }
+  return out;
+}
+
+enum class State { pending, done, failed, running, interrupted };
+const char* state_name(State s) {
+  switch (s) {
+    case State::pending: return "pending";
+    case State::done: return "done";
+    case State::failed: return "failed";
+    case State::running: return "running";
+    case State::interrupted: return "interrupted";
+  }
+  return "pending";
+}
+
+struct Sample {
+  std::string id;
+  std::int64_t seed = 0;
+  State state = State::pending;
+  bool resume = false;  // a checkpoint is there
+  std::string diagnosis;
+  pid_t pid = 0;
+};
+
+// What a sample's directory holds: a finished run, a failed one (its
+// diagnosis), an interrupted one (a checkpoint), or nothing usable.
+void inspect(const fs::path& dir, Sample& s) {
+  if (fs::exists(dir / "checkpoint.h5")) {
+    s.state = State::pending;
+    s.resume = true;
+    return;
+  }
+  if (fs::exists(dir / "summary.json")) {
+    const std::string summary = slurp(dir / "summary.json");
+    const std::string error = json_string(summary, "error");
+    if (!error.empty()) {
+      s.state = State::failed;
+      s.diagnosis = error;
+      return;
+    }
+    if (summary.find("\"stages\"") != std::string::npos && !fs::exists(dir / "series.csv.partial")) {
+      s.state = State::done;
+      return;
+    }
+  }
+  s.state = State::pending;
+  s.resume = false;
+}
+
+// What identifies an ensemble: the study (its text, or the built-in one) and
+// the overrides; a directory holding another one is not touched.
+std::string identity(const EnsembleOptions& o) {
+  std::string id = o.study.empty() ? std::string("(built-in default study)") : slurp(o.study);
+  for (const std::string& s : o.overrides) id += "\n--set " + s;
+  return id;
+}
+
+}  // namespace
+
+int ensemble(const EnsembleOptions& o) {
+  if (o.samples < 1) throw ParameterError(fmt::format("--samples = {}: must be >= 1", o.samples));
+  if (o.jobs < 0) throw ParameterError(fmt::format("--jobs = {}: must be >= 0 (0: one per core)", o.jobs));
+  if (o.out.empty()) throw ParameterError("--out is required");
+  // Every key checked before any sample starts.
+  const io::Study study = load_run_study(o.study, o.overrides);
+  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int jobs = o.jobs > 0 ? o.jobs : cores;
+  const int threads = std::max(1, cores / jobs);
+  const fs::path out(o.out);
+  const std::string ident = identity(o);
+  if (fs::exists(out / "ensemble.json")) {
+    if (!fs::exists(out / "ensemble.id") || slurp(out / "ensemble.id") != ident) {
+      if (!o.force) {
+        throw ParameterError(fmt::format(
+            "--out {}: holds an ensemble of another study or other --set values; use another "
+            "directory, or --force to replace it",
+            o.out));
+      }
+      fs::remove_all(out);
+    }
+  } else if (fs::exists(out) && !fs::is_empty(out)) {
+    if (!o.force) {
+      throw ParameterError(fmt::format("--out {}: exists and is not an ensemble directory; use "
+                                       "another one, or --force to replace it",
+                                       o.out));
+    }
+    fs::remove_all(out);
+  }
+  fs::create_directories(out / "samples");
+  fs::create_directories(out / "logs");
+  io::write_file_atomic(out / "ensemble.id", ident);
+
+  // Seeds seed, seed + 1, ...: sample k is `grains run` with sample.seed = seed + k.
+  const std::size_t width = std::max<std::size_t>(3, std::to_string(o.samples - 1).size());
+  std::vector<Sample> samples(o.samples);
+  for (std::uint64_t k = 0; k < o.samples; ++k) {
+    Sample& s = samples[k];
+    s.id = fmt::format("{:0{}d}", k, width);
+    s.seed = study.sample.seed + static_cast<std::int64_t>(k);
+    inspect(out / "samples" / s.id, s);
+  }
+  const auto write_state = [&] {
+    std::vector<io::JsonObject> rows;
+    for (const Sample& s : samples) {
+      io::JsonObject r;
+      r.set("id", s.id).set("seed", s.seed).set("status", state_name(s.state));
+      if (!s.diagnosis.empty()) r.set("diagnosis", s.diagnosis);
+      rows.push_back(std::move(r));
+    }
+    io::JsonObject j;
+    j.set("study", o.study.empty() ? std::string("(built-in default)") : o.study)
+        .set("samples", static_cast<std::uint64_t>(o.samples))
+        .set("jobs", jobs)
+        .set("threads_per_job", threads)
+        .set("seed", study.sample.seed)
+        .set("list", std::move(rows));
+    io::write_file_atomic(out / "ensemble.json", j.dump() + "\n");
+  };
+  write_state();
+
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  struct sigaction old_int {}, old_term {};
+  sigaction(SIGINT, &sa, &old_int);
+  sigaction(SIGTERM, &sa, &old_term);
+  g_stop = false;
+
+  const auto start = std::chrono::steady_clock::now();
+  std::size_t finished_now = 0;
+  const auto count = [&](State st) {
+    return static_cast<std::size_t>(
+        std::count_if(samples.begin(), samples.end(), [&](const Sample& s) { return s.state == st; }));
+  };
+  const bool tty = isatty(2) != 0;
+  std::string last_line;
+  const auto progress = [&](bool final) {
+    if (o.quiet) return;
+    const std::size_t done = count(State::done), failed = count(State::failed);
+    const std::size_t running = count(State::running);
+    const std::size_t left = samples.size() - done - failed;
+    std::string eta = "--";
+    const double el = seconds_since(start);
+    // Samples finished per second by this call (jobs at a time), for what is left.
+    if (finished_now > 0 && left > 0) {
+      eta = fmt::format("{:.0f} s", static_cast<double>(left) * el / static_cast<double>(finished_now));
+    }
+    const std::string counts = fmt::format("grains ensemble: {} samples: {} done, {} running, {} failed",
+                                           samples.size(), done, running, failed);
+    if (tty) {
+      std::fprintf(stderr, "\r%s; %.0f s, ETA %s%s", counts.c_str(), el, eta.c_str(), final ? "\n" : "   ");
+    } else if (counts != last_line) {  // a log: one line per change
+      std::fprintf(stderr, "%s; %.0f s, ETA %s\n", counts.c_str(), el, eta.c_str());
+    }
+    last_line = counts;
+    std::fflush(stderr);
+  };
+
+  const std::string threads_set = fmt::format("integration.threads={}", threads);
+  const auto launch = [&](Sample& s) {
+    const fs::path dir = out / "samples" / s.id;
+    std::vector<std::string> args = {o.program};
+    if (s.resume) {
+      args.insert(args.end(), {"resume", dir.string(), "-q"});
+    } else {
+      args.push_back("run");
+      if (!o.study.empty()) args.push_back(o.study);
+      args.insert(args.end(), {"--out", dir.string(), "--force", "-q", "--set", threads_set});
+      for (const std::string& ov : o.overrides) args.insert(args.end(), {"--set", ov});
+      args.insert(args.end(), {"--set", fmt::format("sample.seed={}", s.seed)});
+    }
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    const std::string log = (out / "logs" / (s.id + ".txt")).string();
+    posix_spawn_file_actions_addopen(&fa, 1, "/dev/null", O_WRONLY, 0);
+    posix_spawn_file_actions_addopen(&fa, 2, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    pid_t pid = 0;
+    const int rc = posix_spawn(&pid, o.program.c_str(), &fa, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&fa);
+    if (rc != 0) throw io::IoError(fmt::format("cannot start {}: {}", o.program, std::strerror(rc)));
+    s.pid = pid;
+    s.state = State::running;
+  };
+
+  for (;;) {
+    const std::size_t running = count(State::running);
+    if (!g_stop) {
+      for (Sample& s : samples) {
+        if (count(State::running) >= static_cast<std::size_t>(jobs)) break;
+        if (s.state == State::pending) launch(s);
+      }
+    }
+    if (count(State::running) != running) write_state();
+    if (count(State::running) == 0) break;
+    progress(false);
+    int status = 0;
+    const pid_t pid = waitpid(-1, &status, 0);
+    if (pid < 0) {
+      if (errno == EINTR) continue;
+      break;
+    }
+    for (Sample& s : samples) {
+      if (s.pid != pid || s.state != State::running) continue;
+      const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      const fs::path dir = out / "samples" / s.id;
+      if (code == 0) {
+        s.state = State::done;
+      } else if (code == 130 || fs::exists(dir / "checkpoint.h5")) {
+        s.state = State::interrupted;
+        s.resume = true;
+      } else {
+        s.state = State::failed;
+        const std::string summary = fs::exists(dir / "summary.json") ? slurp(dir / "summary.json") : "";
+        s.diagnosis = json_string(summary, "error");
+        if (s.diagnosis.empty()) {
+          std::string log = slurp(out / "logs" / (s.id + ".txt"));
+          while (!log.empty() && log.back() == '\n') log.pop_back();
+          s.diagnosis = log.substr(log.rfind('\n') == std::string::npos ? 0 : log.rfind('\n') + 1);
+          if (s.diagnosis.empty()) s.diagnosis = fmt::format("exit code {}", code);
+        }
+      }
+      if (s.state != State::interrupted) ++finished_now;
+      s.pid = 0;
+    }
+    write_state();
+  }
+  progress(true);
+  sigaction(SIGINT, &old_int, nullptr);
+  sigaction(SIGTERM, &old_term, nullptr);
+  for (const Sample& s : samples) {
+    if (s.state == State::failed) {
+      std::fprintf(stderr, "grains ensemble: sample %s (seed %lld) failed: %s\n", s.id.c_str(),
+                   static_cast<long long>(s.seed), s.diagnosis.c_str());
+    }
+  }
+  if (count(State::interrupted) > 0 || count(State::pending) > 0) {
+    for (Sample& s : samples) {
+      if (s.state == State::interrupted) s.state = State::pending;
+    }
+    write_state();
+    std::fprintf(stderr, "grains ensemble: interrupted; run the same command again to finish it\n");
+    return 130;
+  }
+  return count(State::failed) > 0 ? 3 : 0;
+}
+
+}  // namespace grains::app

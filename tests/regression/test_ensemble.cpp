@@ -1,0 +1,136 @@
+// Regression tests of `grains ensemble`: three small samples run two at a
+// time give, sample by sample, the outputs of `grains run` with the same
+// seeds; a second call finishes only what is missing (a removed sample, an
+// interrupted one from its checkpoint) and leaves finished samples alone; an
+// invalid key fails before any sample starts; another study's directory is
+// refused.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <string>
+
+#include "file_helpers.hpp"
+
+namespace grains {
+namespace {
+namespace fs = std::filesystem;
+
+using test::slurp;
+
+const char* const kStudy = R"([sample]
+n = 80
+seed = 11
+[[stage]]
+kind = "sic"
+dq = 0.1
+q_max = 0.3
+)";
+
+class Ensemble : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = fs::temp_directory_path() / ("grains_test_ensemble_" + std::to_string(::getpid()));
+    fs::remove_all(root_);
+    fs::create_directories(root_);
+    std::ofstream(root_ / "study.toml") << kStudy;
+    code_ = grains("ensemble study.toml --samples 3 --jobs 2 --out ens -q");
+    // The same samples one by one (one thread each, as two jobs on two cores
+    // get; the engine gives the same bits for any thread count anyway).
+    for (int k = 0; k < 3; ++k) {
+      grains("run study.toml -q --out single" + std::to_string(k) + " --set integration.threads=1" +
+             " --set sample.seed=" + std::to_string(11 + k));
+    }
+  }
+  static void TearDownTestSuite() {
+    std::error_code ec;
+    fs::remove_all(root_, ec);
+  }
+  static int grains(const std::string& args) {
+    const std::string cmd = "cd '" + root_.string() + "' && '" + GRAINS_BINARY + "' " + args +
+                            " > /dev/null 2> stderr.txt";
+    const int status = std::system(cmd.c_str());
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+  // Every file of a, byte for byte in b, except the log and the wall-clock
+  // time and output path in summary.json.
+  static void expect_same_run(const fs::path& a, const fs::path& b) {
+    std::set<std::string> na, nb;
+    for (const auto& e : fs::recursive_directory_iterator(a)) {
+      if (e.is_regular_file()) na.insert(fs::relative(e.path(), a).string());
+    }
+    for (const auto& e : fs::recursive_directory_iterator(b)) {
+      if (e.is_regular_file()) nb.insert(fs::relative(e.path(), b).string());
+    }
+    EXPECT_EQ(na, nb) << a << " vs " << b;
+    EXPECT_TRUE(na.count("states.csv") && na.count("summary.json") && na.count("study.toml"));
+    for (const std::string& n : na) {
+      if (n == "log.txt") continue;
+      std::string x = slurp(a / n), y = slurp(b / n);
+      if (n == "summary.json") {
+        for (std::string* s : {&x, &y}) {
+          const auto p = s->find("\"wall_seconds\"");
+          if (p != std::string::npos) s->erase(p, s->find('\n', p) - p);
+        }
+      }
+      EXPECT_TRUE(x == y) << n << " differs between " << a << " and " << b;
+    }
+  }
+  static fs::path root_;
+  static int code_;
+};
+fs::path Ensemble::root_;
+int Ensemble::code_ = -1;
+
+TEST_F(Ensemble, SamplesAreTheRunsOfTheirSeeds) {
+  ASSERT_EQ(code_, 0) << slurp(root_ / "stderr.txt");
+  const std::string state = slurp(root_ / "ens" / "ensemble.json");
+  for (const char* id : {"\"id\": \"000\"", "\"id\": \"001\"", "\"id\": \"002\"", "\"seed\": 13"}) {
+    EXPECT_NE(state.find(id), std::string::npos) << state;
+  }
+  EXPECT_EQ(state.find("\"status\": \"pending\""), std::string::npos);
+  for (int k = 0; k < 3; ++k) {
+    expect_same_run(root_ / ("single" + std::to_string(k)), root_ / "ens" / "samples" / ("00" + std::to_string(k)));
+  }
+}
+
+// A removed sample and an interrupted one (a checkpoint left by a run stopped
+// on purpose): the same command again runs the first, resumes the second, and
+// does not touch the third.
+TEST_F(Ensemble, RunningItAgainFinishesOnlyWhatIsMissing) {
+  ASSERT_EQ(code_, 0);
+  const fs::path s = root_ / "ens" / "samples";
+  fs::remove_all(s / "000");
+  ASSERT_NE(grains("run study.toml -q --out ens/samples/001 --force --set integration.threads=1 "
+                   "--set sample.seed=12 --interrupt-after 26000"),
+            0);
+  ASSERT_TRUE(fs::exists(s / "001" / "checkpoint.h5"));
+  const auto untouched = fs::last_write_time(s / "002" / "summary.json");
+  ASSERT_EQ(grains("ensemble study.toml --samples 3 --jobs 2 --out ens -q"), 0)
+      << slurp(root_ / "stderr.txt");
+  EXPECT_EQ(fs::last_write_time(s / "002" / "summary.json"), untouched);
+  EXPECT_FALSE(fs::exists(s / "001" / "checkpoint.h5"));
+  for (int k = 0; k < 3; ++k) {
+    expect_same_run(root_ / ("single" + std::to_string(k)), s / ("00" + std::to_string(k)));
+  }
+}
+
+TEST_F(Ensemble, InvalidKeyFailsBeforeAnySampleStarts) {
+  EXPECT_EQ(grains("ensemble study.toml --samples 2 --out bad -q --set contact.kappa=-1"), 2);
+  EXPECT_NE(slurp(root_ / "stderr.txt").find("contact.kappa = -1"), std::string::npos);
+  EXPECT_FALSE(fs::exists(root_ / "bad"));
+}
+
+TEST_F(Ensemble, AnotherStudysDirectoryIsRefused) {
+  ASSERT_EQ(code_, 0);
+  EXPECT_EQ(grains("ensemble study.toml --samples 3 --out ens -q --set contact.mu=0.3"), 2);
+  EXPECT_NE(slurp(root_ / "stderr.txt").find("holds an ensemble of another study"), std::string::npos);
+  EXPECT_TRUE(fs::exists(root_ / "ens" / "samples" / "002" / "summary.json"));
+}
+
+}  // namespace
+}  // namespace grains
