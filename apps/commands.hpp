@@ -60,6 +60,17 @@ struct EnsembleOptions {
 };
 int ensemble(const EnsembleOptions& o);
 
+// `grains aggregate DIR`: per stage (SRC: series.csv; SIC, static:
+// states.csv) the mean and r.m.s. deviation across the ensemble's finished
+// samples of q, eps_v, z, x_s, e_c, f_2 on `points` values of eps_2 spanning
+// the range every sample covers, in DIR/aggregate/stage<k>_<kind>.csv.
+struct AggregateOptions {
+  std::string dir;
+  int points = 201;
+  bool quiet = false;
+};
+int aggregate(const AggregateOptions& o);
+
 struct ResumeOptions {
   std::string dir;
   bool quiet = false;

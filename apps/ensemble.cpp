@@ -300,6 +300,12 @@ int ensemble(const EnsembleOptions& o) {
     std::fprintf(stderr, "grains ensemble: interrupted; run the same command again to finish it\n");
     return 130;
   }
+  if (count(State::done) > 0) {
+    AggregateOptions agg;
+    agg.dir = o.out;
+    agg.quiet = o.quiet;
+    aggregate(agg);
+  }
   return count(State::failed) > 0 ? 3 : 0;
 }
 

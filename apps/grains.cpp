@@ -59,6 +59,12 @@ int main(int argc, char** argv) {
   cmd_ens->add_flag("--force", ens.force, "replace a directory holding another ensemble");
   cmd_ens->add_flag("--quiet,-q", ens.quiet, "no progress line");
 
+  grains::app::AggregateOptions agg;
+  auto* cmd_agg = app.add_subcommand("aggregate", "mean and r.m.s. deviation of an ensemble's samples");
+  cmd_agg->add_option("dir", agg.dir, "the ensemble's output directory")->required();
+  cmd_agg->add_option("--points", agg.points, "values of eps_2 on the common grid")->default_val(201);
+  cmd_agg->add_flag("--quiet,-q", agg.quiet, "no message");
+
   grains::app::BenchOptions bench;
   auto* cmd_bench = app.add_subcommand("bench", "throughput benchmark of shared/bench/README.md");
   cmd_bench->add_option("--sample", bench.sample, "packing (.txt: 'Lx Ly' then 'x y d' lines, or .h5)")->required();
@@ -78,6 +84,7 @@ int main(int argc, char** argv) {
     if (*cmd_run) return grains::app::run(run);
     if (*cmd_resume) return grains::app::resume(resume);
     if (*cmd_bench) return grains::app::bench(bench);
+    if (*cmd_agg) return grains::app::aggregate(agg);
     if (*cmd_ens) {
       ens.program = std::filesystem::canonical("/proc/self/exe").string();
       return grains::app::ensemble(ens);

@@ -8,11 +8,14 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "file_helpers.hpp"
 
@@ -130,6 +133,53 @@ TEST_F(Ensemble, AnotherStudysDirectoryIsRefused) {
   EXPECT_EQ(grains("ensemble study.toml --samples 3 --out ens -q --set contact.mu=0.3"), 2);
   EXPECT_NE(slurp(root_ / "stderr.txt").find("holds an ensemble of another study"), std::string::npos);
   EXPECT_TRUE(fs::exists(root_ / "ens" / "samples" / "002" / "summary.json"));
+}
+
+// Aggregation on synthetic curves: q_k = 1 + c_k eps_2 with c = 1, 2, 3, 4
+// (mean 1 + 2.5 eps_2, r.m.s. deviation sqrt(1.25) eps_2), eps_v_k = k (mean
+// 1.5, r.m.s. sqrt(1.25)), sampled at different eps_2 by each sample and over
+// different ranges; a failed sample is left out.
+TEST_F(Ensemble, AggregateGivesTheMeanAndDeviationOfSyntheticCurves) {
+  const fs::path d = root_ / "synthetic";
+  fs::remove_all(d);
+  for (int k = 0; k < 5; ++k) {
+    const fs::path s = d / "samples" / ("00" + std::to_string(k));
+    fs::create_directories(s);
+    std::ofstream(s / "summary.json")
+        << (k == 4 ? "{\n  \"error\": \"unstable\",\n" : "{\n")
+        << "  \"stages\": [\n    {\n      \"index\": 1,\n      \"kind\": \"src\"\n    }\n  ]\n}\n";
+    std::ofstream csv(s / "series.csv");
+    csv.precision(17);
+    csv << "stage,eps2,q,epsv\n";
+    const double c = 1.0 + k, top = 0.01 + 0.001 * k;  // each its own range and spacing
+    for (int r = 0; r <= 40 + 7 * k; ++r) {
+      const double e = top * r / (40 + 7 * k);
+      csv << 1 << "," << e << "," << 1.0 + c * e << "," << (k == 4 ? 100.0 : static_cast<double>(k)) << "\n";
+    }
+  }
+  ASSERT_EQ(grains("aggregate synthetic --points 11 -q"), 0) << slurp(root_ / "stderr.txt");
+  std::ifstream in(d / "aggregate" / "stage1_src.csv");
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line.rfind("eps2,samples,q_mean,q_rms,epsv_mean,epsv_rms,", 0), 0u) << line;
+  int rows = 0;
+  double last = 0.0;
+  while (std::getline(in, line)) {
+    std::vector<double> v;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) v.push_back(std::strtod(c.c_str(), nullptr));
+    ASSERT_GE(v.size(), 6u);
+    const double e = v[0];
+    EXPECT_EQ(v[1], 4.0);
+    EXPECT_NEAR(v[2], 1.0 + 2.5 * e, 1e-12);
+    EXPECT_NEAR(v[3], std::sqrt(1.25) * e, 1e-12);
+    EXPECT_NEAR(v[4], 1.5, 1e-12);
+    EXPECT_NEAR(v[5], std::sqrt(1.25), 1e-12);
+    last = e;
+    ++rows;
+  }
+  EXPECT_EQ(rows, 11);
+  EXPECT_NEAR(last, 0.01, 1e-15);  // the range every finished sample covers
 }
 
 }  // namespace

@@ -1,0 +1,179 @@
+// `grains aggregate`: the statistics of an ensemble's samples, stage by stage,
+// on a common eps_2 grid (SPEC §9).
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "grains/core/error.hpp"
+#include "io/output.hpp"
+
+namespace grains::app {
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+struct Table {
+  std::vector<std::string> columns;
+  std::vector<std::vector<double>> rows;
+  int column(const std::string& name) const {
+    const auto it = std::find(columns.begin(), columns.end(), name);
+    return it == columns.end() ? -1 : static_cast<int>(it - columns.begin());
+  }
+};
+
+Table read_csv(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in) throw io::IoError(fmt::format("cannot read {}", path.string()));
+  Table t;
+  std::string line;
+  if (!std::getline(in, line)) return t;
+  std::stringstream header(line);
+  for (std::string c; std::getline(header, c, ',');) t.columns.push_back(c);
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    std::vector<double> row;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) row.push_back(std::strtod(c.c_str(), nullptr));
+    if (row.size() == t.columns.size()) t.rows.push_back(std::move(row));
+  }
+  return t;
+}
+
+// The kinds of the stages, in order, from a run's summary.json.
+std::vector<std::string> stage_kinds(const std::string& summary) {
+  std::vector<std::string> kinds;
+  const auto stages = summary.find("\"stages\"");
+  if (stages == std::string::npos) return kinds;
+  const std::string pat = "\"kind\": \"";
+  for (auto at = summary.find(pat, stages); at != std::string::npos; at = summary.find(pat, at + 1)) {
+    const auto start = at + pat.size();
+    kinds.push_back(summary.substr(start, summary.find('"', start) - start));
+  }
+  return kinds;
+}
+
+// Linear interpolation of y(x) at x0 over rows sorted by x (NaN outside).
+double interpolate(const std::vector<std::pair<double, double>>& xy, double x0) {
+  if (xy.empty() || x0 < xy.front().first || x0 > xy.back().first) {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
+  const auto hi = std::lower_bound(xy.begin(), xy.end(), x0,
+                                   [](const std::pair<double, double>& p, double x) { return p.first < x; });
+  if (hi == xy.begin()) return hi->second;
+  const auto lo = hi - 1;
+  if (hi->first == lo->first) return hi->second;
+  const double w = (x0 - lo->first) / (hi->first - lo->first);
+  return lo->second + w * (hi->second - lo->second);
+}
+
+const char* const kQuantities[] = {"q", "epsv", "z", "xs", "ec", "f2"};
+
+}  // namespace
+
+int aggregate(const AggregateOptions& o) {
+  const fs::path dir(o.dir);
+  if (!fs::exists(dir / "samples")) {
+    throw ParameterError(fmt::format("aggregate {}: not an ensemble directory (no samples/)", o.dir));
+  }
+  if (o.points < 2) throw ParameterError(fmt::format("--points = {}: must be >= 2", o.points));
+  // The finished samples (a summary.json without error, no checkpoint).
+  std::vector<fs::path> samples;
+  for (const auto& e : fs::directory_iterator(dir / "samples")) {
+    const fs::path s = e.path();
+    if (!fs::exists(s / "summary.json") || fs::exists(s / "checkpoint.h5")) continue;
+    if (slurp(s / "summary.json").find("\"error\"") != std::string::npos) continue;
+    samples.push_back(s);
+  }
+  std::sort(samples.begin(), samples.end());
+  if (samples.empty()) throw ParameterError(fmt::format("aggregate {}: no finished sample", o.dir));
+  const std::vector<std::string> kinds = stage_kinds(slurp(samples.front() / "summary.json"));
+  fs::create_directories(dir / "aggregate");
+  std::size_t written = 0;
+  for (std::size_t stage = 1; stage <= kinds.size(); ++stage) {
+    const std::string& kind = kinds[stage - 1];
+    // SRC: the time series; SIC and static: the equilibrium states.
+    const char* source = kind == "src" ? "series.csv" : (kind == "sic" || kind == "static") ? "states.csv" : nullptr;
+    if (!source) continue;
+    // Per sample and quantity, (eps_2, value) sorted by eps_2.
+    std::vector<std::map<std::string, std::vector<std::pair<double, double>>>> curves;
+    double lo = -std::numeric_limits<double>::infinity(), hi = std::numeric_limits<double>::infinity();
+    for (const fs::path& s : samples) {
+      const Table t = read_csv(s / source);
+      const int cs = t.column("stage"), ce = t.column("eps2");
+      if (cs < 0 || ce < 0) throw io::IoError(fmt::format("{}: no stage or eps2 column", (s / source).string()));
+      std::map<std::string, std::vector<std::pair<double, double>>> c;
+      for (const char* qname : kQuantities) {
+        const int cq = t.column(qname);
+        if (cq < 0) continue;
+        auto& xy = c[qname];
+        for (const auto& row : t.rows) {
+          if (static_cast<std::size_t>(row[cs]) == stage && std::isfinite(row[ce]) && std::isfinite(row[cq])) {
+            xy.emplace_back(row[ce], row[cq]);
+          }
+        }
+        std::stable_sort(xy.begin(), xy.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+      }
+      const auto& q = c["q"];
+      if (q.size() < 2) continue;
+      lo = std::max(lo, q.front().first);
+      hi = std::min(hi, q.back().first);
+      curves.push_back(std::move(c));
+    }
+    if (curves.empty() || !(hi > lo)) continue;
+    // The common grid: where every sample has data.
+    std::vector<std::string> cols = {"eps2", "samples"};
+    for (const char* qname : kQuantities) {
+      cols.push_back(std::string(qname) + "_mean");
+      cols.push_back(std::string(qname) + "_rms");
+    }
+    std::string text;
+    for (std::size_t k = 0; k < cols.size(); ++k) text += (k ? "," : "") + cols[k];
+    text += "\n";
+    for (int p = 0; p < o.points; ++p) {
+      const double e = lo + (hi - lo) * static_cast<double>(p) / static_cast<double>(o.points - 1);
+      text += fmt::format("{},{}", e, curves.size());
+      for (const char* qname : kQuantities) {
+        double sum = 0.0, sum2 = 0.0;
+        std::size_t n = 0;
+        for (auto& c : curves) {
+          const double v = interpolate(c[qname], e);
+          if (!std::isfinite(v)) continue;
+          sum += v;
+          sum2 += v * v;
+          ++n;
+        }
+        const double mean = n ? sum / static_cast<double>(n) : std::numeric_limits<double>::quiet_NaN();
+        // r.m.s. deviation from the mean over the samples (1/K).
+        const double rms = n ? std::sqrt(std::max(0.0, sum2 / static_cast<double>(n) - mean * mean))
+                             : std::numeric_limits<double>::quiet_NaN();
+        text += fmt::format(",{},{}", mean, rms);
+      }
+      text += "\n";
+    }
+    io::write_file_atomic(dir / "aggregate" / fmt::format("stage{}_{}.csv", stage, kind), text);
+    ++written;
+  }
+  if (!o.quiet) {
+    std::fprintf(stderr, "grains aggregate: %zu samples, %zu table(s) in %s\n", samples.size(), written,
+                 (dir / "aggregate").string().c_str());
+  }
+  return 0;
+}
+
+}  // namespace grains::app
