@@ -84,27 +84,14 @@ double interpolate(const std::vector<std::pair<double, double>>& xy, double x0) 
 
 const char* const kQuantities[] = {"q", "epsv", "z", "xs", "ec", "f2"};
 
-}  // namespace
-
-int aggregate(const AggregateOptions& o) {
-  const fs::path dir(o.dir);
-  if (!fs::exists(dir / "samples")) {
-    throw ParameterError(fmt::format("aggregate {}: not an ensemble directory (no samples/)", o.dir));
-  }
-  if (o.points < 2) throw ParameterError(fmt::format("--points = {}: must be >= 2", o.points));
-  // The finished samples (a summary.json without error, no checkpoint).
-  std::vector<fs::path> samples;
-  for (const auto& e : fs::directory_iterator(dir / "samples")) {
-    const fs::path s = e.path();
-    if (!fs::exists(s / "summary.json") || fs::exists(s / "checkpoint.h5")) continue;
-    if (slurp(s / "summary.json").find("\"error\"") != std::string::npos) continue;
-    samples.push_back(s);
-  }
-  std::sort(samples.begin(), samples.end());
-  if (samples.empty()) throw ParameterError(fmt::format("aggregate {}: no finished sample", o.dir));
+// One sweep point (or the whole ensemble): its tables in out, and the mean
+// over the grid of q's r.m.s. deviation in its first aggregated stage (the
+// band width; NaN if none).
+double aggregate_point(const std::vector<fs::path>& samples, const fs::path& out, int points,
+                       std::size_t& written) {
   const std::vector<std::string> kinds = stage_kinds(slurp(samples.front() / "summary.json"));
-  fs::create_directories(dir / "aggregate");
-  std::size_t written = 0;
+  fs::create_directories(out);
+  double band = std::numeric_limits<double>::quiet_NaN();
   for (std::size_t stage = 1; stage <= kinds.size(); ++stage) {
     const std::string& kind = kinds[stage - 1];
     // SRC: the time series; SIC and static: the equilibrium states.
@@ -145,8 +132,9 @@ int aggregate(const AggregateOptions& o) {
     std::string text;
     for (std::size_t k = 0; k < cols.size(); ++k) text += (k ? "," : "") + cols[k];
     text += "\n";
-    for (int p = 0; p < o.points; ++p) {
-      const double e = lo + (hi - lo) * static_cast<double>(p) / static_cast<double>(o.points - 1);
+    double q_rms_sum = 0.0;
+    for (int p = 0; p < points; ++p) {
+      const double e = lo + (hi - lo) * static_cast<double>(p) / static_cast<double>(points - 1);
       text += fmt::format("{},{}", e, curves.size());
       for (const char* qname : kQuantities) {
         double sum = 0.0, sum2 = 0.0;
@@ -162,15 +150,80 @@ int aggregate(const AggregateOptions& o) {
         // r.m.s. deviation from the mean over the samples (1/K).
         const double rms = n ? std::sqrt(std::max(0.0, sum2 / static_cast<double>(n) - mean * mean))
                              : std::numeric_limits<double>::quiet_NaN();
+        if (std::string_view(qname) == "q") q_rms_sum += rms;
         text += fmt::format(",{},{}", mean, rms);
       }
       text += "\n";
     }
-    io::write_file_atomic(dir / "aggregate" / fmt::format("stage{}_{}.csv", stage, kind), text);
+    io::write_file_atomic(out / fmt::format("stage{}_{}.csv", stage, kind), text);
     ++written;
+    if (!std::isfinite(band)) band = q_rms_sum / static_cast<double>(points);
+  }
+  return band;
+}
+
+// The number after "key": in a JSON text (NaN if absent).
+double json_number(const std::string& json, const std::string& key) {
+  const std::string pat = "\"" + key + "\": ";
+  const auto at = json.find(pat);
+  return at == std::string::npos ? std::numeric_limits<double>::quiet_NaN()
+                                 : std::strtod(json.c_str() + at + pat.size(), nullptr);
+}
+
+}  // namespace
+
+int aggregate(const AggregateOptions& o) {
+  const fs::path dir(o.dir);
+  if (!fs::exists(dir / "samples")) {
+    throw ParameterError(fmt::format("aggregate {}: not an ensemble directory (no samples/)", o.dir));
+  }
+  if (o.points < 2) throw ParameterError(fmt::format("--points = {}: must be >= 2", o.points));
+  // The finished samples (a summary.json without error, no checkpoint),
+  // grouped by sweep point (ids p<pp>_<k>; without a sweep, one group).
+  std::map<std::string, std::vector<fs::path>> groups;
+  for (const auto& e : fs::directory_iterator(dir / "samples")) {
+    const fs::path s = e.path();
+    if (!fs::exists(s / "summary.json") || fs::exists(s / "checkpoint.h5")) continue;
+    if (slurp(s / "summary.json").find("\"error\"") != std::string::npos) continue;
+    const std::string id = s.filename().string();
+    const auto cut = id.find('_');
+    groups[id.front() == 'p' && cut != std::string::npos ? id.substr(0, cut) : std::string()].push_back(s);
+  }
+  if (groups.empty()) throw ParameterError(fmt::format("aggregate {}: no finished sample", o.dir));
+  std::size_t written = 0, count = 0;
+  std::string band = "point,n,samples,band_width\n";
+  std::vector<std::pair<double, double>> width_of_n;
+  for (auto& [point, samples] : groups) {
+    std::sort(samples.begin(), samples.end());
+    count += samples.size();
+    const fs::path out = point.empty() ? dir / "aggregate" : dir / "aggregate" / point;
+    const double w = aggregate_point(samples, out, o.points, written);
+    const double n = json_number(slurp(samples.front() / "summary.json"), "n");
+    band += fmt::format("{},{},{},{}\n", point.empty() ? "all" : point, n, samples.size(), w);
+    if (std::isfinite(w) && w > 0.0 && n > 0.0 && samples.size() > 1) width_of_n.emplace_back(n, w);
+  }
+  fs::create_directories(dir / "aggregate");
+  io::write_file_atomic(dir / "aggregate" / "band_width.csv", band);
+  // The band width against N: w = C N^b by least squares in log-log (b is
+  // expected near -1/2), where the points have at least two sizes.
+  std::sort(width_of_n.begin(), width_of_n.end());
+  if (width_of_n.size() >= 2 && width_of_n.front().first < width_of_n.back().first) {
+    double sx = 0.0, sy = 0.0, sxx = 0.0, sxy = 0.0;
+    for (const auto& [n, w] : width_of_n) {
+      sx += std::log(n);
+      sy += std::log(w);
+      sxx += std::log(n) * std::log(n);
+      sxy += std::log(n) * std::log(w);
+    }
+    const double m = static_cast<double>(width_of_n.size());
+    const double b = (m * sxy - sx * sy) / (m * sxx - sx * sx);
+    const double c = std::exp((sy - b * sx) / m);
+    io::JsonObject j;
+    j.set("exponent", b).set("prefactor", c).set("points", width_of_n.size()).set("expected", -0.5);
+    io::write_file_atomic(dir / "aggregate" / "band_width_fit.json", j.dump() + "\n");
   }
   if (!o.quiet) {
-    std::fprintf(stderr, "grains aggregate: %zu samples, %zu table(s) in %s\n", samples.size(), written,
+    std::fprintf(stderr, "grains aggregate: %zu samples, %zu table(s) in %s\n", count, written,
                  (dir / "aggregate").string().c_str());
   }
   return 0;

@@ -27,6 +27,8 @@
 #include "grains/core/error.hpp"
 #include "io/output.hpp"
 
+#include <toml++/toml.h>
+
 extern char** environ;
 
 namespace grains::app {
@@ -76,6 +78,7 @@ struct Sample {
   bool resume = false;  // a checkpoint is there
   std::string diagnosis;
   pid_t pid = 0;
+  std::size_t point = 0;  // of the sweep
 };
 
 // What a sample's directory holds: a finished run, a failed one (its
@@ -111,18 +114,114 @@ std::string identity(const EnsembleOptions& o) {
   return id;
 }
 
+// A [sweep] table: study keys (quoted, "section.key" or "stage.K.key") and
+// their lists of values; the ensemble runs the product of the lists.
+struct Sweep {
+  std::vector<std::string> keys;
+  std::vector<std::vector<std::string>> values;  // as --set values (TOML text)
+  std::size_t points() const {
+    std::size_t n = 1;
+    for (const auto& v : values) n *= v.size();
+    return n;
+  }
+  // The --set overrides of point p (the last key varies fastest).
+  std::vector<std::string> overrides(std::size_t p) const {
+    std::vector<std::string> out(keys.size());
+    for (std::size_t k = keys.size(); k-- > 0;) {
+      out[k] = keys[k] + "=" + values[k][p % values[k].size()];
+      p /= values[k].size();
+    }
+    return out;
+  }
+};
+
+std::string toml_value(const toml::node& n, const std::string& where) {
+  if (const auto* v = n.as_integer()) return std::to_string(v->get());
+  if (const auto* v = n.as_floating_point()) return fmt::format("{}", v->get());
+  if (const auto* v = n.as_boolean()) return v->get() ? "true" : "false";
+  if (const auto* v = n.as_string()) {
+    std::string out = "\"";
+    for (char c : v->get()) {
+      if (c == '"' || c == '\\') out += '\\';
+      out += c;
+    }
+    return out + "\"";
+  }
+  throw ParameterError(fmt::format("{}: each value must be a number, a boolean or a string", where));
+}
+
+// Splits a study file into the study without its [sweep] table (written to
+// base) and the sweep.
+Sweep read_sweep(const std::string& file, const fs::path& base) {
+  Sweep sw;
+  toml::table doc;
+  try {
+    doc = toml::parse_file(file);
+  } catch (const toml::parse_error& e) {
+    throw ParameterError(fmt::format("{}: {}", file, e.description()));
+  }
+  const toml::node* node = doc.get("sweep");
+  if (!node) return sw;
+  const toml::table* t = node->as_table();
+  if (!t) throw ParameterError("sweep must be a table: [sweep] with \"section.key\" = [values]");
+  // In the file's order (toml++ keeps a table's keys sorted).
+  std::vector<std::pair<std::string, const toml::node*>> entries;
+  for (const auto& [key, value] : *t) entries.emplace_back(std::string(key.str()), &value);
+  std::stable_sort(entries.begin(), entries.end(), [](const auto& a, const auto& b) {
+    return a.second->source().begin.line < b.second->source().begin.line;
+  });
+  for (const auto& [k, node_ptr] : entries) {
+    const toml::node& value = *node_ptr;
+    const std::string where = fmt::format("sweep.\"{}\"", k);
+    const toml::array* a = value.as_array();
+    if (!a || a->empty()) throw ParameterError(where + ": must be a non-empty list of values");
+    if (k.find('.') == std::string::npos) {
+      throw ParameterError(where + ": the key must be section.key or stage.K.key");
+    }
+    std::vector<std::string> vals;
+    for (const toml::node& v : *a) vals.push_back(toml_value(v, where));
+    sw.keys.push_back(k);
+    sw.values.push_back(std::move(vals));
+  }
+  doc.erase("sweep");
+  std::ostringstream os;
+  os << doc << "\n";
+  io::write_file_atomic(base, os.str());
+  return sw;
+}
+
 }  // namespace
 
 int ensemble(const EnsembleOptions& o) {
   if (o.samples < 1) throw ParameterError(fmt::format("--samples = {}: must be >= 1", o.samples));
   if (o.jobs < 0) throw ParameterError(fmt::format("--jobs = {}: must be >= 0 (0: one per core)", o.jobs));
   if (o.out.empty()) throw ParameterError("--out is required");
-  // Every key checked before any sample starts.
-  const io::Study study = load_run_study(o.study, o.overrides);
+  // A [sweep] table: the study without it is written to DIR/study.toml (the
+  // file the samples run), and every point of the sweep is checked, key by
+  // key, before any sample starts.
+  const fs::path out(o.out);
+  const fs::path staging = fs::temp_directory_path() / fmt::format("grains_sweep_{}.toml", ::getpid());
+  const Sweep sweep = o.study.empty() ? Sweep{} : read_sweep(o.study, staging);
+  const std::string study_file = sweep.keys.empty() ? o.study : (out / "study.toml").string();
+  std::vector<std::vector<std::string>> point_overrides(sweep.points());
+  for (std::size_t p = 0; p < sweep.points(); ++p) {
+    point_overrides[p] = o.overrides;
+    const std::vector<std::string> sw = sweep.overrides(p);
+    point_overrides[p].insert(point_overrides[p].end(), sw.begin(), sw.end());
+    try {
+      load_run_study(sweep.keys.empty() ? o.study : staging.string(), point_overrides[p]);
+    } catch (const ParameterError& e) {
+      fs::remove(staging);
+      if (sweep.keys.empty()) throw;
+      std::string at;
+      for (const std::string& v : sweep.overrides(p)) at += (at.empty() ? "" : ", ") + v;
+      throw ParameterError(fmt::format("sweep point {} ({}): {}", p, at, e.what()));
+    }
+  }
+  const io::Study study = load_run_study(sweep.keys.empty() ? o.study : staging.string(), o.overrides);
   const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   const int jobs = o.jobs > 0 ? o.jobs : cores;
   const int threads = std::max(1, cores / jobs);
-  const fs::path out(o.out);
   const std::string ident = identity(o);
   if (fs::exists(out / "ensemble.json")) {
     if (!fs::exists(out / "ensemble.id") || slurp(out / "ensemble.id") != ident) {
@@ -145,21 +244,34 @@ int ensemble(const EnsembleOptions& o) {
   fs::create_directories(out / "samples");
   fs::create_directories(out / "logs");
   io::write_file_atomic(out / "ensemble.id", ident);
+  if (!sweep.keys.empty()) {
+    fs::copy_file(staging, out / "study.toml", fs::copy_options::overwrite_existing);
+    fs::remove(staging);
+  }
 
   // Seeds seed, seed + 1, ...: sample k is `grains run` with sample.seed = seed + k.
+  // With a sweep, the samples of point p are p<pp>_<id>; every point has the
+  // same seeds.
   const std::size_t width = std::max<std::size_t>(3, std::to_string(o.samples - 1).size());
-  std::vector<Sample> samples(o.samples);
-  for (std::uint64_t k = 0; k < o.samples; ++k) {
-    Sample& s = samples[k];
-    s.id = fmt::format("{:0{}d}", k, width);
-    s.seed = study.sample.seed + static_cast<std::int64_t>(k);
-    inspect(out / "samples" / s.id, s);
+  const std::size_t pwidth = std::max<std::size_t>(2, std::to_string(sweep.points() - 1).size());
+  std::vector<Sample> samples;
+  for (std::size_t p = 0; p < sweep.points(); ++p) {
+    for (std::uint64_t k = 0; k < o.samples; ++k) {
+      Sample s;
+      s.id = (sweep.keys.empty() ? std::string() : fmt::format("p{:0{}d}_", p, pwidth)) +
+             fmt::format("{:0{}d}", k, width);
+      s.point = p;
+      s.seed = study.sample.seed + static_cast<std::int64_t>(k);
+      inspect(out / "samples" / s.id, s);
+      samples.push_back(std::move(s));
+    }
   }
   const auto write_state = [&] {
     std::vector<io::JsonObject> rows;
     for (const Sample& s : samples) {
       io::JsonObject r;
       r.set("id", s.id).set("seed", s.seed).set("status", state_name(s.state));
+      if (!sweep.keys.empty()) r.set("point", s.point);
       if (!s.diagnosis.empty()) r.set("diagnosis", s.diagnosis);
       rows.push_back(std::move(r));
     }
@@ -170,6 +282,17 @@ int ensemble(const EnsembleOptions& o) {
         .set("threads_per_job", threads)
         .set("seed", study.sample.seed)
         .set("list", std::move(rows));
+    if (!sweep.keys.empty()) {
+      std::vector<io::JsonObject> points;
+      for (std::size_t p = 0; p < sweep.points(); ++p) {
+        io::JsonObject pt;
+        pt.set("point", p);
+        const std::vector<std::string> sw = sweep.overrides(p);
+        for (std::size_t k = 0; k < sw.size(); ++k) pt.set(sweep.keys[k], sw[k].substr(sw[k].find('=') + 1));
+        points.push_back(std::move(pt));
+      }
+      j.set("sweep", std::move(points));
+    }
     io::write_file_atomic(out / "ensemble.json", j.dump() + "\n");
   };
   write_state();
@@ -220,9 +343,9 @@ int ensemble(const EnsembleOptions& o) {
       args.insert(args.end(), {"resume", dir.string(), "-q"});
     } else {
       args.push_back("run");
-      if (!o.study.empty()) args.push_back(o.study);
+      if (!study_file.empty()) args.push_back(study_file);
       args.insert(args.end(), {"--out", dir.string(), "--force", "-q", "--set", threads_set});
-      for (const std::string& ov : o.overrides) args.insert(args.end(), {"--set", ov});
+      for (const std::string& ov : point_overrides[s.point]) args.insert(args.end(), {"--set", ov});
       args.insert(args.end(), {"--set", fmt::format("sample.seed={}", s.seed)});
     }
     std::vector<char*> argv;

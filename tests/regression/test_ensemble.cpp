@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -180,6 +181,52 @@ TEST_F(Ensemble, AggregateGivesTheMeanAndDeviationOfSyntheticCurves) {
   }
   EXPECT_EQ(rows, 11);
   EXPECT_NEAR(last, 0.01, 1e-15);  // the range every finished sample covers
+}
+
+// A [sweep]: the product of its lists times the samples, each point's
+// samples p<pp>_<id> with the point's values and the same seeds; a sample is
+// `grains run` with those values; every point aggregated, with the band width
+// per point and its fit against N.
+TEST_F(Ensemble, SweepRunsTheProductOfItsListsTimesTheSamples) {
+  std::ofstream(root_ / "sweep.toml") << kStudy << R"([sweep]
+"sample.n" = [40, 60]
+"contact.mu" = [0.3, 0.5]
+)";
+  ASSERT_EQ(grains("ensemble sweep.toml --samples 2 --jobs 2 --out sw -q"), 0) << slurp(root_ / "stderr.txt");
+  const fs::path d = root_ / "sw";
+  for (int p = 0; p < 4; ++p) {
+    for (int k = 0; k < 2; ++k) {
+      const fs::path s = d / "samples" / ("p0" + std::to_string(p) + "_00" + std::to_string(k));
+      ASSERT_TRUE(fs::exists(s / "summary.json")) << s;
+      const std::string study = slurp(s / "study.toml");
+      // The last key varies fastest: p = 2 n-index + mu-index.
+      EXPECT_NE(study.find(p < 2 ? "n = 40" : "n = 60"), std::string::npos) << s;
+      EXPECT_NE(study.find(p % 2 == 0 ? "mu = 0.3" : "mu = 0.5"), std::string::npos) << s;
+      EXPECT_NE(study.find("seed = " + std::to_string(11 + k)), std::string::npos) << s;
+    }
+    EXPECT_TRUE(fs::exists(d / "aggregate" / ("p0" + std::to_string(p)) / "stage1_sic.csv")) << p;
+  }
+  ASSERT_EQ(grains("run study.toml -q --out single_p2 --set integration.threads=1 --set sample.n=60 "
+                   "--set contact.mu=0.3 --set sample.seed=12"),
+            0);
+  expect_same_run(root_ / "single_p2", d / "samples" / "p02_001");
+  const std::string band = slurp(d / "aggregate" / "band_width.csv");
+  EXPECT_EQ(std::count(band.begin(), band.end(), '\n'), 5) << band;
+  EXPECT_NE(slurp(d / "aggregate" / "band_width_fit.json").find("\"exponent\""), std::string::npos);
+}
+
+TEST_F(Ensemble, SweepWithAnInvalidKeyOrValueFailsBeforeAnySampleStarts) {
+  std::ofstream(root_ / "badsweep.toml") << kStudy << "[sweep]\n\"contact.kapa\" = [1e4, 1e5]\n";
+  EXPECT_EQ(grains("ensemble badsweep.toml --samples 2 --out bs -q"), 2);
+  EXPECT_NE(slurp(root_ / "stderr.txt").find("unknown key 'contact.kapa'"), std::string::npos)
+      << slurp(root_ / "stderr.txt");
+  EXPECT_FALSE(fs::exists(root_ / "bs"));
+  std::ofstream(root_ / "badvalue.toml") << kStudy << "[sweep]\n\"contact.kappa\" = [1e4, -5]\n";
+  EXPECT_EQ(grains("ensemble badvalue.toml --samples 2 --out bv -q"), 2);
+  EXPECT_NE(slurp(root_ / "stderr.txt").find("sweep point 1 (contact.kappa=-5): contact.kappa = -5"),
+            std::string::npos)
+      << slurp(root_ / "stderr.txt");
+  EXPECT_FALSE(fs::exists(root_ / "bv"));
 }
 
 }  // namespace
