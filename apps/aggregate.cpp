@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "common.hpp"
 #include "grains/core/error.hpp"
 #include "io/output.hpp"
 
@@ -222,9 +223,14 @@ int aggregate(const AggregateOptions& o) {
     j.set("exponent", b).set("prefactor", c).set("points", width_of_n.size()).set("expected", -0.5);
     io::write_file_atomic(dir / "aggregate" / "band_width_fit.json", j.dump() + "\n");
   }
+  // The bands, with Debian's matplotlib; a missing Python is a warning.
+  bool ok = false;
+  const std::string plots = run_plot_script("plot_aggregate.py", dir, ok);
   if (!o.quiet) {
     std::fprintf(stderr, "grains aggregate: %zu samples, %zu table(s) in %s\n", count, written,
                  (dir / "aggregate").string().c_str());
+    std::fprintf(stderr, ok ? "grains aggregate: plots: %s\n" : "grains aggregate: warning: no plots: %s\n",
+                 plots.c_str());
   }
   return 0;
 }

@@ -4,6 +4,10 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
+#include <fstream>
+
+#include <fmt/format.h>
 
 #include "grains/core/error.hpp"
 #include "io/hdf5_sample.hpp"
@@ -102,5 +106,24 @@ io::Attributes model_attributes(const io::Study& s, const System& sys) {
           {"version", std::string(GRAINS_VERSION)}};
 }
 
+
+std::string run_plot_script(const std::string& script, const std::filesystem::path& dir, bool& ok) {
+  namespace fs = std::filesystem;
+  const char* env = std::getenv("GRAINS_PYTHON_DIR");
+  const fs::path path = fs::path(env ? env : GRAINS_PYTHON_DIR) / script;
+  const char* python = fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+  const fs::path log = dir / (script + ".log");
+  const std::string cmd =
+      fmt::format("'{}' '{}' '{}' > '{}' 2>&1", python, path.string(), dir.string(), log.string());
+  const int rc = std::system(cmd.c_str());
+  std::ifstream in(log);
+  std::string line, text;
+  while (std::getline(in, line)) text += (text.empty() ? "" : ", ") + line;
+  in.close();
+  std::error_code ec;
+  fs::remove(log, ec);
+  ok = rc == 0;
+  return ok ? text : fmt::format("{} ({})", text, cmd);
+}
 
 }  // namespace grains::app

@@ -57,4 +57,10 @@ IntegrationParams integration_params(const io::Study& s);
 // Model parameters as root attributes of sample and snapshot files.
 io::Attributes model_attributes(const io::Study& s, const System& sys);
 
+// Runs python/<script> DIR with Debian's /usr/bin/python3 (the directory of
+// the scripts from GRAINS_PYTHON_DIR if set, else the source tree's): ok is
+// its success; returns its output lines joined by ", " (the paths it wrote,
+// or what went wrong, with the command).
+std::string run_plot_script(const std::string& script, const std::filesystem::path& dir, bool& ok);
+
 }  // namespace grains::app

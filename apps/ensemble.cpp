@@ -10,6 +10,8 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cctype>
+#include <cstdlib>
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
@@ -79,6 +81,7 @@ struct Sample {
   std::string diagnosis;
   pid_t pid = 0;
   std::size_t point = 0;  // of the sweep
+  bool mine = true;       // run by this rank
 };
 
 // What a sample's directory holds: a finished run, a failed one (its
@@ -190,6 +193,62 @@ Sweep read_sweep(const std::string& file, const fs::path& base) {
   return sw;
 }
 
+// The place of this process among the ranks of a parallel launch: OpenMPI's
+// mpirun (OMPI_COMM_WORLD_RANK/SIZE), MPICH's Hydra (PMI_RANK/PMI_SIZE) or
+// Slurm's srun (SLURM_PROCID/SLURM_NTASKS). grains does not link MPI: the
+// ranks share the samples by index and meet in the output directory, which
+// must be on a file system they all see.
+struct Ranks {
+  int rank = 0, size = 1;
+  int local = 1;  // ranks on this machine (they share its cores)
+  std::string token;  // the same for every rank of one launch
+};
+
+Ranks launcher_ranks() {
+  Ranks r;
+  const auto env = [](const char* name) -> std::string {
+    const char* v = std::getenv(name);
+    return v ? v : "";
+  };
+  const std::pair<const char*, const char*> kinds[] = {
+      {"OMPI_COMM_WORLD_RANK", "OMPI_COMM_WORLD_SIZE"},
+      {"PMI_RANK", "PMI_SIZE"},
+      {"SLURM_PROCID", "SLURM_NTASKS"}};
+  for (const auto& [rank, size] : kinds) {
+    if (env(rank).empty() || env(size).empty()) continue;
+    r.rank = std::atoi(env(rank).c_str());
+    r.size = std::max(1, std::atoi(env(size).c_str()));
+    break;
+  }
+  for (const char* local : {"OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS", "SLURM_NTASKS_PER_NODE"}) {
+    if (!env(local).empty()) {
+      r.local = std::max(1, std::atoi(env(local).c_str()));
+      break;
+    }
+  }
+  r.local = std::min(r.local, r.size);
+  r.token = env("OMPI_MCA_ess_base_jobid");
+  if (r.token.empty() && !env("SLURM_JOB_ID").empty()) r.token = env("SLURM_JOB_ID") + "." + env("SLURM_STEP_ID");
+  if (r.token.empty()) r.token = "launch";
+  for (char& c : r.token) {
+    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+  }
+  return r;
+}
+
+// Waits for a file written by another rank during this launch (not a stale
+// one: not older than this process's start, less a margin).
+bool wait_for(const fs::path& file, fs::file_time_type since, double timeout_s) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!g_stop) {
+    std::error_code ec;
+    if (fs::exists(file, ec) && fs::last_write_time(file, ec) >= since) return true;
+    if (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() > timeout_s) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return false;
+}
+
 }  // namespace
 
 int ensemble(const EnsembleOptions& o) {
@@ -219,11 +278,24 @@ int ensemble(const EnsembleOptions& o) {
     }
   }
   const io::Study study = load_run_study(sweep.keys.empty() ? o.study : staging.string(), o.overrides);
-  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const Ranks ranks = launcher_ranks();
+  // This process's share of the machine's cores (ranks on one machine share them).
+  const int cores =
+      std::max(1, static_cast<int>(std::thread::hardware_concurrency()) / ranks.local);
   const int jobs = o.jobs > 0 ? o.jobs : cores;
   const int threads = std::max(1, cores / jobs);
   const std::string ident = identity(o);
-  if (fs::exists(out / "ensemble.json")) {
+  const auto since = fs::file_time_type::clock::now() - std::chrono::seconds(5);
+  const fs::path ready = out / "ranks" / fmt::format("ready_{}", ranks.token);
+  if (ranks.rank > 0) {
+    // Rank 0 checks and prepares the directory; the others wait for it.
+    fs::remove(staging);
+    if (!wait_for(ready, since, 600.0) || slurp(out / "ensemble.id") != ident) {
+      throw io::IoError(fmt::format("rank {}: {} was not prepared by rank 0 (is it on a file system "
+                                    "every rank sees?)",
+                                    ranks.rank, o.out));
+    }
+  } else if (fs::exists(out / "ensemble.json")) {
     if (!fs::exists(out / "ensemble.id") || slurp(out / "ensemble.id") != ident) {
       if (!o.force) {
         throw ParameterError(fmt::format(
@@ -241,12 +313,16 @@ int ensemble(const EnsembleOptions& o) {
     }
     fs::remove_all(out);
   }
-  fs::create_directories(out / "samples");
-  fs::create_directories(out / "logs");
-  io::write_file_atomic(out / "ensemble.id", ident);
-  if (!sweep.keys.empty()) {
-    fs::copy_file(staging, out / "study.toml", fs::copy_options::overwrite_existing);
-    fs::remove(staging);
+  if (ranks.rank == 0) {
+    fs::create_directories(out / "samples");
+    fs::create_directories(out / "logs");
+    fs::create_directories(out / "ranks");
+    io::write_file_atomic(out / "ensemble.id", ident);
+    if (!sweep.keys.empty()) {
+      fs::copy_file(staging, out / "study.toml", fs::copy_options::overwrite_existing);
+      fs::remove(staging);
+    }
+    io::write_file_atomic(ready, "");
   }
 
   // Seeds seed, seed + 1, ...: sample k is `grains run` with sample.seed = seed + k.
@@ -262,11 +338,13 @@ int ensemble(const EnsembleOptions& o) {
              fmt::format("{:0{}d}", k, width);
       s.point = p;
       s.seed = study.sample.seed + static_cast<std::int64_t>(k);
+      s.mine = samples.size() % static_cast<std::size_t>(ranks.size) == static_cast<std::size_t>(ranks.rank);
       inspect(out / "samples" / s.id, s);
       samples.push_back(std::move(s));
     }
   }
   const auto write_state = [&] {
+    if (ranks.rank > 0) return;  // (rank 0 keeps the state file)
     std::vector<io::JsonObject> rows;
     for (const Sample& s : samples) {
       io::JsonObject r;
@@ -308,24 +386,29 @@ int ensemble(const EnsembleOptions& o) {
   const auto start = std::chrono::steady_clock::now();
   std::size_t finished_now = 0;
   const auto count = [&](State st) {
-    return static_cast<std::size_t>(
-        std::count_if(samples.begin(), samples.end(), [&](const Sample& s) { return s.state == st; }));
+    return static_cast<std::size_t>(std::count_if(
+        samples.begin(), samples.end(), [&](const Sample& s) { return s.mine && s.state == st; }));
   };
+  const std::size_t mine = static_cast<std::size_t>(
+      std::count_if(samples.begin(), samples.end(), [](const Sample& s) { return s.mine; }));
   const bool tty = isatty(2) != 0;
   std::string last_line;
   const auto progress = [&](bool final) {
     if (o.quiet) return;
     const std::size_t done = count(State::done), failed = count(State::failed);
     const std::size_t running = count(State::running);
-    const std::size_t left = samples.size() - done - failed;
+    const std::size_t left = mine - done - failed;
     std::string eta = "--";
     const double el = seconds_since(start);
     // Samples finished per second by this call (jobs at a time), for what is left.
     if (finished_now > 0 && left > 0) {
       eta = fmt::format("{:.0f} s", static_cast<double>(left) * el / static_cast<double>(finished_now));
     }
-    const std::string counts = fmt::format("grains ensemble: {} samples: {} done, {} running, {} failed",
-                                           samples.size(), done, running, failed);
+    const std::string counts =
+        ranks.size > 1 ? fmt::format("grains ensemble (rank {} of {}): {} samples: {} done, {} running, {} failed",
+                                     ranks.rank, ranks.size, mine, done, running, failed)
+                       : fmt::format("grains ensemble: {} samples: {} done, {} running, {} failed",
+                                     samples.size(), done, running, failed);
     if (tty) {
       std::fprintf(stderr, "\r%s; %.0f s, ETA %s%s", counts.c_str(), el, eta.c_str(), final ? "\n" : "   ");
     } else if (counts != last_line) {  // a log: one line per change
@@ -369,7 +452,7 @@ int ensemble(const EnsembleOptions& o) {
     if (!g_stop) {
       for (Sample& s : samples) {
         if (count(State::running) >= static_cast<std::size_t>(jobs)) break;
-        if (s.state == State::pending) launch(s);
+        if (s.mine && s.state == State::pending) launch(s);
       }
     }
     if (count(State::running) != running) write_state();
@@ -407,6 +490,29 @@ int ensemble(const EnsembleOptions& o) {
     write_state();
   }
   progress(true);
+  if (ranks.size > 1) {
+    // The other ranks report to rank 0, which then sees every sample's state
+    // on disk, writes the state file and aggregates.
+    const int code = count(State::interrupted) > 0 || count(State::pending) > 0 ? 130
+                     : count(State::failed) > 0                                  ? 3
+                                                                                 : 0;
+    if (ranks.rank > 0) {
+      io::write_file_atomic(out / "ranks" / fmt::format("done_{}_{}", ranks.token, ranks.rank),
+                            std::to_string(code));
+      sigaction(SIGINT, &old_int, nullptr);
+      sigaction(SIGTERM, &old_term, nullptr);
+      return code;
+    }
+    for (int r = 1; r < ranks.size; ++r) {
+      wait_for(out / "ranks" / fmt::format("done_{}_{}", ranks.token, r), since, 1e9);
+    }
+    for (Sample& s : samples) {
+      s.mine = true;
+      if (s.state == State::interrupted || s.state == State::running) continue;
+      inspect(out / "samples" / s.id, s);
+    }
+    write_state();
+  }
   sigaction(SIGINT, &old_int, nullptr);
   sigaction(SIGTERM, &old_term, nullptr);
   for (const Sample& s : samples) {

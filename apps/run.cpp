@@ -615,19 +615,10 @@ void Runner::write_summary(const std::string& error) {
 
 // The stage plots, with Debian's matplotlib; a missing Python is a warning.
 void plot(const fs::path& out, const std::function<void(const std::string&)>& say) {
-  const char* env = std::getenv("GRAINS_PYTHON_DIR");
-  const fs::path script = fs::path(env ? env : GRAINS_PYTHON_DIR) / "plot_stage.py";
-  const char* python = fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-  const std::string cmd = fmt::format("'{}' '{}' '{}' > '{}' 2>&1", python, script.string(),
-                                      out.string(), (out / "plot.log").string());
-  const int rc = std::system(cmd.c_str());
-  std::ifstream in(out / "plot.log");
-  std::string line, text;
-  while (std::getline(in, line)) text += (text.empty() ? "" : ", ") + line;
-  std::error_code ec;
-  fs::remove(out / "plot.log", ec);
-  if (rc != 0) {
-    say(fmt::format("warning: the plots were not made ({}): {}", cmd, text));
+  bool ok = false;
+  const std::string text = run_plot_script("plot_stage.py", out, ok);
+  if (!ok) {
+    say(fmt::format("warning: the plots were not made: {}", text));
   } else if (!text.empty()) {
     say("plots: " + text);
   }

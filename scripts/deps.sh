@@ -9,9 +9,10 @@ packages=(
   libeigen3-dev libtomlplusplus-dev libcli11-dev libfmt-dev libhdf5-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy python3-matplotlib python3-h5py
+  openmpi-bin
 )
 if [[ "${1:-}" == "--with-lammps" ]]; then
-  packages+=(lammps openmpi-bin)
+  packages+=(lammps)
 fi
 
 missing=()

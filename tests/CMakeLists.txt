@@ -45,10 +45,27 @@ grains_test(regression_tests
   regression/test_ensemble.cpp
 )
 
+# `grains ensemble` under mpirun (two ranks on this machine), where OpenMPI's
+# launcher is installed (scripts/deps.sh installs it): label mpi, in the
+# default run.
+find_program(GRAINS_MPIRUN NAMES mpirun)
+if(GRAINS_MPIRUN)
+  add_executable(mpi_tests regression/test_ensemble_mpi.cpp)
+  target_link_libraries(mpi_tests PRIVATE grains_io GTest::gtest GTest::gtest_main)
+  target_include_directories(mpi_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(mpi_tests PRIVATE
+    GRAINS_BINARY="$<TARGET_FILE:grains>" GRAINS_MPIRUN="${GRAINS_MPIRUN}")
+  add_dependencies(mpi_tests grains)
+  gtest_discover_tests(mpi_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS mpi)
+endif()
+
 # The plotting script, with Debian's Python (numpy, matplotlib).
 find_program(GRAINS_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(GRAINS_SYSTEM_PYTHON)
   add_test(NAME python.plot_stage
            COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_plot_stage.py)
   set_tests_properties(python.plot_stage PROPERTIES TIMEOUT 300)
+  add_test(NAME python.plot_aggregate
+           COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_plot_aggregate.py)
+  set_tests_properties(python.plot_aggregate PROPERTIES TIMEOUT 300)
 endif()
