@@ -22,13 +22,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 struct Table {
   std::vector<std::string> columns;
   std::vector<std::vector<double>> rows;
@@ -90,7 +83,7 @@ const char* const kQuantities[] = {"q", "epsv", "z", "xs", "ec", "f2"};
 // band width; NaN if none).
 double aggregate_point(const std::vector<fs::path>& samples, const fs::path& out, int points,
                        std::size_t& written) {
-  const std::vector<std::string> kinds = stage_kinds(slurp(samples.front() / "summary.json"));
+  const std::vector<std::string> kinds = stage_kinds(read_file(samples.front() / "summary.json"));
   fs::create_directories(out);
   double band = std::numeric_limits<double>::quiet_NaN();
   for (std::size_t stage = 1; stage <= kinds.size(); ++stage) {
@@ -185,7 +178,7 @@ int aggregate(const AggregateOptions& o) {
   for (const auto& e : fs::directory_iterator(dir / "samples")) {
     const fs::path s = e.path();
     if (!fs::exists(s / "summary.json") || fs::exists(s / "checkpoint.h5")) continue;
-    if (slurp(s / "summary.json").find("\"error\"") != std::string::npos) continue;
+    if (read_file(s / "summary.json").find("\"error\"") != std::string::npos) continue;
     const std::string id = s.filename().string();
     const auto cut = id.find('_');
     groups[id.front() == 'p' && cut != std::string::npos ? id.substr(0, cut) : std::string()].push_back(s);
@@ -199,7 +192,7 @@ int aggregate(const AggregateOptions& o) {
     count += samples.size();
     const fs::path out = point.empty() ? dir / "aggregate" : dir / "aggregate" / point;
     const double w = aggregate_point(samples, out, o.points, written);
-    const double n = json_number(slurp(samples.front() / "summary.json"), "n");
+    const double n = json_number(read_file(samples.front() / "summary.json"), "n");
     band += fmt::format("{},{},{},{}\n", point.empty() ? "all" : point, n, samples.size(), w);
     if (std::isfinite(w) && w > 0.0 && n > 0.0 && samples.size() > 1) width_of_n.emplace_back(n, w);
   }

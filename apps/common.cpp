@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <iterator>
 
 #include <fmt/format.h>
 
@@ -106,6 +107,12 @@ io::Attributes model_attributes(const io::Study& s, const System& sys) {
           {"version", std::string(GRAINS_VERSION)}};
 }
 
+
+std::string read_file(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return text;
+}
 
 std::string run_plot_script(const std::string& script, const std::filesystem::path& dir, bool& ok) {
   namespace fs = std::filesystem;

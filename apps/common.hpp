@@ -57,6 +57,9 @@ IntegrationParams integration_params(const io::Study& s);
 // Model parameters as root attributes of sample and snapshot files.
 io::Attributes model_attributes(const io::Study& s, const System& sys);
 
+// The whole content of a file ("" if it cannot be read).
+std::string read_file(const std::filesystem::path& path);
+
 // Runs python/<script> DIR with Debian's /usr/bin/python3 (the directory of
 // the scripts from GRAINS_PYTHON_DIR if set, else the source tree's): ok is
 // its success; returns its output lines joined by ", " (the paths it wrote,

@@ -41,13 +41,6 @@ namespace {
 std::atomic<bool> g_stop{false};
 void on_signal(int) { g_stop = true; }
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 // The string value of "key": in a JSON text written by io::JsonObject (or "").
 std::string json_string(const std::string& json, const std::string& key) {
   const std::string pat = "\"" + key + "\": \"";
@@ -93,7 +86,7 @@ void inspect(const fs::path& dir, Sample& s) {
     return;
   }
   if (fs::exists(dir / "summary.json")) {
-    const std::string summary = slurp(dir / "summary.json");
+    const std::string summary = read_file(dir / "summary.json");
     const std::string error = json_string(summary, "error");
     if (!error.empty()) {
       s.state = State::failed;
@@ -112,7 +105,7 @@ void inspect(const fs::path& dir, Sample& s) {
 // What identifies an ensemble: the study (its text, or the built-in one) and
 // the overrides; a directory holding another one is not touched.
 std::string identity(const EnsembleOptions& o) {
-  std::string id = o.study.empty() ? std::string("(built-in default study)") : slurp(o.study);
+  std::string id = o.study.empty() ? std::string("(built-in default study)") : read_file(o.study);
   for (const std::string& s : o.overrides) id += "\n--set " + s;
   return id;
 }
@@ -290,13 +283,13 @@ int ensemble(const EnsembleOptions& o) {
   if (ranks.rank > 0) {
     // Rank 0 checks and prepares the directory; the others wait for it.
     fs::remove(staging);
-    if (!wait_for(ready, since, 600.0) || slurp(out / "ensemble.id") != ident) {
+    if (!wait_for(ready, since, 600.0) || read_file(out / "ensemble.id") != ident) {
       throw io::IoError(fmt::format("rank {}: {} was not prepared by rank 0 (is it on a file system "
                                     "every rank sees?)",
                                     ranks.rank, o.out));
     }
   } else if (fs::exists(out / "ensemble.json")) {
-    if (!fs::exists(out / "ensemble.id") || slurp(out / "ensemble.id") != ident) {
+    if (!fs::exists(out / "ensemble.id") || read_file(out / "ensemble.id") != ident) {
       if (!o.force) {
         throw ParameterError(fmt::format(
             "--out {}: holds an ensemble of another study or other --set values; use another "
@@ -475,10 +468,10 @@ int ensemble(const EnsembleOptions& o) {
         s.resume = true;
       } else {
         s.state = State::failed;
-        const std::string summary = fs::exists(dir / "summary.json") ? slurp(dir / "summary.json") : "";
+        const std::string summary = fs::exists(dir / "summary.json") ? read_file(dir / "summary.json") : "";
         s.diagnosis = json_string(summary, "error");
         if (s.diagnosis.empty()) {
-          std::string log = slurp(out / "logs" / (s.id + ".txt"));
+          std::string log = read_file(out / "logs" / (s.id + ".txt"));
           while (!log.empty() && log.back() == '\n') log.pop_back();
           s.diagnosis = log.substr(log.rfind('\n') == std::string::npos ? 0 : log.rfind('\n') + 1);
           if (s.diagnosis.empty()) s.diagnosis = fmt::format("exit code {}", code);
