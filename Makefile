@@ -3,7 +3,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo Ninja || echo "Unix Makefiles")
 
-.PHONY: deps build test run bench clean
+.PHONY: deps build test run bench figures clean
 
 deps:
 	@scripts/deps.sh
@@ -23,6 +23,9 @@ test: build
 # outputs in results/default (an earlier default run there is replaced).
 run: build
 	$(BUILD)/bin/grains run
+
+figures: build
+	scripts/figures.sh
 
 bench: build
 	$(BUILD)/bin/grains bench --sample ../shared/bench/dense_5600.txt --steps 20000 --threads 1
