@@ -15,13 +15,40 @@ start=$(date +%s)
 
 # 1. q(eps_2) of SRC for 1400 and 5600 disks.
 "$grains" ensemble "$here/examples/paper/sizes.toml" --samples 1 --out "$out/sizes" -q
-"$python" "$here/examples/paper/plot_sizes.py" "$out/sizes" "$out/fig1_sizes.png"
+"$python" "$here/examples/paper/plot_sweep.py" "$out/sizes" "$out/fig1_sizes.png" \
+  "SRC, mu = 0.5, kappa = 1e4, gamma = 1e-3"
 
 # 2. Mean ± r.m.s. bands for three sizes, the band width against N.
 "$grains" ensemble "$here/examples/paper/bands.toml" --samples 4 --out "$out/bands" -q
 cp "$out/bands/aggregate/stage1_src.png" "$out/fig2_bands.png"
 
-echo "figures: $out/fig1_sizes.png $out/fig2_bands.png ($(( $(date +%s) - start )) s)"
+# 3. The effect of kappa on one sample.
+"$grains" ensemble "$here/examples/paper/kappa.toml" --samples 1 --out "$out/kappa" -q
+"$python" "$here/examples/paper/plot_sweep.py" "$out/kappa" "$out/fig3_kappa.png" \
+  "SRC of one sample of 1400 disks, mu = 0.5, gamma = 1e-3"
+
+# 4. A SIC staircase with the static method overlaid (examples/static_vs_dynamic).
+if [ ! -f "$out/static_vs_dynamic/static_vs_dynamic.png" ]; then
+  GRAINS="$grains" PYTHON="$python" "$here/examples/static_vs_dynamic/run.sh" "$out/static_vs_dynamic" > /dev/null
+fi
+cp "$out/static_vs_dynamic/static_vs_dynamic.png" "$out/fig4_sic_static.png"
+
+# 5. Creep episodes, and 6. random-load perturbations at q = 0.2 and 0.5
+# (examples/creep.toml, examples/perturb.toml: their stage plots).
+for study in creep perturb; do
+  if [ ! -f "$out/$study/summary.json" ] || [ -f "$out/$study/checkpoint.h5" ]; then
+    if [ -f "$out/$study/checkpoint.h5" ]; then
+      "$grains" resume "$out/$study" -q
+    else
+      "$grains" run "$here/examples/$study.toml" --out "$out/$study" --force -q
+    fi
+  fi
+done
+"$python" "$here/examples/paper/plot_creep.py" "$out/creep" "$out/fig5_creep.png"
+"$python" "$here/examples/paper/plot_perturb.py" "$out/perturb" "$out/fig6_perturb.png"
+
+echo "figures in $out: fig1_sizes fig2_bands fig3_kappa fig4_sic_static fig5_creep fig6_perturb" \
+  "($(( $(date +%s) - start )) s)"
 if [ -f "$out/bands/aggregate/band_width_fit.json" ]; then
   echo "band width ~ N^b: $(grep exponent "$out/bands/aggregate/band_width_fit.json")"
 fi
