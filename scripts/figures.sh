@@ -15,7 +15,7 @@ start=$(date +%s)
 
 # 1. q(eps_2) of SRC for 1400 and 5600 disks.
 "$grains" ensemble "$here/examples/paper/sizes.toml" --samples 1 --out "$out/sizes" -q
-"$python" "$here/examples/paper/plot_sweep.py" "$out/sizes" "$out/fig1_sizes.png" \
+"$python" "$here/examples/paper/figures.py" sweep "$out/sizes" "$out/fig1_sizes.png" \
   "SRC, mu = 0.5, kappa = 1e4, gamma = 1e-3"
 
 # 2. Mean ± r.m.s. bands for three sizes, the band width against N.
@@ -24,7 +24,7 @@ cp "$out/bands/aggregate/stage1_src.png" "$out/fig2_bands.png"
 
 # 3. The effect of kappa on one sample.
 "$grains" ensemble "$here/examples/paper/kappa.toml" --samples 1 --out "$out/kappa" -q
-"$python" "$here/examples/paper/plot_sweep.py" "$out/kappa" "$out/fig3_kappa.png" \
+"$python" "$here/examples/paper/figures.py" sweep "$out/kappa" "$out/fig3_kappa.png" \
   "SRC of one sample of 1400 disks, mu = 0.5, gamma = 1e-3"
 
 # 4. A SIC staircase with the static method overlaid (examples/static_vs_dynamic).
@@ -44,8 +44,8 @@ for study in creep perturb; do
     fi
   fi
 done
-"$python" "$here/examples/paper/plot_creep.py" "$out/creep" "$out/fig5_creep.png"
-"$python" "$here/examples/paper/plot_perturb.py" "$out/perturb" "$out/fig6_perturb.png"
+"$python" "$here/examples/paper/figures.py" creep "$out/creep" "$out/fig5_creep.png"
+"$python" "$here/examples/paper/figures.py" perturb "$out/perturb" "$out/fig6_perturb.png"
 
 echo "figures in $out: fig1_sizes fig2_bands fig3_kappa fig4_sic_static fig5_creep fig6_perturb" \
   "($(( $(date +%s) - start )) s)"
