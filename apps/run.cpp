@@ -174,13 +174,13 @@ class Runner final : public StageObserver {
     ++states_written_;
     states_->row(stage_row(walls(), {static_cast<double>(stage_ + 1)}, m, ref_,
                            {static_cast<double>(i.relax_steps), q_target, 1.0,
-                            static_cast<double>(i.iterations),
-                            static_cast<double>(i.sliding), static_cast<double>(i.to_sliding),
-                            static_cast<double>(i.to_elastic), static_cast<double>(i.opened),
-                            static_cast<double>(i.closed), static_cast<double>(i.substeps),
-                            static_cast<double>(i.corrections), i.imbalance,
-                            static_cast<double>(i.negative_modes), i.min_pivot,
-                            static_cast<double>(i.frozen)}));
+                            static_cast<double>(i.step.iterations),
+                            static_cast<double>(i.step.sliding), static_cast<double>(i.step.to_sliding),
+                            static_cast<double>(i.step.to_elastic), static_cast<double>(i.step.opened),
+                            static_cast<double>(i.step.closed), static_cast<double>(i.step.substeps),
+                            static_cast<double>(i.step.corrections), i.step.imbalance,
+                            static_cast<double>(i.stability.negative), i.stability.min_pivot,
+                            static_cast<double>(i.step.frozen)}));
   }
   void creep(const Measurements& m, std::uint64_t episode, double t_creep) override {
     creep_->row(stage_row(walls(), {static_cast<double>(stage_ + 1), static_cast<double>(episode), t_creep},

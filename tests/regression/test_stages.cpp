@@ -246,7 +246,7 @@ TEST_F(Stages, StaticStageIncrementIsAnEquilibriumState) {
   ASSERT_EQ(rec.statics.size(), 1u);
   EXPECT_TRUE(is_equilibrium(rec.states[0], spec.tol)) << rec.states[0].fmax;
   EXPECT_NEAR(rec.states[0].q, 0.02, 3e-4);
-  EXPECT_GE(rec.statics[0].iterations, 1);
+  EXPECT_GE(rec.statics[0].step.iterations, 1);
   EXPECT_GT(strains(rec.states[0].l1, rec.states[0].l2, ref).eps2, 0.0);
 }
 
@@ -286,7 +286,7 @@ TEST_F(Stages, StaticUnloadingIsSteeperThanLoading) {
   ASSERT_EQ(run(*sys, load, ref, rl, pl), StageStatus::done);
   ASSERT_TRUE(pl.range_end.empty()) << pl.range_end;
   ASSERT_EQ(rl.states.size(), 10u);
-  EXPECT_GT(rl.statics.back().sliding, 0u);  // the loading made contacts slide
+  EXPECT_GT(rl.statics.back().step.sliding, 0u);  // the loading made contacts slide
   StageSpec unload = load;
   unload.dq = -0.02;
   unload.q_end = 0.1;
@@ -301,7 +301,7 @@ TEST_F(Stages, StaticUnloadingIsSteeperThanLoading) {
   ASSERT_GT(de_load, 0.0);
   ASSERT_GT(de_unload, 0.0);
   EXPECT_GT(0.02 / de_unload, 1.02 * (0.02 / de_load));
-  EXPECT_LT(ru.statics.front().sliding, rl.statics.back().sliding);
+  EXPECT_LT(ru.statics.front().step.sliding, rl.statics.back().step.sliding);
   for (const auto* rec : {&rl, &ru}) {
     for (std::size_t k = 0; k < rec->states.size(); ++k) {
       EXPECT_TRUE(is_equilibrium(rec->states[k], load.tol)) << k << ": " << rec->states[k].fmax;

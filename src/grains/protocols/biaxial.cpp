@@ -541,19 +541,9 @@ StageStatus Runner::static_method() {
     pr_.last_deps2 = deps2;
     ++pr_.state;
     StaticStateInfo info;
-    info.iterations = inc.iterations;
-    info.substeps = inc.substeps;
-    info.corrections = inc.corrections;
-    info.sliding = inc.sliding;
-    info.to_sliding = inc.to_sliding;
-    info.to_elastic = inc.to_elastic;
-    info.opened = inc.opened;
-    info.closed = inc.closed;
-    info.imbalance = inc.imbalance;
+    info.step = inc;
     info.relax_steps = polish;
-    info.frozen = inc.frozen;
-    info.negative_modes = stab.negative;
-    info.min_pivot = stab.min_pivot;
+    info.stability = stab;
     obs_.static_state(mm, pr_.q_target, info);
     obs_.series(mm);
     if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {

@@ -18,6 +18,7 @@
 
 #include "grains/analysis.hpp"
 #include "grains/params.hpp"
+#include "grains/static/increment.hpp"
 
 namespace grains {
 
@@ -105,15 +106,9 @@ struct StageProgress {
 
 // Diagnostics of one static increment, reported with its state.
 struct StaticStateInfo {
-  int iterations = 0;             // solves, all parts together
-  std::size_t substeps = 0;       // parts (the increment is cut at each status change)
-  int corrections = 0;            // of them, at constant load
-  std::size_t sliding = 0, to_sliding = 0, to_elastic = 0, opened = 0, closed = 0;
-  double imbalance = 0.0;         // largest out-of-balance force left / mean normal force
-  std::size_t frozen = 0;         // contacts left in a status after changing back and forth
+  IncrementResult step;           // the load step: solves, parts, status changes, imbalance
   std::uint64_t relax_steps = 0;  // dynamic steps that relaxed what the static solve left
-  std::size_t negative_modes = 0; // eigenvalues <= 0 of the symmetric part of the stiffness
-  double min_pivot = 0.0;         // its smallest LDL pivot (grain block) / the largest
+  Stability stability;            // of the symmetric part of the stiffness at the state
 };
 
 // What a stage reports; the driver writes files. Measurements carry the cell

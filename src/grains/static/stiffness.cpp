@@ -173,22 +173,31 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
   for (std::size_t k = 0; k < also.size(); ++k) settling[k] = also[k];
   std::vector<double> dx(g.size()), dy(g.size());
   std::vector<std::uint32_t> count(g.size()), wall_degree(g.size(), 0);
-  const auto wall_distance = [&](std::size_t k, int w) {
-    const double pos = wall_axis(w) == 0 ? cell.length[0] * g.sx[k] : cell.length[1] * g.sy[k];
-    return wall_sign(w) * (pos - cell.wall[w].position);
-  };
-  for (int pass = 0; pass < passes; ++pass) {
-    ci.clear();
-    cj.clear();
+  // f(i, j, r, d, h) for every listed pair that overlaps (branch r, length d,
+  // overlap h = R_i + R_j - d > 0).
+  const auto for_each_overlap = [&](auto&& f) {
     for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
       for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
         const Vec2 r = sys.branch(i, p);
         const double rs = g.radius[i] + g.radius[pl.j[p]];
         if (dot(r, r) >= rs * rs) continue;
-        ci.push_back(i);
-        cj.push_back(pl.j[p]);
+        const double d = std::sqrt(dot(r, r));
+        f(i, pl.j[p], r, d, rs - d);
       }
     }
+  };
+  const auto wall_distance = [&](std::size_t k, int w) {
+    const double pos = wall_axis(w) == 0 ? cell.length[0] * g.sx[k] : cell.length[1] * g.sy[k];
+    return wall_sign(w) * (pos - cell.wall[w].position);
+  };
+  const auto wall_overlap = [&](std::size_t k, int w) { return g.radius[k] - wall_distance(k, w); };
+  for (int pass = 0; pass < passes; ++pass) {
+    ci.clear();
+    cj.clear();
+    for_each_overlap([&](std::uint32_t i, std::uint32_t j, Vec2, double, double) {
+      ci.push_back(i);
+      cj.push_back(j);
+    });
     // A grain once being settled stays so (pushed off one grain onto two, it
     // is not held by them: it is caught in a cage that the next passes may
     // find room in).
@@ -209,36 +218,28 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     std::fill(dx.begin(), dx.end(), 0.0);
     std::fill(dy.begin(), dy.end(), 0.0);
     std::fill(count.begin(), count.end(), 0u);
-    for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
-      for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
-        const std::uint32_t j = pl.j[p];
-        if (!settling[i] && !settling[j]) continue;
-        const Vec2 r = sys.branch(i, p);
-        const double rs = g.radius[i] + g.radius[j];
-        if (dot(r, r) >= rs * rs) continue;
-        const double d = std::sqrt(dot(r, r));
-        // Just beyond touching: the pair is a gap afterwards.
-        const double h = rs - d;
-        const double push = h * (1.0 + 1e-6);
-        const Vec2 n = (1.0 / d) * r;
-        const double wi = settling[i] ? (settling[j] ? 0.5 : 1.0) : 0.0;
-        if (wi > 0.0) {
-          dx[i] -= wi * push * n.x;
-          dy[i] -= wi * push * n.y;
-          ++count[i];
-        }
-        if (wi < 1.0) {
-          dx[j] += (1.0 - wi) * push * n.x;
-          dy[j] += (1.0 - wi) * push * n.y;
-          ++count[j];
-        }
-        moved = moved || h > 1e-12 * rs;  // (not for overlaps within rounding)
+    for_each_overlap([&](std::uint32_t i, std::uint32_t j, Vec2 r, double d, double h) {
+      if (!settling[i] && !settling[j]) return;
+      // Just beyond touching: the pair is a gap afterwards.
+      const double push = h * (1.0 + 1e-6);
+      const Vec2 n = (1.0 / d) * r;
+      const double wi = settling[i] ? (settling[j] ? 0.5 : 1.0) : 0.0;
+      if (wi > 0.0) {
+        dx[i] -= wi * push * n.x;
+        dy[i] -= wi * push * n.y;
+        ++count[i];
       }
-    }
+      if (wi < 1.0) {
+        dx[j] += (1.0 - wi) * push * n.x;
+        dy[j] += (1.0 - wi) * push * n.y;
+        ++count[j];
+      }
+      moved = moved || h > 1e-12 * (g.radius[i] + g.radius[j]);  // (not within rounding)
+    });
     for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
       if (!settling[k]) continue;
       for (int w = 0; w < 4; ++w) {
-        const double h = g.radius[k] - wall_distance(k, w);
+        const double h = wall_overlap(k, w);
         if (h <= 0.0) continue;
         const double push = wall_sign(w) * h * (1.0 + 1e-6);  // along the inward normal
         (wall_axis(w) == 0 ? dx[k] : dy[k]) += push;
@@ -257,16 +258,12 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
   // grain still is pushed off it outright, grain by grain.
   for (int pass = 0; pass < passes; ++pass) {
     std::fill(count.begin(), count.end(), 0u);
-    for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
-      for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
-        const Vec2 r = sys.branch(i, p);
-        const double rs = g.radius[i] + g.radius[pl.j[p]];
-        if (dot(r, r) < rs * rs && rs - std::sqrt(dot(r, r)) > 1e-12 * rs) {
-          ++count[i];
-          ++count[pl.j[p]];
-        }
+    for_each_overlap([&](std::uint32_t i, std::uint32_t j, Vec2, double, double h) {
+      if (h > 1e-12 * (g.radius[i] + g.radius[j])) {
+        ++count[i];
+        ++count[j];
       }
-    }
+    });
     for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
       for (int w = 0; w < 4; ++w) count[k] += wall_distance(k, w) < g.radius[k] * (1.0 - 1e-12);
     }
@@ -274,32 +271,24 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
       if (count[k] != 1) continue;
       for (int w = 0; w < 4; ++w) {
-        const double h = g.radius[k] - wall_distance(k, w);
+        const double h = wall_overlap(k, w);
         if (h <= 1e-12 * g.radius[k]) continue;
         const double push = wall_sign(w) * h * (1.0 + 1e-6);
         (wall_axis(w) == 0 ? g.sx[k] : g.sy[k]) += push / cell.length[wall_axis(w)];
         moved = true;
       }
     }
-    for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
-      for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
-        const std::uint32_t j = pl.j[p];
-        const Vec2 r = sys.branch(i, p);
-        const double rs = g.radius[i] + g.radius[j];
-        if (dot(r, r) >= rs * rs || (count[i] != 1 && count[j] != 1)) continue;
-        const double d = std::sqrt(dot(r, r));
-        const double h = rs - d;
-        if (h <= 1e-12 * rs) continue;
-        const Vec2 n = (1.0 / d) * r;
-        const double wi = count[i] == 1 ? (count[j] == 1 ? 0.5 : 1.0) : 0.0;
-        const double push = h * (1.0 + 1e-6);
-        g.sx[i] -= wi * push * n.x / cell.length[0];
-        g.sy[i] -= wi * push * n.y / cell.length[1];
-        g.sx[j] += (1.0 - wi) * push * n.x / cell.length[0];
-        g.sy[j] += (1.0 - wi) * push * n.y / cell.length[1];
-        moved = true;
-      }
-    }
+    for_each_overlap([&](std::uint32_t i, std::uint32_t j, Vec2 r, double d, double h) {
+      if ((count[i] != 1 && count[j] != 1) || h <= 1e-12 * (g.radius[i] + g.radius[j])) return;
+      const Vec2 n = (1.0 / d) * r;
+      const double wi = count[i] == 1 ? (count[j] == 1 ? 0.5 : 1.0) : 0.0;
+      const double push = h * (1.0 + 1e-6);
+      g.sx[i] -= wi * push * n.x / cell.length[0];
+      g.sy[i] -= wi * push * n.y / cell.length[1];
+      g.sx[j] += (1.0 - wi) * push * n.x / cell.length[0];
+      g.sy[j] += (1.0 - wi) * push * n.y / cell.length[1];
+      moved = true;
+    });
     if (!moved) return;
   }
 }
