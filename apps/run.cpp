@@ -546,7 +546,15 @@ int Runner::stages() {
       q1_ = pr_.q_target;
       say(range_end_);
     }
-    if (pr_.no_equilibrium) {
+    if (pr_.no_equilibrium && spec.kind != StageKind::sic) {
+      no_equilibrium_ = fmt::format(
+          "stage {} ({}): creep episode {} flows: the sample strained by more than {} under the "
+          "held stresses (q = {:.6g}; now eps2 = {:.6g}, measured q = {:.6g}, fmax = {:.3g} aP): "
+          "creep that goes on, the sample fails under this load, the stage and the study end here",
+          stage_ + 1, to_string(spec.kind), pr_.episode, spec.max_strain_per_state,
+          pr_.hold[1] / pr_.hold[0] - 1.0, e.eps2, m.q, m.fmax);
+      say(no_equilibrium_);
+    } else if (pr_.no_equilibrium) {
       no_equilibrium_ = fmt::format(
           "stage {} (sic): no equilibrium at q = {:.6g} (within {} steps, or the state strained "
           "by more than {}; last equilibrium q = {:.6g}; now fmax = {:.3g} aP, stress error "

@@ -298,9 +298,9 @@ const std::vector<StageKey>& stage_key_table() {
                                      "stresses controlled as force / current face length (cauchy) "
                                      "or / initial face length (nominal)"),
       stage_real<&C::max_strain_per_state>(
-          "max_strain_per_state", open(0), closed(1), "sic", "",
-          "a state whose eps_1 or eps_2 changes by more is flowing: the sample fails, the stage "
-          "and the study end there"),
+          "max_strain_per_state", open(0), closed(1), "src sic creep", "",
+          "a SIC state or creep episode whose eps_1 or eps_2 changes by more is flowing: the "
+          "sample fails, the stage and the study end there"),
       stage_int<&C::snapshot_every>("snapshot_every", 0, 1000000000000, "sic perturb static",
                                     "a snapshot every that many states or repeats; 0: none"),
       stage_int<&C::max_status_iterations>(

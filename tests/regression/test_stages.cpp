@@ -362,12 +362,16 @@ TEST_F(Stages, CreepEpisodeInsideSrcEndsInEquilibriumAtTheHeldStress) {
   spec.kind = StageKind::src;
   spec.gamma = 1e-3;
   spec.eps2_max = 0.004;
-  spec.creep_at = {0.002};
+  // The first episode creeps from 0.002 to about 0.003: 0.0025 is skipped,
+  // 0.0035 starts the second episode.
+  spec.creep_at = {0.002, 0.0025, 0.0035};
   spec.record_every = 200;
   Recorder rec;
   StageProgress pr;
   ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
-  ASSERT_EQ(rec.states.size(), 1u);  // the end of the episode
+  ASSERT_EQ(rec.states.size(), 2u);  // the ends of the two episodes
+  EXPECT_EQ(pr.episode, 2u);
+  EXPECT_FALSE(pr.no_equilibrium);
   ASSERT_GT(rec.creeps.size(), 2u);
   const double held = rec.creeps.front().sigma2;
   const Measurements& end = rec.states.front();
@@ -376,8 +380,39 @@ TEST_F(Stages, CreepEpisodeInsideSrcEndsInEquilibriumAtTheHeldStress) {
   EXPECT_NEAR(end.sigma1, 1.0, 1e-4);
   // eps_2 crept past the value where the episode started, then SRC went on.
   EXPECT_GT(strains(end.l1, end.l2, ref).eps2, 0.002);
+  EXPECT_GT(strains(end.l1, end.l2, ref).eps2, 0.0025);
   EXPECT_GE(strains(rec.rows.back().l1, rec.rows.back().l2, ref).eps2, 0.004);
   EXPECT_EQ(rec.snapshots.front(), "creep_1");
+  EXPECT_EQ(rec.snapshots[1], "creep_2");
+}
+
+// The second regime: an episode that strains by more than max_strain_per_state
+// flows. A tiny threshold makes the episode above (which creeps by more than
+// 1e-5 before its equilibrium) a flowing one: the stage ends, flagged, with
+// no equilibrium state, and SRC does not go on.
+TEST_F(Stages, CreepEpisodeBeyondTheStrainLimitFlowsAndEndsTheStage) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::src;
+  spec.gamma = 1e-3;
+  spec.eps2_max = 0.004;
+  spec.creep_at = {0.002, 0.003};
+  spec.max_strain_per_state = 1e-5;
+  spec.record_every = 200;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  EXPECT_TRUE(pr.no_equilibrium);
+  EXPECT_EQ(pr.episode, 1u);
+  EXPECT_TRUE(rec.states.empty());
+  ASSERT_GT(rec.creeps.size(), 1u);
+  const double e0 = strains(rec.creeps.front().l1, rec.creeps.front().l2, ref).eps2;
+  const double e1 = strains(rec.creeps.back().l1, rec.creeps.back().l2, ref).eps2;
+  EXPECT_GT(e1 - e0, 1e-5);
+  EXPECT_LT(e1, 0.004);  // SRC did not go on
+  EXPECT_EQ(rec.snapshots, std::vector<std::string>{"end"});
 }
 
 TEST_F(Stages, PerturbationWithoutForceChangesNothing) {

@@ -238,7 +238,8 @@ class Runner {
 
  private:
   void start_episode();
-  bool episode_check();  // true when the episode ended in equilibrium
+  enum class Episode { going, equilibrium, flowing };
+  Episode episode_check();
 
   System& sys_;
   const StageSpec& s_;
@@ -255,25 +256,40 @@ void Runner::start_episode() {
   pr_.in_state = true;
   pr_.state_steps = 0;
   pr_.episode_t0 = sys_.time();
+  const Strains e = eps();
+  pr_.eps_state[0] = e.eps1;
+  pr_.eps_state[1] = e.eps2;
+  pr_.eps_state[2] = e.epsv;
   obs_.creep(mm, pr_.episode, 0.0);
 }
 
-bool Runner::episode_check() {
+// An episode ends in equilibrium (creep that stops), or flows: its strain since
+// the start exceeds max_strain_per_state (creep that goes on; the sample fails
+// under the held stresses, progress.no_equilibrium is set).
+Runner::Episode Runner::episode_check() {
   const double t = sys_.time() - pr_.episode_t0;
   if (pr_.state_steps % s_.record_every == 0) obs_.creep(m(), pr_.episode, t);
-  if (pr_.state_steps % s_.check_every != 0) return false;
+  if (pr_.state_steps % s_.check_every != 0) return Episode::going;
   Measurements mm;
-  if (equilibrium(mm)) {
+  const bool balanced = equilibrium(mm);
+  const Strains e = eps();
+  const bool flowing = std::abs(e.eps1 - pr_.eps_state[0]) > s_.max_strain_per_state ||
+                       std::abs(e.eps2 - pr_.eps_state[1]) > s_.max_strain_per_state;
+  if (balanced || flowing) {
     if (pr_.state_steps % s_.record_every != 0) obs_.creep(mm, pr_.episode, t);
+    pr_.in_state = false;
+    if (flowing && !balanced) {
+      pr_.no_equilibrium = true;
+      return Episode::flowing;
+    }
     obs_.state(mm, pr_.state_steps, kNaN);
     obs_.snapshot("creep_" + std::to_string(pr_.episode));
-    pr_.in_state = false;
-    return true;
+    return Episode::equilibrium;
   }
   if (pr_.state_steps >= s_.max_steps_per_state) {
     no_equilibrium(sys_, s_, name_, "creep episode " + std::to_string(pr_.episode), mm);
   }
-  return false;
+  return Episode::going;
 }
 
 StageStatus Runner::src() {
@@ -306,8 +322,17 @@ StageStatus Runner::src() {
       }
     }
     step();
-    if (pr_.in_state && episode_check()) {
-      ++pr_.next_creep;
+    const Episode ep = pr_.in_state ? episode_check() : Episode::going;
+    if (ep == Episode::flowing) {
+      finish();
+      return StageStatus::done;
+    }
+    if (ep == Episode::equilibrium) {
+      // Values the episode's creep has passed are skipped: SRC never reaches them.
+      const double e2 = eps().eps2;
+      do {
+        ++pr_.next_creep;
+      } while (pr_.next_creep < s_.creep_at.size() && s_.creep_at[pr_.next_creep] <= e2);
       if (!s_.resume_after_creep) {
         finish();
         return StageStatus::done;
@@ -381,7 +406,7 @@ StageStatus Runner::creep() {
   }
   for (;;) {
     step();
-    if (episode_check()) {
+    if (episode_check() != Episode::going) {
       finish();
       return StageStatus::done;
     }

@@ -60,8 +60,9 @@ struct StageSpec {
   double dq = 0.01;                   // negative: unloading
   double q_end = 0.5;                 // q_max (dq > 0) or q_min (dq < 0)
   StressMeasure stress_measure = StressMeasure::cauchy;
-  // A SIC state whose strain increment exceeds this is flowing: the sample
-  // fails under that load, and the stage ends as if equilibrium were missed.
+  // A SIC state or a creep episode whose strain increment exceeds this is
+  // flowing: the sample fails under that load, and the stage ends with
+  // progress.no_equilibrium set (for creep: the regime of creep that goes on).
   double max_strain_per_state = 0.05;
   std::uint64_t snapshot_every = 0;   // states (sic) or repeats (perturb); 0: none
   // static (SPEC 8; uses dq, q_end, snapshot_every, tol): status iterations
@@ -96,8 +97,10 @@ struct StageProgress {
   double eps_stage[3] = {0, 0, 0};  // strains at the stage start (perturb)
   double eps_state[3] = {0, 0, 0};  // strains at the start of the repeat
   bool relaxing = false;          // perturb: forces removed, final equilibrium
-  // SIC: a state missed equilibrium within max_steps_per_state: the end of the
-  // sample's stability range under stress control (the stage ended there).
+  // SIC: a state missed equilibrium within max_steps_per_state or flowed;
+  // creep: an episode flowed (strained by more than max_strain_per_state).
+  // The end of the sample's stability range under stress control (the stage
+  // ended there).
   bool no_equilibrium = false;
   // static: the end of the stability range, its reason, the last increment's |Δeps_2|
   std::string range_end;
@@ -138,7 +141,8 @@ enum class StageStatus { done, interrupted };
 // Runs (or continues) one stage. q_prev: the last SIC target of an earlier
 // stage (NaN if none), where a SIC stage starts its staircase. Throws
 // SimulationError on instability, or when a creep episode or perturbation
-// misses equilibrium; a SIC state that misses it ends the stage with
+// misses equilibrium within max_steps_per_state; a SIC state that misses it,
+// or a SIC state or creep episode that flows, ends the stage with
 // progress.no_equilibrium set (the sample fails under that load).
 StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& name,
                       const Reference& ref, double q_prev, StageProgress& progress,
