@@ -65,7 +65,7 @@ target_include_directories(grains_io PUBLIC src ${HDF5_INCLUDE_DIRS})
 target_link_libraries(grains_io PUBLIC grains_core fmt::fmt PkgConfig::TOMLPP ${HDF5_C_LIBRARIES})
 target_compile_options(grains_io PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
 
-add_executable(grains apps/grains.cpp apps/commands.cpp apps/common.cpp apps/run.cpp apps/ensemble.cpp apps/aggregate.cpp)
+add_executable(grains apps/grains.cpp apps/commands.cpp apps/common.cpp apps/run.cpp apps/ensemble.cpp apps/aggregate.cpp apps/render.cpp)
 target_link_libraries(grains PRIVATE grains_io CLI11::CLI11)
 target_compile_options(grains PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
 target_compile_definitions(grains PRIVATE GRAINS_PYTHON_DIR="${PROJECT_SOURCE_DIR}/python")

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "io/config.hpp"
+#include "render.hpp"
 
 namespace grains::app {
 
@@ -70,6 +71,15 @@ struct AggregateOptions {
   bool quiet = false;
 };
 int aggregate(const AggregateOptions& o);
+
+struct RenderCommandOptions {
+  std::string file;     // sample or snapshot (.h5)
+  std::string out;      // picture (.png, .svg, .pdf); empty: the file's name with .png
+  RenderOptions picture;
+  bool force = false;   // replace an existing picture
+  bool quiet = false;
+};
+int render(const RenderCommandOptions& o);
 
 struct ResumeOptions {
   std::string dir;

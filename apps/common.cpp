@@ -99,6 +99,7 @@ io::Attributes model_attributes(const io::Study& s, const System& sys) {
           {"mu", s.contact.mu},
           {"zeta", s.contact.zeta},
           {"lever_arm", s.contact.lever_arm},
+          {"wall_mu", s.contact.wall_mu},
           {"pressure", s.preparation.pressure},
           {"mu_prep", s.preparation.mu},
           {"dt", sys.dt()},
@@ -114,14 +115,32 @@ std::string read_file(const std::filesystem::path& path) {
   return text;
 }
 
-std::string run_plot_script(const std::string& script, const std::filesystem::path& dir, bool& ok) {
+std::string run_python(const std::string& script, const std::vector<std::string>& args,
+                       const std::filesystem::path& log_dir, bool& ok) {
   namespace fs = std::filesystem;
   const char* env = std::getenv("GRAINS_PYTHON_DIR");
   const fs::path path = fs::path(env ? env : GRAINS_PYTHON_DIR) / script;
   const char* python = fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-  const fs::path log = dir / (script + ".log");
-  const std::string cmd =
-      fmt::format("'{}' '{}' '{}' > '{}' 2>&1", python, path.string(), dir.string(), log.string());
+  const fs::path log = log_dir / fmt::format("{}.{}.log", script, ::getpid());
+  std::string cmd;
+  auto add = [&cmd](const std::string& a) {  // one shell word, single-quoted
+    if (!cmd.empty()) cmd.push_back(' ');
+    cmd.push_back('\'');
+    for (char c : a) {
+      if (c == '\'') {
+        cmd.append("'\\''");
+      } else {
+        cmd.push_back(c);
+      }
+    }
+    cmd.push_back('\'');
+  };
+  add(python);
+  add(path.string());
+  for (const std::string& a : args) add(a);
+  cmd.append(" > ");
+  add(log.string());
+  cmd.append(" 2>&1");
   const int rc = std::system(cmd.c_str());
   std::ifstream in(log);
   std::string line, text;
@@ -131,6 +150,10 @@ std::string run_plot_script(const std::string& script, const std::filesystem::pa
   fs::remove(log, ec);
   ok = rc == 0;
   return ok ? text : fmt::format("{} ({})", text, cmd);
+}
+
+std::string run_plot_script(const std::string& script, const std::filesystem::path& dir, bool& ok) {
+  return run_python(script, {dir.string()}, dir, ok);
 }
 
 }  // namespace grains::app

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "grains/params.hpp"
 #include "grains/protocols/preparation.hpp"
@@ -65,5 +66,9 @@ std::string read_file(const std::filesystem::path& path);
 // its success; returns its output lines joined by ", " (the paths it wrote,
 // or what went wrong, with the command).
 std::string run_plot_script(const std::string& script, const std::filesystem::path& dir, bool& ok);
+// The same with any arguments (each quoted for the shell); its output is
+// collected in log_dir, then removed.
+std::string run_python(const std::string& script, const std::vector<std::string>& args,
+                       const std::filesystem::path& log_dir, bool& ok);
 
 }  // namespace grains::app

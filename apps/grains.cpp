@@ -65,6 +65,23 @@ int main(int argc, char** argv) {
   cmd_agg->add_option("--points", agg.points, "values of eps_2 on the common grid")->default_val(201);
   cmd_agg->add_flag("--quiet,-q", agg.quiet, "no message");
 
+  grains::app::RenderCommandOptions rend;
+  auto* cmd_render = app.add_subcommand(
+      "render", "picture of a sample or snapshot: disks, force network, sliding contacts, rattlers");
+  cmd_render->add_option("file", rend.file, "sample or snapshot file (.h5)")->required();
+  cmd_render->add_option("--out,-o", rend.out,
+                         "picture: .png, .svg or .pdf (default: the file's name with .png)");
+  cmd_render->add_option("--color-by", rend.picture.color_by,
+                         "force (the contacts by normal force), rotation (the disks by their "
+                         "rotation angle), velocity (the disks by their speed) or none")
+      ->default_val("force");
+  cmd_render->add_flag("--no-contacts", [&rend](std::int64_t) { rend.picture.contacts = false; },
+                       "disks only");
+  cmd_render->add_option("--size", rend.picture.size,
+                         "W or WxH in pixels (default 1000 wide, the height from the cell)");
+  cmd_render->add_flag("--force", rend.force, "replace an existing picture");
+  cmd_render->add_flag("--quiet,-q", rend.quiet, "no summary line");
+
   grains::app::BenchOptions bench;
   auto* cmd_bench = app.add_subcommand("bench", "throughput benchmark of shared/bench/README.md");
   cmd_bench->add_option("--sample", bench.sample, "packing (.txt: 'Lx Ly' then 'x y d' lines, or .h5)")->required();
@@ -85,6 +102,7 @@ int main(int argc, char** argv) {
     if (*cmd_resume) return grains::app::resume(resume);
     if (*cmd_bench) return grains::app::bench(bench);
     if (*cmd_agg) return grains::app::aggregate(agg);
+    if (*cmd_render) return grains::app::render(rend);
     if (*cmd_ens) {
       ens.program = std::filesystem::canonical("/proc/self/exe").string();
       return grains::app::ensemble(ens);

@@ -23,6 +23,7 @@
 
 #include "commands.hpp"
 #include "common.hpp"
+#include "render.hpp"
 #include "grains/analysis.hpp"
 #include "grains/core/error.hpp"
 #include "grains/protocols/biaxial.hpp"
@@ -336,15 +337,10 @@ void Runner::write_snapshot(const std::string& name) {
   // VTK: grains in id order, contacts between ids, rattlers from the network.
   const Grains& g = sys_->grains();
   const ContactData cd = contact_data(*sys_);
-  std::vector<std::uint32_t> ci, cj;
-  for (std::size_t c = 0; c < cd.i.size(); ++c) {
-    if (cd.fn_el[c] > 0.0) {
-      ci.push_back(g.id[cd.i[c]]);
-      cj.push_back(g.id[cd.j[c]]);
-    }
-  }
+  const std::vector<std::uint8_t> internal = state_rattlers(*sys_, cd, wall_contact_data(*sys_));
   const std::size_t n = g.size();
-  const std::vector<std::uint8_t> rattler = find_rattlers(n, ci, cj);
+  std::vector<std::uint8_t> rattler(n);
+  for (std::size_t k = 0; k < n; ++k) rattler[g.id[k]] = internal[k];
   io::VtkGrains vg;
   vg.lx = st.lx;
   vg.ly = st.ly;
@@ -632,12 +628,39 @@ void plot(const fs::path& out, const std::function<void(const std::string&)>& sa
   }
 }
 
+// A picture of every snapshot (snapshots/<name>.png), drawn by python/render.py.
+void render_snapshots(const fs::path& out, const std::function<void(const std::string&)>& say) {
+  std::vector<std::pair<fs::path, fs::path>> jobs;
+  if (fs::is_directory(out / "snapshots")) {
+    for (const auto& e : fs::directory_iterator(out / "snapshots")) {
+      if (e.path().extension() == ".h5") {
+        jobs.emplace_back(e.path(), fs::path(e.path()).replace_extension(".png"));
+      }
+    }
+  }
+  std::sort(jobs.begin(), jobs.end());
+  if (jobs.empty()) return;
+  bool ok = false;
+  std::string text;
+  try {
+    text = render_pictures(jobs, RenderOptions{}, ok);
+  } catch (const std::exception& e) {
+    text = e.what();
+  }
+  if (!ok) {
+    say(fmt::format("warning: the pictures of the snapshots were not drawn: {}", text));
+  } else {
+    say(fmt::format("pictures: {} in {}", jobs.size(), (out / "snapshots").string()));
+  }
+}
+
 int Runner::finish() {
   for (auto* w : {&series_, &states_, &creep_, &perturb_}) {
     if (*w) (*w)->close();
   }
   write_summary("");
   plot(out_, [this](const std::string& s) { say(s); });
+  render_snapshots(out_, [this](const std::string& s) { say(s); });
   std::error_code ec;
   fs::remove(out_ / "checkpoint.h5", ec);
   say(fmt::format("done in {:.1f} s; outputs in {}", wall_before_ + seconds_since(t0_),

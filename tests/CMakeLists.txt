@@ -43,6 +43,7 @@ grains_test(regression_tests
   regression/test_stages.cpp
   regression/test_run.cpp
   regression/test_ensemble.cpp
+  regression/test_render.cpp
 )
 
 # `grains ensemble` under mpirun (two ranks on this machine), where OpenMPI's
@@ -59,7 +60,7 @@ if(GRAINS_MPIRUN)
   gtest_discover_tests(mpi_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS mpi)
 endif()
 
-# The plotting script, with Debian's Python (numpy, matplotlib).
+# The plotting and rendering scripts, with Debian's Python (numpy, matplotlib).
 find_program(GRAINS_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(GRAINS_SYSTEM_PYTHON)
   add_test(NAME python.plot_stage
@@ -68,4 +69,7 @@ if(GRAINS_SYSTEM_PYTHON)
   add_test(NAME python.plot_aggregate
            COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_plot_aggregate.py)
   set_tests_properties(python.plot_aggregate PROPERTIES TIMEOUT 300)
+  add_test(NAME python.render
+           COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_render.py)
+  set_tests_properties(python.render PROPERTIES TIMEOUT 300)
 endif()

@@ -109,6 +109,14 @@ std::vector<std::uint8_t> find_rattlers(std::size_t n, const std::vector<std::ui
   return rattler;
 }
 
+std::vector<std::uint8_t> state_rattlers(const System& sys, const ContactData& cd,
+                                         const WallContactData& wd) {
+  const std::size_t n = sys.grains().size();
+  std::vector<std::uint32_t> wall_degree(n, 0);
+  for (const std::uint32_t k : wd.grain) ++wall_degree[k];
+  return find_rattlers(n, cd.i, cd.j, &wall_degree);
+}
+
 Measurements measure(const System& sys, double pressure) {
   const Grains& g = sys.grains();
   const Cell& cell = sys.cell();
@@ -146,7 +154,6 @@ Measurements measure(const System& sys, double pressure) {
   // branch from the contact point on the wall to the centre is d n_w), and the
   // elastic normal force on each wall.
   const WallContactData wd = wall_contact_data(sys);
-  std::vector<std::uint32_t> wall_degree(n, 0);
   double wall_f[4] = {0.0, 0.0, 0.0, 0.0};
   for (std::size_t c = 0; c < wd.grain.size(); ++c) {
     const std::uint32_t k = wd.grain[c];
@@ -164,7 +171,6 @@ Measurements measure(const System& sys, double pressure) {
     d_xx += fd.x * r.x;
     d_yy += fd.y * r.y;
     wall_f[w] += wd.fn_el[c];
-    ++wall_degree[k];
   }
   double ekin = 0.0, solid = 0.0, f2 = 0.0, fmax = 0.0, tmax = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
@@ -196,7 +202,7 @@ Measurements measure(const System& sys, double pressure) {
   m.contacts = cd.i.size();
   m.sliding = sliding;
   m.xs = m.contacts ? static_cast<double>(sliding) / static_cast<double>(m.contacts) : 0.0;
-  const std::vector<std::uint8_t> rattler = find_rattlers(n, cd.i, cd.j, &wall_degree);
+  const std::vector<std::uint8_t> rattler = state_rattlers(sys, cd, wd);
   std::size_t nr = 0, backbone = 0, wall_backbone = 0;
   for (auto r : rattler) nr += r;
   for (std::size_t c = 0; c < cd.i.size(); ++c) backbone += !rattler[cd.i[c]] && !rattler[cd.j[c]];

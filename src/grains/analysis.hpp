@@ -76,4 +76,9 @@ struct WallContactData {
 };
 WallContactData wall_contact_data(const System& sys);
 
+// The rattlers of the current state (find_rattlers on the contacts of cd, the
+// grain-wall contacts of wd counting as never-removed), internal indices.
+std::vector<std::uint8_t> state_rattlers(const System& sys, const ContactData& cd,
+                                         const WallContactData& wd);
+
 }  // namespace grains

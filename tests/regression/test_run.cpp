@@ -99,7 +99,8 @@ class Run : public ::testing::Test {
     EXPECT_TRUE(names.count("series.csv") && names.count("states.csv") &&
                 names.count("creep.csv") && names.count("perturb.csv") &&
                 names.count("snapshots/stage2_creep_1.h5") &&
-                names.count("snapshots/stage1_end_contacts.vtp") && names.count("stage1_sic.png"));
+                names.count("snapshots/stage1_end_contacts.vtp") && names.count("stage1_sic.png") &&
+                names.count("snapshots/stage1_end.png") && names.count("snapshots/stage2_creep_1.png"));
     for (const std::string& n : names) {
       if (n == "log.txt") continue;
       std::string a = slurp(root_ / "ref" / n), b = slurp(dir / n);
