@@ -440,8 +440,18 @@ int ensemble(const EnsembleOptions& o) {
     s.state = State::running;
   };
 
+  bool forwarded = false;
   for (;;) {
     const std::size_t running = count(State::running);
+    if (g_stop && !forwarded) {
+      // A signal sent to this process only (kill, a batch system) reaches the
+      // samples too: each checkpoints and exits 130. From a terminal they got
+      // it already with the process group; a second SIGINT changes nothing.
+      for (const Sample& s : samples) {
+        if (s.state == State::running && s.pid > 0) ::kill(s.pid, SIGINT);
+      }
+      forwarded = true;
+    }
     if (!g_stop) {
       for (Sample& s : samples) {
         if (count(State::running) >= static_cast<std::size_t>(jobs)) break;

@@ -8,7 +8,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <signal.h>
+
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -16,6 +19,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "file_helpers.hpp"
@@ -121,6 +125,47 @@ TEST_F(Ensemble, RunningItAgainFinishesOnlyWhatIsMissing) {
   for (int k = 0; k < 3; ++k) {
     expect_same_run(root_ / ("single" + std::to_string(k)), s / ("00" + std::to_string(k)));
   }
+}
+
+// SIGINT to the ensemble process alone (kill, a batch system's signal; not
+// the terminal's, which reaches the whole process group): it reaches the
+// samples, which checkpoint, and the ensemble exits 130 at once instead of
+// waiting for them to finish (each would take about a minute).
+TEST_F(Ensemble, SignalToTheEnsembleAloneStopsItsSamples) {
+  std::ofstream(root_ / "slow.toml") << "[sample]\nn = 100\nseed = 3\n[[stage]]\nkind = \"src\"\n"
+                                        "gamma = 1e-5\neps2_max = 0.05\nrecord_every = 100000\n";
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    if (::chdir(root_.c_str()) != 0) ::_exit(99);
+    if (!std::freopen("/dev/null", "w", stderr)) ::_exit(97);
+    ::execl(GRAINS_BINARY, GRAINS_BINARY, "ensemble", "slow.toml", "--samples", "2", "--jobs", "2",
+            "--out", "slow", "-q", nullptr);
+    ::_exit(98);
+  }
+  const fs::path s = root_ / "slow" / "samples";
+  for (int k = 0; k < 3000 && !(fs::exists(s / "000" / "checkpoint.h5") &&
+                                fs::exists(s / "001" / "checkpoint.h5"));
+       ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(fs::exists(s / "000" / "checkpoint.h5"));  // both past their preparation
+  const auto t0 = std::chrono::steady_clock::now();
+  ::kill(pid, SIGINT);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 130);
+  EXPECT_LT(took, 20.0);
+  const std::string state = slurp(root_ / "slow" / "ensemble.json");
+  EXPECT_EQ(state.find("\"status\": \"done\""), std::string::npos) << state;
+  EXPECT_EQ(state.find("\"status\": \"running\""), std::string::npos) << state;
+  EXPECT_NE(state.find("\"status\": \"pending\""), std::string::npos) << state;  // to be resumed
+  for (const char* id : {"000", "001"}) {
+    EXPECT_TRUE(fs::exists(s / id / "checkpoint.h5")) << id;  // resumable, not finished
+  }
+  fs::remove_all(root_ / "slow");
 }
 
 TEST_F(Ensemble, InvalidKeyFailsBeforeAnySampleStarts) {
