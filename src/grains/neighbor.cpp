@@ -35,7 +35,7 @@ inline std::uint32_t bin_index(double s, int nb) {
 void System::sort_grains(const std::vector<std::uint32_t>& order) {
   std::vector<double>& tmp = sort_tmp_;
   for (auto* v : {&g_.sx, &g_.sy, &g_.ux, &g_.uy, &g_.vpx, &g_.vpy, &g_.omega, &g_.theta, &g_.fx,
-                  &g_.fy, &g_.torque, &g_.ext_fx, &g_.ext_fy, &g_.fx_prev, &g_.fy_prev, &g_.radius, &g_.mass, &g_.inv_mass,
+                  &g_.fy, &g_.torque, &g_.ext_fx, &g_.ext_fy, &g_.fx_prev, &g_.fy_prev, &g_.fx_prev2, &g_.fy_prev2, &g_.radius, &g_.mass, &g_.inv_mass,
                   &g_.inv_inertia}) {
     permute(*v, order, tmp);
   }

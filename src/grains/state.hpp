@@ -20,7 +20,8 @@ struct Grains {
   std::vector<double> vpx, vpy;        // predicted velocity at the force evaluation
   std::vector<double> omega, theta;    // angular velocity, rotation angle
   std::vector<double> fx, fy, torque;  // net force and torque (contacts + external)
-  std::vector<double> fx_prev, fy_prev;  // net force of the step before (velocity predictor)
+  std::vector<double> fx_prev, fy_prev;    // net force of the step before (velocity predictor)
+  std::vector<double> fx_prev2, fy_prev2;  // and of the step before that
   std::vector<double> ext_fx, ext_fy;  // constant external forces (perturbation tests)
   std::vector<double> radius, mass, inv_mass, inv_inertia;
   std::vector<std::uint32_t> id;       // stable id: index in the input order

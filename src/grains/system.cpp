@@ -21,6 +21,13 @@ namespace grains {
 
 namespace {
 std::size_t blocks_of(std::size_t n, std::size_t b) { return (n + b - 1) / b; }
+
+// Velocity predictor: a(t + 3dt/4) = mean + 1.75 dt slope of the least-squares
+// line through a(t), a(t - dt), a(t - 2dt) (mean at t - dt, slope
+// (a(t) - a(t - 2dt)) / 2dt): weights 29/24, 8/24, -13/24.
+constexpr double kPredict0 = 29.0 / 24.0;
+constexpr double kPredict1 = 8.0 / 24.0;
+constexpr double kPredict2 = -13.0 / 24.0;
 }  // namespace
 
 double contact_period(double kn, double min_mass) {
@@ -29,7 +36,8 @@ double contact_period(double kn, double min_mass) {
 
 void Grains::resize(std::size_t n) {
   for (auto* v : {&sx, &sy, &ux, &uy, &vpx, &vpy, &omega, &theta, &fx, &fy, &torque, &ext_fx,
-                  &ext_fy, &fx_prev, &fy_prev, &radius, &mass, &inv_mass, &inv_inertia}) {
+                  &ext_fy, &fx_prev, &fy_prev, &fx_prev2, &fy_prev2, &radius, &mass, &inv_mass,
+                  &inv_inertia}) {
     v->assign(n, 0.0);
   }
   id.resize(n);
@@ -263,6 +271,8 @@ void System::compute_forces() {
   sum_contact_stress();
   g_.fx_prev = g_.fx;  // no earlier force: the predictor starts at first order
   g_.fy_prev = g_.fy;
+  g_.fx_prev2 = g_.fx;
+  g_.fy_prev2 = g_.fy;
   kinetic_stress();
   integrate_cell(false);
 }
@@ -274,7 +284,10 @@ void System::step() {
     kick_drift();
 #pragma omp single
     {
-      // F(t) becomes the previous force; the force stage overwrites all of fx, fy.
+      // F(t) becomes the previous force, F(t - dt) the one before; the force
+      // stage overwrites all of fx, fy.
+      g_.fx_prev2.swap(g_.fx_prev);
+      g_.fy_prev2.swap(g_.fy_prev);
       g_.fx.swap(g_.fx_prev);
       g_.fy.swap(g_.fy_prev);
       double umax = 0.0;
@@ -337,6 +350,8 @@ void System::kick_drift() {
   const double* __restrict fy = g_.fy.data();
   const double* __restrict fxp = g_.fx_prev.data();
   const double* __restrict fyp = g_.fy_prev.data();
+  const double* __restrict fxq = g_.fx_prev2.data();
+  const double* __restrict fyq = g_.fy_prev2.data();
   const double* __restrict tq = g_.torque.data();
   const double* __restrict im = g_.inv_mass.data();
   const double* __restrict ii = g_.inv_inertia.data();
@@ -349,9 +364,11 @@ void System::kick_drift() {
 #pragma omp simd reduction(max : umax2, vmax2)
     for (std::size_t k = lo; k < hi; ++k) {
       const double ax = fx[k] * im[k], ay = fy[k] * im[k];
-      // a over [t + dt/2, t + dt] extrapolated from a(t) and a(t - dt): a(t + 3dt/4).
-      const double px = (1.75 * fx[k] - 0.75 * fxp[k]) * im[k];
-      const double py = (1.75 * fy[k] - 0.75 * fyp[k]) * im[k];
+      // a over [t + dt/2, t + dt]: a(t + 3dt/4) from the straight line fitted
+      // to a(t), a(t - dt), a(t - 2dt) by least squares (exact for a linear
+      // a(t); an alternating a is damped by 1/3, see docs/theory.md).
+      const double px = (kPredict0 * fx[k] + kPredict1 * fxp[k] + kPredict2 * fxq[k]) * im[k];
+      const double py = (kPredict0 * fy[k] + kPredict1 * fyp[k] + kPredict2 * fyq[k]) * im[k];
       ux[k] += hdt * ax;
       uy[k] += hdt * ay;
       w[k] += hdt * tq[k] * ii[k];

@@ -40,7 +40,7 @@ T scalar(const ArraysFile& f, const std::filesystem::path& path, const char* nam
 template <class G, class P>
 auto double_entries(G& g, P& pairs) {
   using V = std::conditional_t<std::is_const_v<G>, const std::vector<double>*, std::vector<double>*>;
-  return std::array<std::pair<const char*, V>, 15>{{{"sx", &g.sx},
+  return std::array<std::pair<const char*, V>, 17>{{{"sx", &g.sx},
                                                      {"sy", &g.sy},
                                                      {"ux", &g.ux},
                                                      {"uy", &g.uy},
@@ -51,6 +51,8 @@ auto double_entries(G& g, P& pairs) {
                                                      {"torque", &g.torque},
                                                      {"fx_prev", &g.fx_prev},
                                                      {"fy_prev", &g.fy_prev},
+                                                     {"fx_prev2", &g.fx_prev2},
+                                                     {"fy_prev2", &g.fy_prev2},
                                                      {"ext_fx", &g.ext_fx},
                                                      {"ext_fy", &g.ext_fy},
                                                      {"radius", &g.radius},

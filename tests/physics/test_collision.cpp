@@ -6,15 +6,16 @@
 // arbitrary phase of a time step, so each case is run for gaps spread over one
 // step of travel and the worst case is compared. The error of e is second
 // order in dt with a phase-dependent part. Relative to e, the worst case over
-// 50 phases at dt = T_c/50 is about 0.2% for zeta <= 0.5 and 0.525% at
+// 50 phases at dt = T_c/50 is about 0.31% for zeta <= 0.5 and 0.56% at
 // zeta = 0.9, where e = 1.52e-3 is a small remainder of the incoming speed and
 // the systematic O(dt^2) error of the Verlet scheme is amplified by
 // d ln e / d zeta = -pi / (1 - zeta^2)^(3/2) = -38: that case is held to 0.6%
-// relative (8e-6 of the impact speed); dt = T_c/200 gives 0.028%.
+// relative (9e-6 of the impact speed); dt = T_c/200 gives 0.014% at zeta = 0.5.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 
 #include "physics_helpers.hpp"
@@ -111,6 +112,8 @@ class Restitution : public ::testing::TestWithParam<double> {};
 TEST_P(Restitution, EqualDisksMatchClosedFormAtDefaultStep) {
   const double zeta = GetParam();
   const Worst w = worst_case(0.5, 0.5, zeta, 0.02);
+  std::printf("zeta %.1f: worst error of e over the phases %.3g%s\n", zeta,
+              zeta < 1.0 ? 100.0 * w.error : w.error, zeta < 1.0 ? "%" : " (absolute)");
   if (zeta < 1.0) {
     EXPECT_LT(w.error, tolerance(zeta)) << "zeta " << zeta << ": e_th = " << expected_restitution(zeta);
   } else {
@@ -138,8 +141,45 @@ INSTANTIATE_TEST_SUITE_P(Zeta, Restitution, ::testing::Values(0.0, 0.1, 0.5, 0.9
 TEST(Restitution, ErrorShrinksWithTimeStep) {
   const double coarse = worst_case(0.5, 0.5, 0.5, 0.02).error;
   const double fine = worst_case(0.5, 0.5, 0.5, 0.005).error;
+  std::printf("zeta 0.5: worst error %.3g%% at T_c/50, %.3g%% at T_c/200\n", 100.0 * coarse, 100.0 * fine);
   EXPECT_GT(coarse, 0.0);
   EXPECT_LT(4.0 * fine, coarse) << "coarse " << coarse << " fine " << fine;
+}
+
+}  // namespace
+}  // namespace grains
+
+namespace grains {
+namespace {
+
+// The explicit viscous force is evaluated with a predicted velocity (system.cpp,
+// docs/theory.md). A light disk caged between two heavy ones along x (a
+// periodic chain, both contacts along the motion) has C dt / m = 0.79 at
+// zeta = 1 and dt = 0.045 T_c: a linear extrapolation of the acceleration from
+// two steps (stable up to about 0.57) sustains a period-2 oscillation there,
+// the least-squares predictor of three steps (stable up to about 1.08) damps
+// it, as the physics does.
+TEST(Damping, LightDiskCagedByHeavyOnesComesToRest) {
+  // Heavy, light, heavy, light along x (the cell must exceed 4 R).
+  const double R = 2.5, r = 0.25, d = R + r - 1e-3;
+  SampleState s = test::make_sample(4.0 * d, 11.0, {1.0, 1.0 + d, 1.0 + 2.0 * d, 1.0 + 3.0 * d},
+                                    {5.0, 5.0, 5.0, 5.0}, {R, r, R, r});
+  s.vx[1] = 1e-3;
+  System sys(s, test::contact_params(kKn, 0.0, 0.0, 1.0), test::serial_integration(0.045));
+  std::uint32_t light = 0;
+  while (sys.grains().id[light] != 1) ++light;
+  double early = 0.0;
+  for (int k = 0; k < 4000; ++k) {
+    sys.step();
+    if (k < 50) early = std::max(early, std::abs(sys.grains().fx[light]));
+  }
+  EXPECT_GT(early, 0.0);
+  // At rest relative to the chain, which carries the initial momentum.
+  const test::Momentum p = test::linear_momentum(sys);
+  double mass = 0.0;
+  for (double m : sys.grains().mass) mass += m;
+  EXPECT_LT(std::abs(sys.grains().ux[light] - p.px / mass), 1e-12);
+  EXPECT_LT(std::abs(sys.grains().fx[light]), 1e-9 * early);
 }
 
 }  // namespace

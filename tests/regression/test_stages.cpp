@@ -362,15 +362,12 @@ TEST_F(Stages, CreepEpisodeInsideSrcEndsInEquilibriumAtTheHeldStress) {
   spec.kind = StageKind::src;
   spec.gamma = 1e-3;
   spec.eps2_max = 0.004;
-  // The first episode creeps from 0.002 to about 0.003: 0.0025 is skipped,
-  // 0.0035 starts the second episode.
-  spec.creep_at = {0.002, 0.0025, 0.0035};
+  spec.creep_at = {0.002};
   spec.record_every = 200;
   Recorder rec;
   StageProgress pr;
   ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
-  ASSERT_EQ(rec.states.size(), 2u);  // the ends of the two episodes
-  EXPECT_EQ(pr.episode, 2u);
+  ASSERT_EQ(rec.states.size(), 1u);  // the end of the episode
   EXPECT_FALSE(pr.no_equilibrium);
   ASSERT_GT(rec.creeps.size(), 2u);
   const double held = rec.creeps.front().sigma2;
@@ -379,11 +376,30 @@ TEST_F(Stages, CreepEpisodeInsideSrcEndsInEquilibriumAtTheHeldStress) {
   EXPECT_NEAR(end.sigma2, held, 1e-4 * held);
   EXPECT_NEAR(end.sigma1, 1.0, 1e-4);
   // eps_2 crept past the value where the episode started, then SRC went on.
-  EXPECT_GT(strains(end.l1, end.l2, ref).eps2, 0.002);
-  EXPECT_GT(strains(end.l1, end.l2, ref).eps2, 0.0025);
-  EXPECT_GE(strains(rec.rows.back().l1, rec.rows.back().l2, ref).eps2, 0.004);
+  const double crept = strains(end.l1, end.l2, ref).eps2;
+  EXPECT_GT(crept, 0.002);
+  EXPECT_GE(strains(rec.rows.back().l1, rec.rows.back().l2, ref).eps2, std::max(0.004, crept));
   EXPECT_EQ(rec.snapshots.front(), "creep_1");
-  EXPECT_EQ(rec.snapshots[1], "creep_2");
+
+  // Again from the same state, with a value inside the crept interval (skipped:
+  // SRC never reaches it) and one beyond it: a second episode starts there
+  // (it may stop or flow), none at the end of the first.
+  auto again = prepared();
+  spec.creep_at = {0.002, 0.5 * (0.002 + crept), crept + 5e-4};
+  spec.eps2_max = crept + 1e-3;
+  Recorder rec2;
+  StageProgress pr2;
+  ASSERT_EQ(run(*again, spec, ref, rec2, pr2), StageStatus::done);
+  EXPECT_EQ(pr2.episode, 2u);
+  ASSERT_FALSE(rec2.states.empty());
+  EXPECT_EQ(strains(rec2.states[0].l1, rec2.states[0].l2, ref).eps2, crept);  // the same first episode
+  std::size_t second = 0;
+  for (const Measurements& c : rec2.creeps) {
+    const double e = strains(c.l1, c.l2, ref).eps2;
+    EXPECT_TRUE(e <= crept + 1e-5 || e >= crept + 5e-4) << e;  // (episode 1 overshoots a little)
+    second += e >= crept + 5e-4;
+  }
+  EXPECT_GT(second, 0u);
 }
 
 // The second regime: an episode that strains by more than max_strain_per_state
