@@ -3,7 +3,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo Ninja || echo "Unix Makefiles")
 
-.PHONY: deps build test run bench figures clean
+.PHONY: deps build test run bench figures figures-full clean
 
 deps:
 	@scripts/deps.sh
@@ -26,6 +26,9 @@ run: build
 
 figures: build
 	scripts/figures.sh
+
+figures-full: build
+	scripts/figures.sh --full
 
 bench: build
 	$(BUILD)/bin/grains bench --sample ../shared/bench/dense_5600.txt --steps 20000 --threads 1
