@@ -102,9 +102,30 @@ void inspect(const fs::path& dir, Sample& s) {
   s.resume = false;
 }
 
-// What identifies an ensemble: the study (its text, or the built-in one) and
-// the overrides; a directory holding another one is not touched.
-std::string identity(const EnsembleOptions& o) {
+// What identifies an ensemble: the studies of its points as parsed, every key
+// with its value (to_toml without its comments), so that editing a comment or
+// the layout of the study file, or spelling a --set value another way, keeps
+// the ensemble; the number of samples is not part of it (more samples extend
+// it). A directory holding another one is not touched.
+std::string identity(const std::vector<io::Study>& points) {
+  std::string id = "grains ensemble, studies of its points:\n";
+  for (const io::Study& st : points) {
+    std::istringstream in(io::to_toml(st, ""));
+    for (std::string line; std::getline(in, line);) {
+      if (line.empty() || line[0] == '#') continue;
+      const auto c = line.find(" # ");
+      if (c != std::string::npos) line.erase(c);
+      while (!line.empty() && line.back() == ' ') line.pop_back();
+      id += line + "\n";
+    }
+    id += "--\n";
+  }
+  return id;
+}
+
+// The identity of ensembles written before the one above: the study file's
+// text and the overrides. Still accepted (and then rewritten).
+std::string text_identity(const EnsembleOptions& o) {
   std::string id = o.study.empty() ? std::string("(built-in default study)") : read_file(o.study);
   for (const std::string& s : o.overrides) id += "\n--set " + s;
   return id;
@@ -256,12 +277,14 @@ int ensemble(const EnsembleOptions& o) {
   const Sweep sweep = o.study.empty() ? Sweep{} : read_sweep(o.study, staging);
   const std::string study_file = sweep.keys.empty() ? o.study : (out / "study.toml").string();
   std::vector<std::vector<std::string>> point_overrides(sweep.points());
+  std::vector<io::Study> point_studies;
   for (std::size_t p = 0; p < sweep.points(); ++p) {
     point_overrides[p] = o.overrides;
     const std::vector<std::string> sw = sweep.overrides(p);
     point_overrides[p].insert(point_overrides[p].end(), sw.begin(), sw.end());
     try {
-      load_run_study(sweep.keys.empty() ? o.study : staging.string(), point_overrides[p]);
+      point_studies.push_back(
+          load_run_study(sweep.keys.empty() ? o.study : staging.string(), point_overrides[p]));
     } catch (const ParameterError& e) {
       fs::remove(staging);
       if (sweep.keys.empty()) throw;
@@ -277,7 +300,7 @@ int ensemble(const EnsembleOptions& o) {
       std::max(1, static_cast<int>(std::thread::hardware_concurrency()) / ranks.local);
   const int jobs = o.jobs > 0 ? o.jobs : cores;
   const int threads = std::max(1, cores / jobs);
-  const std::string ident = identity(o);
+  const std::string ident = identity(point_studies);
   const auto since = fs::file_time_type::clock::now() - std::chrono::seconds(5);
   const fs::path ready = out / "ranks" / fmt::format("ready_{}", ranks.token);
   if (ranks.rank > 0) {
@@ -289,7 +312,8 @@ int ensemble(const EnsembleOptions& o) {
                                     ranks.rank, o.out));
     }
   } else if (fs::exists(out / "ensemble.json")) {
-    if (!fs::exists(out / "ensemble.id") || read_file(out / "ensemble.id") != ident) {
+    const std::string found = fs::exists(out / "ensemble.id") ? read_file(out / "ensemble.id") : "";
+    if (found != ident && found != text_identity(o)) {
       if (!o.force) {
         throw ParameterError(fmt::format(
             "--out {}: holds an ensemble of another study or other --set values; use another "

@@ -168,6 +168,28 @@ TEST_F(Ensemble, SignalToTheEnsembleAloneStopsItsSamples) {
   fs::remove_all(root_ / "slow");
 }
 
+// The identity of an ensemble is its parsed study: comments and layout of the
+// file may change, and more samples extend it; finished samples stay.
+TEST_F(Ensemble, EditedCommentsAndMoreSamplesKeepTheEnsemble) {
+  ASSERT_EQ(code_, 0);
+  fs::remove_all(root_ / "grow");
+  fs::copy(root_ / "ens", root_ / "grow", fs::copy_options::recursive);
+  std::ofstream(root_ / "commented.toml") << "# the same study, commented and spaced\n\n"
+                                          << kStudy << "\n# end\n";
+  const fs::path s = root_ / "grow" / "samples";
+  const auto untouched = fs::last_write_time(s / "002" / "summary.json");
+  ASSERT_EQ(grains("ensemble commented.toml --samples 4 --jobs 2 --out grow -q"), 0)
+      << slurp(root_ / "stderr.txt");
+  EXPECT_EQ(fs::last_write_time(s / "002" / "summary.json"), untouched);
+  EXPECT_TRUE(fs::exists(s / "003" / "summary.json"));
+  EXPECT_NE(slurp(root_ / "grow" / "ensemble.json").find("\"seed\": 14"), std::string::npos);
+  // Another value is another ensemble, however it is written.
+  EXPECT_EQ(grains("ensemble commented.toml --samples 4 --out grow -q --set contact.mu=0.3"), 2);
+  EXPECT_EQ(grains("ensemble commented.toml --samples 4 --out grow -q --set contact.mu=0.50"), 0)
+      << slurp(root_ / "stderr.txt");
+  fs::remove_all(root_ / "grow");
+}
+
 TEST_F(Ensemble, InvalidKeyFailsBeforeAnySampleStarts) {
   EXPECT_EQ(grains("ensemble study.toml --samples 2 --out bad -q --set contact.kappa=-1"), 2);
   EXPECT_NE(slurp(root_ / "stderr.txt").find("contact.kappa = -1"), std::string::npos);
