@@ -50,10 +50,7 @@ double json_number(const std::string& json, const std::string& key) {
   return std::strtod(json.c_str() + pos + pat.size(), nullptr);
 }
 
-struct Result {
-  int code = -1;
-  std::string out, err;
-};
+using Result = test::CommandResult;
 
 // Each test in its own temporary directory, the working directory of the program.
 class Cli : public ::testing::Test {
@@ -71,18 +68,7 @@ class Cli : public ::testing::Test {
     fs::remove_all(dir_, ec);
   }
 
-  Result grains(const std::string& args) {
-    const std::string cmd = "cd '" + dir_.string() + "' && '" + GRAINS_BINARY + "' " + args +
-                            " > cli_stdout.txt 2> cli_stderr.txt";
-    const int status = std::system(cmd.c_str());
-    Result r;
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.out = slurp(dir_ / "cli_stdout.txt");
-    r.err = slurp(dir_ / "cli_stderr.txt");
-    fs::remove(dir_ / "cli_stdout.txt");
-    fs::remove(dir_ / "cli_stderr.txt");
-    return r;
-  }
+  Result grains(const std::string& args) { return test::run_grains(dir_, args); }
 
   // Expects exit code 2, every part in stderr, and no output directory.
   void expect_bad_input(const std::string& args, const std::vector<std::string>& parts) {

@@ -24,10 +24,7 @@ namespace fs = std::filesystem;
 
 using test::slurp;
 
-struct Result {
-  int code = -1;
-  std::string out, err;
-};
+using Result = test::CommandResult;
 
 class Render : public ::testing::Test {
  protected:
@@ -57,16 +54,7 @@ class Render : public ::testing::Test {
     fs::remove_all(dir_, ec);
   }
 
-  Result grains(const std::string& args) const {
-    const std::string cmd = "cd '" + dir_.string() + "' && '" + GRAINS_BINARY + "' " + args +
-                            " > stdout.txt 2> stderr.txt";
-    const int status = std::system(cmd.c_str());
-    Result r;
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.out = slurp(dir_ / "stdout.txt");
-    r.err = slurp(dir_ / "stderr.txt");
-    return r;
-  }
+  Result grains(const std::string& args) const { return test::run_grains(dir_, args); }
 
   fs::path dir_;
 };
