@@ -156,12 +156,14 @@ def render(data, out, color_by, contacts, size):
     mappable = None
     if color_by in ("rotation", "velocity"):
         values = d["theta"] if color_by == "rotation" else d["speed"]
+        # The scale ends at the 98th percentile of the non-rattlers (a few
+        # rattlers spin or move far more than the network); beyond, the end colour.
+        ref = np.abs(values[~rattler]) if np.any(~rattler) else np.abs(values)
+        lim = max(float(np.percentile(ref, 98)) if len(ref) else 0.0, 1e-12)
         if color_by == "rotation":
-            lim = max(float(np.max(np.abs(values))) if len(values) else 0.0, 1e-12)
-            norm, cmap, label = Normalize(-lim, lim), "coolwarm", r"rotation angle $\theta$ (rad)"
+            norm, cmap, label = Normalize(-lim, lim, clip=True), "coolwarm", r"rotation angle $\theta$ (rad)"
         else:
-            norm = Normalize(0.0, max(float(np.max(values)) if len(values) else 0.0, 1e-12))
-            cmap, label = "viridis", r"speed $|u|$ ($a/\tau$)"
+            norm, cmap, label = Normalize(0.0, lim, clip=True), "viridis", r"speed $|u|$ ($a/\tau$)"
         colors = plt.get_cmap(cmap)(norm(values))
         mappable = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
     else:
@@ -222,7 +224,8 @@ def render(data, out, color_by, contacts, size):
     # Colour bar, legend, caption.
     if mappable is not None:
         cax = fig.add_axes((1 - 95 / w, rect[1] + 0.1 * rect[3], 16 / w, 0.8 * rect[3]))
-        fig.colorbar(mappable, cax=cax).set_label(label, fontsize=9)
+        extend = {"rotation": "both", "velocity": "max"}.get(color_by, "neither")
+        fig.colorbar(mappable, cax=cax, extend=extend).set_label(label, fontsize=9)
         cax.tick_params(labelsize=8)
     handles = [Patch(facecolor=RATTLER, edgecolor="#9a9a9a", lw=0.5, label="rattler")]
     if contacts:
