@@ -98,23 +98,19 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
   }
   for (std::size_t k = 0; k < n; ++k) rattler[g.id[k]] = internal[k];
   // Grain-grain contacts: from i's centre along the branch vector to j's image.
-  std::vector<std::uint32_t> ci, cj;
-  std::vector<double> bx, by, fn, ft;
+  std::vector<std::uint32_t> ci;
+  std::vector<double> bx, by, fn;
   std::vector<std::uint8_t> sliding;
   for (std::size_t c = 0; c < cd.i.size(); ++c) {
-    const std::uint32_t a = g.id[cd.i[c]], b = g.id[cd.j[c]];
     const double d = g.radius[cd.i[c]] + g.radius[cd.j[c]] - cd.h[c];
-    ci.push_back(a);
-    cj.push_back(b);
+    ci.push_back(g.id[cd.i[c]]);
     bx.push_back(cd.nx[c] * d);
     by.push_back(cd.ny[c] * d);
     fn.push_back(cd.fn_el[c] / pressure);
-    ft.push_back(cd.ft[c] / pressure);
     sliding.push_back(cd.sliding[c]);
   }
   // Grain-wall contacts: from the centre to the contact point on the wall.
   std::vector<std::uint32_t> wg;
-  std::vector<std::int64_t> wwall;
   std::vector<double> wx, wy, wfn;
   std::vector<std::uint8_t> wsliding;
   for (std::size_t c = 0; c < wd.grain.size(); ++c) {
@@ -122,7 +118,6 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
     const int w = wd.wall[c];
     const double s = wall_sign(w);
     wg.push_back(k);
-    wwall.push_back(w);
     wx.push_back(wall_axis(w) == 0 ? x[k] - s * wd.d[c] : x[k]);
     wy.push_back(wall_axis(w) == 1 ? y[k] - s * wd.d[c] : y[k]);
     wfn.push_back(wd.fn_el[c] / pressure);
@@ -132,18 +127,14 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
   arrays["y"] = std::move(y);
   arrays["radius"] = st.radius;
   arrays["theta"] = st.theta;
-  arrays["omega"] = st.omega;
   arrays["speed"] = std::move(speed);
   arrays["rattler"] = std::move(rattler);
   arrays["contact_i"] = std::move(ci);
-  arrays["contact_j"] = std::move(cj);
   arrays["contact_bx"] = std::move(bx);
   arrays["contact_by"] = std::move(by);
   arrays["contact_fn"] = std::move(fn);
-  arrays["contact_ft"] = std::move(ft);
   arrays["contact_sliding"] = std::move(sliding);
   arrays["wall_grain"] = std::move(wg);
-  arrays["wall_index"] = std::move(wwall);
   arrays["wall_x"] = std::move(wx);
   arrays["wall_y"] = std::move(wy);
   arrays["wall_fn"] = std::move(wfn);
@@ -163,7 +154,6 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
   a["x0"] = m.x0;
   a["q"] = m.q;
   a["eps2"] = std::isfinite(ref_l2) ? 1.0 - m.l2 / ref_l2 : nan;
-  a["mu"] = cp.mu;
   a["source"] = sample.filename().string();
   a["label"] = attr_text(at, "label", "");
   io::write_arrays_h5(data, arrays, a);

@@ -25,7 +25,7 @@ struct RenderOptions {
 void write_render_data(const std::filesystem::path& sample, const std::filesystem::path& data);
 
 // Draws each (sample file, picture) pair (one Python process for all). Returns
-// the renderer's summary lines joined by "; ", or what went wrong; ok: every
+// the renderer's summary lines joined by ", ", or what went wrong; ok: every
 // picture was written (each atomically: a failed one leaves nothing).
 std::string render_pictures(
     const std::vector<std::pair<std::filesystem::path, std::filesystem::path>>& jobs,

@@ -131,6 +131,9 @@ def caption_text(d):
 
 
 def render(data, out, color_by, contacts, size):
+    ext = os.path.splitext(out)[1].lower().lstrip(".")
+    if ext not in ("png", "svg", "pdf"):
+        raise SystemExit(f"render.py: {out}: the picture must end in .png, .svg or .pdf")
     d = read(data)
     periodic = int(d["periodic"]) == 1
     bx0, bx1, by0, by1 = (float(d[k]) for k in ("box_x0", "box_x1", "box_y0", "box_y1"))
@@ -236,9 +239,6 @@ def render(data, out, color_by, contacts, size):
     fig.text(12 / w, 30 / h, head, fontsize=8, color="#555555", va="bottom")
     fig.text(12 / w, 10 / h, body, fontsize=9, va="bottom")
 
-    ext = os.path.splitext(out)[1].lower().lstrip(".")
-    if ext not in ("png", "svg", "pdf"):
-        raise SystemExit(f"render.py: {out}: the picture must end in .png, .svg or .pdf")
     meta = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}[ext]
     tmp = f"{out}.tmp-{os.getpid()}"
     try:

@@ -20,6 +20,7 @@ import csv
 import glob
 import json
 import os
+import re
 import sys
 
 import matplotlib
@@ -99,7 +100,6 @@ def rate(ens, sic, out):
 def creep(run, out):
     """eps_2 gained since the start of each creep episode, against t_creep, on
     a log scale; an episode that flowed (summary.json, ended_early) is marked."""
-    import re
     rows = read_rows(os.path.join(run, "creep.csv"))
     with open(os.path.join(run, "summary.json")) as f:
         ended = json.load(f).get("ended_early", "")

@@ -185,6 +185,20 @@ class Runner {
 
   Measurements m() const { return measure(sys_, s_.pressure); }
   Strains eps() const { return strains(sys_.cell().box(0), sys_.cell().box(1), ref_); }
+  // The current strains into eps_stage or eps_state of the progress.
+  void store_eps(double (&to)[3]) const {
+    const Strains e = eps();
+    to[0] = e.eps1;
+    to[1] = e.eps2;
+    to[2] = e.epsv;
+  }
+  // The current SIC state or creep episode flows: eps_1 or eps_2 moved by more
+  // than max_strain_per_state since it began (eps_state).
+  bool flowing() const {
+    const Strains e = eps();
+    return std::abs(e.eps1 - pr_.eps_state[0]) > s_.max_strain_per_state ||
+           std::abs(e.eps2 - pr_.eps_state[1]) > s_.max_strain_per_state;
+  }
   bool equilibrium(Measurements& out) const {
     out = m();
     return is_equilibrium(out, s_.tol);
@@ -256,10 +270,7 @@ void Runner::start_episode() {
   pr_.in_state = true;
   pr_.state_steps = 0;
   pr_.episode_t0 = sys_.time();
-  const Strains e = eps();
-  pr_.eps_state[0] = e.eps1;
-  pr_.eps_state[1] = e.eps2;
-  pr_.eps_state[2] = e.epsv;
+  store_eps(pr_.eps_state);
   obs_.creep(mm, pr_.episode, 0.0);
 }
 
@@ -272,13 +283,11 @@ Runner::Episode Runner::episode_check() {
   if (pr_.state_steps % s_.check_every != 0) return Episode::going;
   Measurements mm;
   const bool balanced = equilibrium(mm);
-  const Strains e = eps();
-  const bool flowing = std::abs(e.eps1 - pr_.eps_state[0]) > s_.max_strain_per_state ||
-                       std::abs(e.eps2 - pr_.eps_state[1]) > s_.max_strain_per_state;
-  if (balanced || flowing) {
+  const bool flows = flowing();
+  if (balanced || flows) {
     if (pr_.state_steps % s_.record_every != 0) obs_.creep(mm, pr_.episode, t);
     pr_.in_state = false;
-    if (flowing && !balanced) {
+    if (flows && !balanced) {
       pr_.no_equilibrium = true;
       return Episode::flowing;
     }
@@ -295,10 +304,7 @@ Runner::Episode Runner::episode_check() {
 StageStatus Runner::src() {
   if (!pr_.started) {
     pr_.started = true;
-    const Strains e = eps();
-    pr_.eps_stage[0] = e.eps1;
-    pr_.eps_stage[1] = e.eps2;
-    pr_.eps_stage[2] = e.epsv;
+    store_eps(pr_.eps_stage);
     sys_.cell().hold_stress(0, s_.pressure);
     drive_axis2(sys_, s_, ref_);
     obs_.series(m());
@@ -360,19 +366,13 @@ StageStatus Runner::sic() {
       pr_.q_target = next;
       pr_.in_state = true;
       pr_.state_steps = 0;
-      const Strains e = eps();
-      pr_.eps_state[0] = e.eps1;
-      pr_.eps_state[1] = e.eps2;
-      pr_.eps_state[2] = e.epsv;
+      store_eps(pr_.eps_state);
     }
     set_sic_targets(sys_, s_, ref_, pr_.q_target);  // nominal: follows the faces
     step();
     if (pr_.state_steps % s_.check_every == 0) {
-      const Strains e = eps();
-      const bool flowing = std::abs(e.eps1 - pr_.eps_state[0]) > s_.max_strain_per_state ||
-                           std::abs(e.eps2 - pr_.eps_state[1]) > s_.max_strain_per_state;
       Measurements mm;
-      if (flowing) {
+      if (flowing()) {
         pr_.no_equilibrium = true;
         pr_.in_state = false;
         finish();
@@ -419,10 +419,7 @@ StageStatus Runner::perturb() {
     pr_.started = true;
     const Measurements mm = m();
     hold_stresses(sys_, pr_, mm);
-    const Strains e = eps();
-    pr_.eps_stage[0] = e.eps1;
-    pr_.eps_stage[1] = e.eps2;
-    pr_.eps_stage[2] = e.epsv;
+    store_eps(pr_.eps_stage);
     obs_.series(mm);
   }
   for (;;) {
@@ -439,10 +436,7 @@ StageStatus Runner::perturb() {
         pr_.relaxing = true;
       }
       sys_.compute_forces();
-      const Strains e = eps();
-      pr_.eps_state[0] = e.eps1;
-      pr_.eps_state[1] = e.eps2;
-      pr_.eps_state[2] = e.epsv;
+      store_eps(pr_.eps_state);
       pr_.in_state = true;
       pr_.state_steps = 0;
       check_now = true;  // already in equilibrium (f0 = 0): no step at all
