@@ -55,10 +55,7 @@ f0 = 2.5e-3
 repeats = 2
 )";
 
-struct Result {
-  int code = -1;
-  std::string err;
-};
+using Result = test::CommandResult;
 
 class Run : public ::testing::Test {
  protected:
@@ -74,15 +71,7 @@ class Run : public ::testing::Test {
     fs::remove_all(root_, ec);
   }
 
-  static Result grains(const std::string& args) {
-    const std::string cmd = "cd '" + root_.string() + "' && '" + GRAINS_BINARY + "' " + args +
-                            " > /dev/null 2> stderr.txt";
-    const int status = std::system(cmd.c_str());
-    Result r;
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.err = slurp(root_ / "stderr.txt");
-    return r;
-  }
+  static Result grains(const std::string& args) { return test::run_grains(root_, args); }
 
   // Every file of the reference run, byte for byte, except the log and the
   // wall-clock time in summary.json.
