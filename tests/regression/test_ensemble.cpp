@@ -112,6 +112,8 @@ TEST_F(Ensemble, SamplesAreTheRunsOfTheirSeeds) {
 TEST_F(Ensemble, RunningItAgainFinishesOnlyWhatIsMissing) {
   ASSERT_EQ(code_, 0);
   const fs::path s = root_ / "ens" / "samples";
+  const std::string aggregate = slurp(root_ / "ens" / "aggregate" / "stage1_sic.csv");
+  ASSERT_FALSE(aggregate.empty());
   fs::remove_all(s / "000");
   ASSERT_NE(grains("run study.toml -q --out ens/samples/001 --force --set integration.threads=1 "
                    "--set sample.seed=12 --interrupt-after 26000"),
@@ -125,6 +127,8 @@ TEST_F(Ensemble, RunningItAgainFinishesOnlyWhatIsMissing) {
   for (int k = 0; k < 3; ++k) {
     expect_same_run(root_ / ("single" + std::to_string(k)), s / ("00" + std::to_string(k)));
   }
+  // The aggregate equals that of the uninterrupted ensemble.
+  EXPECT_EQ(slurp(root_ / "ens" / "aggregate" / "stage1_sic.csv"), aggregate);
 }
 
 // SIGINT to the ensemble process alone (kill, a batch system's signal; not
