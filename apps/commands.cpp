@@ -117,6 +117,11 @@ int bench(const BenchOptions& o) {
   ip.dt = 5e-4;
   ip.threads = o.threads;
   ip.skin = o.skin;
+  if (o.domain_grains != 0 && o.domain_grains < 64) {
+    throw ParameterError("--domain-grains = " + std::to_string(o.domain_grains) +
+                         ": must be >= 64 (0: the default, " + std::to_string(ip.domain_grains) + ")");
+  }
+  if (o.domain_grains != 0) ip.domain_grains = o.domain_grains;
   double best = 0.0;
   for (int r = 0; r < o.repeat; ++r) {
     System sys(sample, c, ip);
@@ -130,9 +135,10 @@ int bench(const BenchOptions& o) {
     const Measurements m = measure(sys);
     const double rate = static_cast<double>(sample.size() * o.steps) / sec;
     best = std::max(best, rate);
-    std::printf("run %d: %llu steps of %zu disks in %.3f s, %d thread(s), %llu rebuilds; "
-                "final p = %.5f, contacts = %zu, L2 = %.6f\n",
+    std::printf("run %d: %llu steps of %zu disks in %.3f s, %d thread(s), %zu force domains, "
+                "%llu rebuilds; final p = %.5f, contacts = %zu, L2 = %.6f\n",
                 r + 1, static_cast<unsigned long long>(o.steps), sample.size(), sec, sys.threads(),
+                sys.force_domains(),
                 static_cast<unsigned long long>(sys.rebuilds()), m.p, m.contacts, sys.cell().length[1]);
   }
   std::printf("particle_steps_per_second: %.6g\n", best);

@@ -27,6 +27,7 @@ struct BenchOptions {
   int threads = 1;
   int repeat = 1;
   double skin = 0.1;
+  int domain_grains = 0;  // 0: the default of integration.domain_grains
 };
 int bench(const BenchOptions& o);
 

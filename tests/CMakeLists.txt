@@ -20,6 +20,7 @@ grains_test(unit_tests
   unit/test_analysis.cpp
   unit/test_sample.cpp
   unit/test_vtk.cpp
+  unit/test_spin_barrier.cpp
 )
 
 grains_test(physics_tests

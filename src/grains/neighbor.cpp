@@ -240,8 +240,8 @@ void System::derive_pair_data() {
   block_kinetic_.assign(4 * nrb, 0.0);
   block_wall_.assign(4 * nrb, 0.0);
   block_wall_flags_.assign(nrb, 0u);
-  block_umax_.resize((n + kGrainBlock - 1) / kGrainBlock);
-  block_vmax_.resize((n + kGrainBlock - 1) / kGrainBlock);
+  block_umax_.assign(domains_.count(), 0.0);  // per domain
+  block_vmax_.assign(domains_.count(), 0.0);
 }
 
 // Force-stage domains (system.cpp, evaluate_forces): contiguous grain ranges,

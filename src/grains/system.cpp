@@ -4,8 +4,13 @@
 // not depend on the number of threads (each grain adds its pair forces in an
 // order fixed by the force domains, see evaluate_forces; stress and
 // other reductions by fixed-size blocks summed serially). One parallel region
-// per step; stage functions use orphaned work-sharing loops, so they also run
-// serially outside of it.
+// per step. Its three phases (kick and drift, pair forces, cross forces and
+// closing kick) hand out the force domains as work units (claim_domain): each
+// thread starts with its own share and then takes what is left of the
+// others', so a thread on a slower core does less, and which thread does a
+// domain never changes a bit. The phases are separated by SpinBarrier, not
+// by OpenMP barriers (see core/spin_barrier.hpp); the stage functions also
+// run serially outside the region.
 #include "grains/system.hpp"
 
 #include <omp.h>
@@ -20,8 +25,6 @@
 namespace grains {
 
 namespace {
-std::size_t blocks_of(std::size_t n, std::size_t b) { return (n + b - 1) / b; }
-
 // Velocity predictor: a(t + 3dt/4) = mean + 1.75 dt slope of the least-squares
 // line through a(t), a(t - dt), a(t - 2dt) (mean at t - dt, slope
 // (a(t) - a(t - 2dt)) / 2dt): weights 29/24, 8/24, -13/24.
@@ -256,8 +259,45 @@ SampleState System::export_state() const {
   return s;
 }
 
+// Before each phase: every slot holds its thread's static share of the
+// domains (the whole team's share when fewer threads than slots run: the
+// others' shares are then taken from the back).
+void System::reset_claims() {
+  const std::size_t nt = static_cast<std::size_t>(threads_);
+  const std::uint64_t nd = domains_.count();
+  if (claims_.size() != 3 * nt) claims_.resize(3 * nt);
+  for (std::size_t t = 0; t < nt; ++t) {
+    const std::uint64_t v = (nd * t / nt) << 32 | (nd * (t + 1) / nt);
+    for (std::size_t phase = 0; phase < 3; ++phase) {
+      claims_[phase * nt + t].v.store(v, std::memory_order_relaxed);
+    }
+  }
+}
+
+// The next domain for thread t from the slots c[0..nt): its own from the
+// front, then the others' from the back; -1 when all are taken.
+long System::claim_domain(Claim* c, std::size_t nt, std::size_t t) {
+  std::uint64_t s = c[t].v.load(std::memory_order_relaxed);
+  while ((s >> 32) < (s & 0xffffffffu)) {
+    if (c[t].v.compare_exchange_weak(s, s + (std::uint64_t{1} << 32), std::memory_order_relaxed)) {
+      return static_cast<long>(s >> 32);
+    }
+  }
+  for (std::size_t k = 1; k < nt; ++k) {
+    Claim& o = c[(t + k) % nt];
+    s = o.v.load(std::memory_order_relaxed);
+    while ((s >> 32) < (s & 0xffffffffu)) {
+      if (o.v.compare_exchange_weak(s, s - 1, std::memory_order_relaxed)) {
+        return static_cast<long>((s & 0xffffffffu) - 1);
+      }
+    }
+  }
+  return -1;
+}
+
 void System::compute_forces() {
   if (force_rebuild_ || needs_rebuild()) rebuild_neighbors();
+  reset_claims();
   for (int a = 0; a < 2; ++a) vpred_cell_[a] = cell_.velocity[a];
   for (Wall& w : cell_.wall) w.vpred = w.velocity;
   g_.vpx = g_.ux;  // full-step velocities are the current ones
@@ -266,7 +306,7 @@ void System::compute_forces() {
   // dt = 0: evaluate without advancing the tangential springs (Coulomb still applies).
   dt_ = 0.0;
 #pragma omp parallel num_threads(threads_) if (threads_ > 1)
-  { evaluate_forces(); }  // dt = 0: the closing kick only sums the kinetic stress
+  { evaluate_forces(vmax_); }  // dt = 0: the closing kick only sums the kinetic stress
   dt_ = saved;
   sum_contact_stress();
   g_.fx_prev = g_.fx;  // no earlier force: the predictor starts at first order
@@ -278,35 +318,64 @@ void System::compute_forces() {
 }
 
 void System::step() {
+  // F(t) becomes the previous force, F(t - dt) the one before; fx, fy now hold
+  // F(t - 2dt), read by the predictor of kick_drift, then overwritten by the
+  // force stage.
+  g_.fx_prev2.swap(g_.fx_prev);
+  g_.fy_prev2.swap(g_.fy_prev);
+  g_.fx.swap(g_.fx_prev);
+  g_.fy.swap(g_.fy_prev);
   kick_drift_cell();
+  reset_claims();
+  bool rebuilt = false;
 #pragma omp parallel num_threads(threads_) if (threads_ > 1)
   {
+    const unsigned nt = static_cast<unsigned>(omp_get_num_threads());
     kick_drift();
-#pragma omp single
-    {
-      // F(t) becomes the previous force, F(t - dt) the one before; the force
-      // stage overwrites all of fx, fy.
-      g_.fx_prev2.swap(g_.fx_prev);
-      g_.fy_prev2.swap(g_.fy_prev);
-      g_.fx.swap(g_.fx_prev);
-      g_.fy.swap(g_.fy_prev);
-      double umax = 0.0;
-      vmax_ = 0.0;
-      for (double u : block_umax_) umax = std::max(umax, u);
-      for (double v : block_vmax_) vmax_ = std::max(vmax_, v);
-      // |Delta s_a| <= sum over steps of dt max|u| / L_a: a bound of every grain's
-      // fluctuating displacement since the build, in the current cell.
-      for (int a = 0; a < 2; ++a) drift_bound_[a] += dt_ * umax / mid_length_[a];
-      max_disp_ = std::hypot(cell_.length[0] * drift_bound_[0], cell_.length[1] * drift_bound_[1]);
-      if (force_rebuild_ || needs_rebuild()) rebuild_neighbors();
+    barrier_.wait(nt);
+    // Every thread reduces the domains' maxima itself (same order, same
+    // result): no thread waits for another unless the list is rebuilt.
+    // Nothing that drift_after_kick and needs_rebuild read changes before the
+    // next barrier, and all threads take the same branch.
+    const Drift dr = drift_after_kick();
+    if (force_rebuild_ || needs_rebuild(dr.max_disp)) {
+      barrier_.wait(nt);
+      if (omp_get_thread_num() == 0) {
+        commit(dr);
+        rebuild_neighbors();
+        reset_claims();
+        rebuilt = true;
+      }
+      barrier_.wait(nt);
     }
-    evaluate_forces();  // ends with the second half kick of every grain
+    evaluate_forces(dr.vmax);  // ends with the second half kick of every grain
   }
+  if (!rebuilt) commit(drift_after_kick());
   sum_contact_stress();
   kinetic_stress();
   integrate_cell(true);
   time_ += dt_;
   ++steps_;
+}
+
+// |Delta s_a| <= sum over steps of dt max|u| / L_a: a bound of every grain's
+// fluctuating displacement since the build, in the current cell; and the
+// largest predicted velocity of this step (domain maxima of kick_drift).
+System::Drift System::drift_after_kick() const {
+  double umax = 0.0;
+  Drift dr;
+  for (double u : block_umax_) umax = std::max(umax, u);
+  for (double v : block_vmax_) dr.vmax = std::max(dr.vmax, v);
+  for (int a = 0; a < 2; ++a) dr.bound[a] = drift_bound_[a] + dt_ * umax / mid_length_[a];
+  dr.max_disp = std::hypot(cell_.length[0] * dr.bound[0], cell_.length[1] * dr.bound[1]);
+  return dr;
+}
+
+void System::commit(const Drift& dr) {
+  vmax_ = dr.vmax;
+  drift_bound_[0] = dr.bound[0];
+  drift_bound_[1] = dr.bound[1];
+  max_disp_ = dr.max_disp;
 }
 
 void System::run(std::uint64_t nsteps) {
@@ -332,12 +401,11 @@ void System::kick_drift_cell() {
   }
 }
 
-// Stage 1: first half kick of the grains, drift, predicted velocities.
+// Stage 1: first half kick of the grains, drift, predicted velocities, by
+// domains (any partition would do: the maxima are exact in any order).
 void System::kick_drift() {
   const double dt = dt_, hdt = 0.5 * dt_;
   const double inv_l0 = 1.0 / mid_length_[0], inv_l1 = 1.0 / mid_length_[1];
-  const std::size_t n = g_.size();
-  const long nb = static_cast<long>(blocks_of(n, kGrainBlock));
   double* __restrict sx = g_.sx.data();
   double* __restrict sy = g_.sy.data();
   double* __restrict ux = g_.ux.data();
@@ -346,19 +414,21 @@ void System::kick_drift() {
   double* __restrict th = g_.theta.data();
   double* __restrict vpx = g_.vpx.data();
   double* __restrict vpy = g_.vpy.data();
-  const double* __restrict fx = g_.fx.data();
-  const double* __restrict fy = g_.fy.data();
-  const double* __restrict fxp = g_.fx_prev.data();
-  const double* __restrict fyp = g_.fy_prev.data();
-  const double* __restrict fxq = g_.fx_prev2.data();
-  const double* __restrict fyq = g_.fy_prev2.data();
+  // Rotated by step(): F(t) in fx_prev, F(t - dt) in fx_prev2, F(t - 2dt) in fx.
+  const double* __restrict fx = g_.fx_prev.data();
+  const double* __restrict fy = g_.fy_prev.data();
+  const double* __restrict fxp = g_.fx_prev2.data();
+  const double* __restrict fyp = g_.fy_prev2.data();
+  const double* __restrict fxq = g_.fx.data();
+  const double* __restrict fyq = g_.fy.data();
   const double* __restrict tq = g_.torque.data();
   const double* __restrict im = g_.inv_mass.data();
   const double* __restrict ii = g_.inv_inertia.data();
-#pragma omp for schedule(static)
-  for (long b = 0; b < nb; ++b) {
-    const std::size_t lo = static_cast<std::size_t>(b) * kGrainBlock;
-    const std::size_t hi = std::min(n, lo + kGrainBlock);
+  const std::size_t ns = claims_.size() / 3;
+  const std::size_t t = static_cast<std::size_t>(omp_get_thread_num());
+  for (long dl; (dl = claim_domain(claims_.data() + 2 * ns, ns, t)) >= 0;) {
+    const std::size_t b = static_cast<std::size_t>(dl);
+    const std::size_t lo = domains_.grain[b], hi = domains_.grain[b + 1];
     double umax2 = 0.0, vmax2 = 0.0;
     // max is exact in any order: let the compiler vectorize the reductions.
 #pragma omp simd reduction(max : umax2, vmax2)
@@ -393,19 +463,19 @@ void System::kick_drift() {
 // domain is stored and added by j's domain after a barrier, again in pair order.
 // So grain k's force is ext + (pairs of its domain's rows, in pair order) +
 // (pairs of other domains' rows, in pair order) for any number of threads.
-void System::evaluate_forces() {
+void System::evaluate_forces(double vmax) {
   switch (contact_.lever_arm) {
     case LeverArm::radius:
-      evaluate_forces_impl<LeverArm::radius>();
+      evaluate_forces_impl<LeverArm::radius>(vmax);
       break;
     case LeverArm::contact_point:
-      evaluate_forces_impl<LeverArm::contact_point>();
+      evaluate_forces_impl<LeverArm::contact_point>(vmax);
       break;
   }
 }
 
 template <LeverArm Lever>
-void System::evaluate_forces_impl() {
+void System::evaluate_forces_impl(double vmax) {
   const double l0 = cell_.length[0], l1 = cell_.length[1];
   // Affine velocity gradients D = diag(L'/L) at the half step and predicted.
   const double dh0 = cell_.velocity[0] / l0, dh1 = cell_.velocity[1] / l1;
@@ -414,7 +484,7 @@ void System::evaluate_forces_impl() {
   const double max_overlap = integ_.max_overlap;
   // Bound of |dv_pred|^2 over listed pairs, to skip velocity loads of pairs apart.
   const double reach = 4.0 * rmax_ + 2.0 * integ_.skin;
-  const double vb = 2.0 * vmax_ + std::max(std::abs(dp0), std::abs(dp1)) * reach;
+  const double vb = 2.0 * vmax + std::max(std::abs(dp0), std::abs(dp1)) * reach;
   const double vbound2 = contact_.zeta > 0.0 ? vb * vb : 0.0;
   const double* __restrict sx = g_.sx.data();
   const double* __restrict sy = g_.sy.data();
@@ -440,12 +510,12 @@ void System::evaluate_forces_impl() {
   double* __restrict bs = block_stress_.data();
   unsigned* __restrict bflag = block_flags_.data();
 
-  const std::size_t nd = domains_.count();
   const std::size_t nt = static_cast<std::size_t>(omp_get_num_threads());
+  const std::size_t ns = claims_.size() / 3;  // slots (threads_ >= nt)
   const std::size_t t = static_cast<std::size_t>(omp_get_thread_num());
-  const std::size_t d_lo = nd * t / nt, d_hi = nd * (t + 1) / nt;
 
-  for (std::size_t d = d_lo; d < d_hi; ++d) {
+  for (long dl; (dl = claim_domain(claims_.data(), ns, t)) >= 0;) {
+    const std::size_t d = static_cast<std::size_t>(dl);
     const std::uint32_t g_begin = domains_.grain[d], g_end = domains_.grain[d + 1];
     for (std::uint32_t k = g_begin; k < g_end; ++k) {
       fx[k] = efx[k];
@@ -517,14 +587,13 @@ void System::evaluate_forces_impl() {
     }
   }
 
-  if (nt > 1) {
-#pragma omp barrier
-  }
+  barrier_.wait(static_cast<unsigned>(nt));
 
   // Forces from other domains' rows, then the closing kick (blocks of kRowBlock
   // grains never straddle two domains).
   const double* __restrict cross_force = domains_.cross_force.data();
-  for (std::size_t d = d_lo; d < d_hi; ++d) {
+  for (long dl; (dl = claim_domain(claims_.data() + ns, ns, t)) >= 0;) {
+    const std::size_t d = static_cast<std::size_t>(dl);
     for (std::uint32_t q = domains_.in_start[d]; q < domains_.in_start[d + 1]; ++q) {
       const std::uint32_t k = domains_.in_grain[q];
       const double* c = cross_force + 3 * domains_.in_slot[q];
@@ -697,13 +766,13 @@ void System::integrate_walls(bool second_half_kick) {
   if (!(cell_.box(0) > 2.0 * rmax_ && cell_.box(1) > 2.0 * rmax_)) flags_ |= kFlagCellTooSmall;
 }
 
-bool System::needs_rebuild() const {
+bool System::needs_rebuild(double max_disp) const {
   if (pairs_.start.size() != g_.size() + 1) return true;
   double lambda = 1.0;
   for (int a = 0; a < 2; ++a) lambda = std::max(lambda, build_length_[a] / cell_.length[a]);
   // A pair out of the list at the build may now touch only if this bound is violated
-  // (grains moved by at most max_disp_ each, plus the affine shrink of the cell).
-  return (lambda - 1.0) * 2.0 * rmax_ + 2.0 * lambda * max_disp_ > integ_.skin;
+  // (grains moved by at most max_disp each, plus the affine shrink of the cell).
+  return (lambda - 1.0) * 2.0 * rmax_ + 2.0 * lambda * max_disp > integ_.skin;
 }
 
 }  // namespace grains

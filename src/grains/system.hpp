@@ -14,9 +14,11 @@
 //   5. cell           Love-Weber stress, L'' of stress-controlled sides, L' += dt/2 L''
 // Protocols act between steps (setting cell controls, external forces, mu).
 #pragma once
+#include <atomic>
 #include <cstdint>
 #include <vector>
 
+#include "grains/core/spin_barrier.hpp"
 #include "grains/params.hpp"
 #include "grains/sample.hpp"
 #include "grains/state.hpp"
@@ -58,7 +60,6 @@ class System {
   // Fixed block sizes of the partial sums: they fix the summation order.
   static constexpr std::size_t kRowBlock = 64;     // grains per kinetic-stress sum
   static constexpr std::size_t kPairBlock = 256;   // pairs per contact-stress sum
-  static constexpr std::size_t kGrainBlock = 256;  // grains per sum in the kicks
   // Force-stage domains: a power of two, about one per integration.domain_grains
   // grains, at most kMaxDomains.
   static constexpr std::size_t kMaxDomains = 256;
@@ -90,6 +91,7 @@ class System {
   std::uint64_t steps() const { return steps_; }
   std::uint64_t rebuilds() const { return rebuilds_; }
   int threads() const { return threads_; }
+  std::size_t force_domains() const { return domains_.count(); }
   unsigned flags() const { return flags_; }
   // Total Love-Weber stress of the last force evaluation (drives the cell).
   const StressTensor& stress() const { return stress_; }
@@ -128,15 +130,21 @@ class System {
   void kick_drift_cell();
   void kick_drift();
   void sum_contact_stress();
-  bool needs_rebuild() const;
+  bool needs_rebuild(double max_disp) const;
+  bool needs_rebuild() const { return needs_rebuild(max_disp_); }
+  struct Drift {
+    double vmax = 0.0, bound[2] = {0.0, 0.0}, max_disp = 0.0;
+  };
+  Drift drift_after_kick() const;
+  void commit(const Drift& dr);
   void rebuild_neighbors();
 #if defined(GRAINS_HEAVY_CHECKS)
   void check_list_against_brute_force() const;
 #endif
   void sort_grains(const std::vector<std::uint32_t>& order);
-  void evaluate_forces();
+  void evaluate_forces(double vmax);
   template <LeverArm Lever>
-  void evaluate_forces_impl();
+  void evaluate_forces_impl(double vmax);
   void build_domains();
   void derive_pair_data();
   void set_mass_properties();  // damping, domains and block arrays from the pair list
@@ -173,7 +181,7 @@ class System {
   StressTensor contact_stress_;        // contacts only (elastic + viscous)
   std::vector<double> block_stress_;   // per row-block partial sums (xx, yy, xy)
   std::vector<unsigned> block_flags_;
-  std::vector<double> block_umax_;
+  std::vector<double> block_umax_;  // per force domain, from kick_drift
   std::vector<double> block_vmax_;
   std::vector<double> block_kinetic_;  // per row block (xx, yy, xy, finiteness probe)
   std::vector<double> block_wall_;     // per row block: normal force on each wall
@@ -191,6 +199,23 @@ class System {
     std::size_t count() const { return grain.empty() ? 0 : grain.size() - 1; }
   };
   Domains domains_;
+  // Work claims of the three phases of the step (pair forces, closing,
+  // kick): slot t holds the domains [front, back) still to do of thread t's
+  // share as front << 32 | back, one cache line each; thread t takes its own
+  // from the front, then the others' from the back (system.cpp, claim_domain).
+  struct alignas(64) Claim {
+    std::atomic<std::uint64_t> v{0};
+    Claim() = default;
+    Claim(const Claim& o) : v(o.v.load(std::memory_order_relaxed)) {}
+    Claim& operator=(const Claim& o) {
+      v.store(o.v.load(std::memory_order_relaxed), std::memory_order_relaxed);
+      return *this;
+    }
+  };
+  std::vector<Claim> claims_;  // 3 * threads_ slots: pairs, closing, kick
+  SpinBarrier barrier_;
+  void reset_claims();
+  static long claim_domain(Claim* c, std::size_t nt, std::size_t t);
   // Reused buffers of the rebuild and re-sort (no allocation once warm).
   struct Candidate {  // a pair of the row being built
     std::uint32_t j;
