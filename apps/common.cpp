@@ -88,6 +88,7 @@ IntegrationParams integration_params(const io::Study& s) {
   ip.dt_factor = s.integration.dt_factor;
   ip.threads = static_cast<int>(s.integration.threads);
   ip.skin = s.integration.skin;
+  ip.domain_grains = static_cast<int>(s.integration.domain_grains);
   ip.cell_mass_factor = s.cell.mass_factor;
   ip.wall_mass_factor = s.cell.wall_mass_factor;
   return ip;

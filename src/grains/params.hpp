@@ -41,8 +41,11 @@ struct IntegrationParams {
   double wall_mass_factor = 0.1;
   // Grains per domain of the force stage (about; the count is a power of two).
   // Fixes the summation order, so results depend on it, never on `threads`;
-  // threads beyond the number of domains idle in the force stage.
-  int domain_grains = 512;
+  // threads beyond the number of domains idle in the force stage. The domains
+  // are also the units of work the threads share out (system.cpp): 256 gives
+  // 16 of them to 5600 grains, enough to balance two uneven cores (it was 512
+  // before 2026-12-13: the same physics, other bits for n >= 1024).
+  int domain_grains = 256;
   void validate() const;
 };
 

@@ -169,6 +169,9 @@ const std::vector<Key<Study>>& study_key_table() {
                                                             "OpenMP threads, 0: all cores"),
       real_key<&S::integration, &IntegrationConfig::skin>("integration", "skin", open(0), closed(1),
                                                           "a", "Verlet list skin"),
+      int_key<&S::integration, &IntegrationConfig::domain_grains>(
+          "integration", "domain_grains", 64, 1000000, "",
+          "grains per force domain, about (their summation order; results depend on it)"),
 
       real_key<&S::cell, &CellConfig::mass_factor>(
           "cell", "mass_factor", open(0), closed(1e6), "",

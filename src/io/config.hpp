@@ -38,6 +38,7 @@ struct IntegrationConfig {
   double dt_factor = 0.02;   // dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N)), (0, 0.2]
   std::int64_t threads = 0;  // OpenMP threads, 0: all cores, [0, 1024]
   double skin = 0.1;         // Verlet skin in units of a, (0, 1]
+  std::int64_t domain_grains = 256;  // grains per force domain (fixes the summation order), [64, 1e6]
   bool operator==(const IntegrationConfig&) const = default;
 };
 

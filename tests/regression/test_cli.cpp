@@ -137,6 +137,10 @@ TEST_F(Cli, BenchWithAMissingOrBadSample) {
   r = grains("bench --sample " + std::string(kBenchSample) + " --steps 5 --threads 0");
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_NE(r.err.find("--threads"), std::string::npos) << r.err;
+  r = grains("bench --sample " + std::string(kBenchSample) + " --steps 5 --domain-grains 32");
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("--domain-grains = 32"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(">= 64"), std::string::npos) << r.err;
   r = grains("frobnicate");
   EXPECT_EQ(r.code, 2) << r.err;
 }
@@ -294,6 +298,13 @@ TEST_F(Cli, BenchPrintsTheThroughput) {
   EXPECT_GT(rate, 0.0);
   EXPECT_TRUE(std::isfinite(rate));
   EXPECT_NE(r.out.find("run 1: 20 steps of 5600 disks"), std::string::npos) << r.out;
+  // 5600 disks, integration.domain_grains = 256: the power of two of about
+  // n / 256 grains each (5600 / 16 = 350).
+  EXPECT_NE(r.out.find("16 force domains"), std::string::npos) << r.out;
+  const Result r2 = grains("bench --sample " + std::string(kBenchSample) +
+                           " --steps 20 --threads 1 --domain-grains 1024");
+  ASSERT_EQ(r2.code, 0) << r2.err;
+  EXPECT_NE(r2.out.find("4 force domains"), std::string::npos) << r2.out;
 }
 
 TEST_F(Cli, VersionAndHelp) {

@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -79,6 +80,7 @@ TEST(ConfigDefaults, EqualDocumentedValues) {
   EXPECT_EQ(s.integration.dt_factor, 0.02);
   EXPECT_EQ(s.integration.threads, 0);
   EXPECT_EQ(s.integration.skin, 0.1);
+  EXPECT_EQ(s.integration.domain_grains, 256);
   EXPECT_EQ(s.cell.mass_factor, 0.01);
   EXPECT_EQ(s.preparation.mu, 0.15);
   EXPECT_EQ(s.preparation.phi_gas, 0.2);
@@ -183,6 +185,7 @@ TEST(ConfigRoundTrip, EveryFieldChanged) {
   s.integration.dt_factor = 1e-7;
   s.integration.threads = 1024;
   s.integration.skin = std::nextafter(0.25, 1.0);
+  s.integration.domain_grains = 1000000;
   s.cell.mass_factor = 1e6;
   s.preparation.mu = 100.0;
   s.preparation.phi_gas = 0.5;
@@ -399,7 +402,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 24u + 25u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 25u + 25u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
@@ -412,6 +415,12 @@ TEST(ConfigKeys, TableDescribesEveryKey) {
   EXPECT_EQ(keys[8].name, "lever_arm");
   EXPECT_EQ(keys[8].type, "string");
   EXPECT_EQ(keys[8].default_value, "\"radius\"");
+  const auto dg = std::find_if(keys.begin(), keys.end(),
+                               [](const KeyInfo& k) { return k.name == "domain_grains"; });
+  ASSERT_NE(dg, keys.end());
+  EXPECT_EQ(dg->section, "integration");
+  EXPECT_EQ(dg->default_value, "256");
+  EXPECT_EQ(dg->allowed, "[64, 1000000]");
 }
 
 TEST(ConfigStages, ParsedInOrderWithKindSpecificKeys) {
