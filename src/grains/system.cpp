@@ -259,9 +259,10 @@ SampleState System::export_state() const {
   return s;
 }
 
-// Before each phase: every slot holds its thread's static share of the
-// domains (the whole team's share when fewer threads than slots run: the
-// others' shares are then taken from the back).
+// Before the phases: slot t holds thread t's static share of the domains, for
+// each of the three phases. Should the team have fewer threads than
+// threads_, the shares of the missing ones are taken from the back by the
+// others (claim_domain), so every domain is still done once.
 void System::reset_claims() {
   const std::size_t nt = static_cast<std::size_t>(threads_);
   const std::uint64_t nd = domains_.count();
