@@ -5,7 +5,7 @@
 // order fixed by the force domains, see evaluate_forces; stress and
 // other reductions by fixed-size blocks summed serially). One parallel region
 // per step. Its three phases (kick and drift, pair forces, cross forces and
-// closing kick) hand out the force domains as work units (claim_domain): each
+// closing kick) hand out the force domains as work units (next_domain): each
 // thread starts with its own share and then takes what is left of the
 // others', so a thread on a slower core does less, and which thread does a
 // domain never changes a bit. The phases are separated by SpinBarrier, not
@@ -262,22 +262,25 @@ SampleState System::export_state() const {
 // Before the phases: slot t holds thread t's static share of the domains, for
 // each of the three phases. Should the team have fewer threads than
 // threads_, the shares of the missing ones are taken from the back by the
-// others (claim_domain), so every domain is still done once.
+// others (next_domain), so every domain is still done once.
 void System::reset_claims() {
   const std::size_t nt = static_cast<std::size_t>(threads_);
   const std::uint64_t nd = domains_.count();
-  if (claims_.size() != 3 * nt) claims_.resize(3 * nt);
+  if (claims_.size() != kPhases * nt) claims_.resize(kPhases * nt);
   for (std::size_t t = 0; t < nt; ++t) {
     const std::uint64_t v = (nd * t / nt) << 32 | (nd * (t + 1) / nt);
-    for (std::size_t phase = 0; phase < 3; ++phase) {
+    for (std::size_t phase = 0; phase < kPhases; ++phase) {
       claims_[phase * nt + t].v.store(v, std::memory_order_relaxed);
     }
   }
 }
 
-// The next domain for thread t from the slots c[0..nt): its own from the
-// front, then the others' from the back; -1 when all are taken.
-long System::claim_domain(Claim* c, std::size_t nt, std::size_t t) {
+// The next domain of the phase for thread t from the slots c[0..nt) of the
+// phase: its own from the front, then the others' from the back; -1 when all
+// are taken.
+long System::next_domain(Phase phase, std::size_t t) {
+  const std::size_t nt = claims_.size() / kPhases;  // slots (threads_ >= the team)
+  Claim* c = claims_.data() + phase * nt;
   std::uint64_t s = c[t].v.load(std::memory_order_relaxed);
   while ((s >> 32) < (s & 0xffffffffu)) {
     if (c[t].v.compare_exchange_weak(s, s + (std::uint64_t{1} << 32), std::memory_order_relaxed)) {
@@ -328,6 +331,7 @@ void System::step() {
   g_.fy.swap(g_.fy_prev);
   kick_drift_cell();
   reset_claims();
+  Drift drift;  // thread 0's, committed after the region unless at a rebuild
   bool rebuilt = false;
 #pragma omp parallel num_threads(threads_) if (threads_ > 1)
   {
@@ -339,6 +343,7 @@ void System::step() {
     // Nothing that drift_after_kick and needs_rebuild read changes before the
     // next barrier, and all threads take the same branch.
     const Drift dr = drift_after_kick();
+    if (omp_get_thread_num() == 0) drift = dr;
     if (force_rebuild_ || needs_rebuild(dr.max_disp)) {
       barrier_.wait(nt);
       if (omp_get_thread_num() == 0) {
@@ -351,7 +356,7 @@ void System::step() {
     }
     evaluate_forces(dr.vmax);  // ends with the second half kick of every grain
   }
-  if (!rebuilt) commit(drift_after_kick());
+  if (!rebuilt) commit(drift);
   sum_contact_stress();
   kinetic_stress();
   integrate_cell(true);
@@ -425,9 +430,8 @@ void System::kick_drift() {
   const double* __restrict tq = g_.torque.data();
   const double* __restrict im = g_.inv_mass.data();
   const double* __restrict ii = g_.inv_inertia.data();
-  const std::size_t ns = claims_.size() / 3;
   const std::size_t t = static_cast<std::size_t>(omp_get_thread_num());
-  for (long dl; (dl = claim_domain(claims_.data() + 2 * ns, ns, t)) >= 0;) {
+  for (long dl; (dl = next_domain(kKickPhase, t)) >= 0;) {
     const std::size_t b = static_cast<std::size_t>(dl);
     const std::size_t lo = domains_.grain[b], hi = domains_.grain[b + 1];
     double umax2 = 0.0, vmax2 = 0.0;
@@ -512,10 +516,9 @@ void System::evaluate_forces_impl(double vmax) {
   unsigned* __restrict bflag = block_flags_.data();
 
   const std::size_t nt = static_cast<std::size_t>(omp_get_num_threads());
-  const std::size_t ns = claims_.size() / 3;  // slots (threads_ >= nt)
   const std::size_t t = static_cast<std::size_t>(omp_get_thread_num());
 
-  for (long dl; (dl = claim_domain(claims_.data(), ns, t)) >= 0;) {
+  for (long dl; (dl = next_domain(kPairPhase, t)) >= 0;) {
     const std::size_t d = static_cast<std::size_t>(dl);
     const std::uint32_t g_begin = domains_.grain[d], g_end = domains_.grain[d + 1];
     for (std::uint32_t k = g_begin; k < g_end; ++k) {
@@ -593,7 +596,7 @@ void System::evaluate_forces_impl(double vmax) {
   // Forces from other domains' rows, then the closing kick (blocks of kRowBlock
   // grains never straddle two domains).
   const double* __restrict cross_force = domains_.cross_force.data();
-  for (long dl; (dl = claim_domain(claims_.data() + ns, ns, t)) >= 0;) {
+  for (long dl; (dl = next_domain(kClosingPhase, t)) >= 0;) {
     const std::size_t d = static_cast<std::size_t>(dl);
     for (std::uint32_t q = domains_.in_start[d]; q < domains_.in_start[d + 1]; ++q) {
       const std::uint32_t k = domains_.in_grain[q];

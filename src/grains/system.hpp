@@ -202,7 +202,7 @@ class System {
   // Work claims of the three phases of the step (pair forces, closing,
   // kick): slot t holds the domains [front, back) still to do of thread t's
   // share as front << 32 | back, one cache line each; thread t takes its own
-  // from the front, then the others' from the back (system.cpp, claim_domain).
+  // from the front, then the others' from the back (system.cpp, next_domain).
   struct alignas(64) Claim {
     std::atomic<std::uint64_t> v{0};
     Claim() = default;
@@ -212,10 +212,11 @@ class System {
       return *this;
     }
   };
-  std::vector<Claim> claims_;  // 3 * threads_ slots: pairs, closing, kick
+  enum Phase : std::size_t { kPairPhase, kClosingPhase, kKickPhase, kPhases };
+  std::vector<Claim> claims_;  // kPhases * threads_ slots, phase by phase
   SpinBarrier barrier_;
   void reset_claims();
-  static long claim_domain(Claim* c, std::size_t nt, std::size_t t);
+  long next_domain(Phase phase, std::size_t t);
   // Reused buffers of the rebuild and re-sort (no allocation once warm).
   struct Candidate {  // a pair of the row being built
     std::uint32_t j;
