@@ -322,6 +322,52 @@ void System::compute_forces() {
 }
 
 void System::step() {
+  open_step();
+  Drift drift;  // thread 0's, committed after the region unless at a rebuild
+  bool rebuilt = false;
+#pragma omp parallel num_threads(threads_) if (threads_ > 1)
+  { grain_step(drift, rebuilt); }
+  close_step(drift, rebuilt);
+}
+
+std::uint64_t System::run(std::uint64_t nsteps) {
+  const unsigned before = flags_;
+  if (threads_ <= 1 || nsteps < 2) {
+    for (std::uint64_t k = 0; k < nsteps; ++k) {
+      step();
+      if (flags_ != before) return k + 1;
+    }
+    return nsteps;
+  }
+  // One region for all the steps: thread 0 closes step k and opens step k + 1
+  // between two barriers, where the other threads wait (as they would at the
+  // join and fork of a region per step, which cost more).
+  std::uint64_t done = 0;
+  bool stop = false;
+  open_step();
+#pragma omp parallel num_threads(threads_)
+  {
+    const unsigned nt = static_cast<unsigned>(omp_get_num_threads());
+    Drift drift;
+    bool rebuilt = false;
+    while (true) {
+      rebuilt = false;
+      grain_step(drift, rebuilt);
+      barrier_.wait(nt);
+      if (omp_get_thread_num() == 0) {
+        close_step(drift, rebuilt);
+        ++done;
+        stop = done == nsteps || flags_ != before;
+        if (!stop) open_step();
+      }
+      barrier_.wait(nt);
+      if (stop) break;
+    }
+  }
+  return done;
+}
+
+void System::open_step() {
   // F(t) becomes the previous force, F(t - dt) the one before; fx, fy now hold
   // F(t - 2dt), read by the predictor of kick_drift, then overwritten by the
   // force stage.
@@ -331,31 +377,34 @@ void System::step() {
   g_.fy.swap(g_.fy_prev);
   kick_drift_cell();
   reset_claims();
-  Drift drift;  // thread 0's, committed after the region unless at a rebuild
-  bool rebuilt = false;
-#pragma omp parallel num_threads(threads_) if (threads_ > 1)
-  {
-    const unsigned nt = static_cast<unsigned>(omp_get_num_threads());
-    kick_drift();
+}
+
+// Every thread of the region (or the only one): drift is set in thread 0,
+// rebuilt by thread 0 where the list is rebuilt.
+void System::grain_step(Drift& drift, bool& rebuilt) {
+  const unsigned nt = static_cast<unsigned>(omp_get_num_threads());
+  kick_drift();
+  barrier_.wait(nt);
+  // Every thread reduces the domains' maxima itself (same order, same
+  // result): no thread waits for another unless the list is rebuilt.
+  // Nothing that drift_after_kick and needs_rebuild read changes before the
+  // next barrier, and all threads take the same branch.
+  const Drift dr = drift_after_kick();
+  if (omp_get_thread_num() == 0) drift = dr;
+  if (force_rebuild_ || needs_rebuild(dr.max_disp)) {
     barrier_.wait(nt);
-    // Every thread reduces the domains' maxima itself (same order, same
-    // result): no thread waits for another unless the list is rebuilt.
-    // Nothing that drift_after_kick and needs_rebuild read changes before the
-    // next barrier, and all threads take the same branch.
-    const Drift dr = drift_after_kick();
-    if (omp_get_thread_num() == 0) drift = dr;
-    if (force_rebuild_ || needs_rebuild(dr.max_disp)) {
-      barrier_.wait(nt);
-      if (omp_get_thread_num() == 0) {
-        commit(dr);
-        rebuild_neighbors();
-        reset_claims();
-        rebuilt = true;
-      }
-      barrier_.wait(nt);
+    if (omp_get_thread_num() == 0) {
+      commit(dr);
+      rebuild_neighbors();
+      reset_claims();
+      rebuilt = true;
     }
-    evaluate_forces(dr.vmax);  // ends with the second half kick of every grain
+    barrier_.wait(nt);
   }
+  evaluate_forces(dr.vmax);  // ends with the second half kick of every grain
+}
+
+void System::close_step(const Drift& drift, bool rebuilt) {
   if (!rebuilt) commit(drift);
   sum_contact_stress();
   kinetic_stress();
@@ -382,10 +431,6 @@ void System::commit(const Drift& dr) {
   drift_bound_[0] = dr.bound[0];
   drift_bound_[1] = dr.bound[1];
   max_disp_ = dr.max_disp;
-}
-
-void System::run(std::uint64_t nsteps) {
-  for (std::uint64_t k = 0; k < nsteps; ++k) step();
 }
 
 // Stage 1, cell part (serial, before the parallel region): first half kick and

@@ -75,7 +75,11 @@ class System {
   EngineState save() const;
 
   void step();
-  void run(std::uint64_t nsteps);
+  // nsteps steps, or fewer: it stops after the first step that raises a flag
+  // (flags() was 0 before it) and returns the number of steps made. The same
+  // bits as as many step() calls; on several threads one parallel region
+  // spans all the steps (no fork and join per step).
+  std::uint64_t run(std::uint64_t nsteps);
 
   // Accessors. Mutating the state directly is allowed between steps; call
   // invalidate_neighbors() after moving grains by hand.
@@ -137,6 +141,12 @@ class System {
   };
   Drift drift_after_kick() const;
   void commit(const Drift& dr);
+  // The three parts of a step: serial opening (force buffers rotated, cell
+  // kick and drift), the grains' part (inside a parallel region, every thread),
+  // serial closing (stress sums, cell).
+  void open_step();
+  void grain_step(Drift& drift, bool& rebuilt);
+  void close_step(const Drift& drift, bool rebuilt);
   void rebuild_neighbors();
 #if defined(GRAINS_HEAVY_CHECKS)
   void check_list_against_brute_force() const;

@@ -123,7 +123,7 @@ TEST(Determinism, CompressionIsIndependentOfTheThreadCount) {
 // A dense sample, then strain-rate-controlled biaxial deformation with a
 // stress-controlled side and stirred grains, so that many rebuilds and re-sorts
 // happen within the steps compared.
-SampleState dense_sample() {
+SampleState make_dense_sample() {
   System sys(make_gas(400, 0.2, 31), contact(), integration(1));
   PreparationParams pp;
   pp.max_steps = 1'000'000;
@@ -138,6 +138,11 @@ SampleState dense_sample() {
   return s;
 }
 
+const SampleState& dense_sample() {
+  static const SampleState s = make_dense_sample();
+  return s;
+}
+
 struct Deformed {
   SampleState state;
   std::uint64_t rebuilds = 0;
@@ -145,17 +150,23 @@ struct Deformed {
   double fx_sum = 0.0;
 };
 
-Deformed deform(const SampleState& s, int threads) {
+// run: System::run (one parallel region for all the steps), else step() 5000 times.
+Deformed deform(const SampleState& s, int threads, bool run = true) {
   ContactParams c = contact();
   c.mu = 0.5;
   System sys(s, c, integration(threads, 2));
   EXPECT_EQ(sys.threads(), threads);
   const std::vector<std::uint32_t> idx0 = sys.index_of_id();
-  const std::uint64_t r0 = sys.rebuilds();
+  const std::uint64_t r0 = sys.rebuilds(), s0 = sys.steps();
   sys.cell().control[0] = AxisControl::stress;
   sys.cell().target_stress[0] = 1.0;
   sys.cell().velocity[1] = -0.05 * sys.cell().length[1];
-  sys.run(5000);
+  if (run) {
+    EXPECT_EQ(sys.run(5000), 5000u);
+  } else {
+    for (int k = 0; k < 5000; ++k) sys.step();
+  }
+  EXPECT_EQ(sys.steps() - s0, 5000u);
   EXPECT_EQ(sys.flags(), 0u);
   Deformed d;
   d.state = sys.export_state();
@@ -179,6 +190,48 @@ TEST(Determinism, OneAndTwoThreadsGiveTheSameBitsOnADenseSample) {
   }
   // And the run did something: the cell moved.
   EXPECT_LT(a.state.ly, s.ly * 0.9999);
+}
+
+TEST(Determinism, RunOfManyStepsEqualsSingleSteps) {
+  const SampleState& s = dense_sample();
+  for (int threads : {1, 2}) {
+    const Deformed a = deform(s, threads, false);
+    const Deformed b = deform(s, threads, true);
+    EXPECT_GT(a.rebuilds, 10u);  // rebuilds inside the region of run
+    EXPECT_EQ(a.rebuilds, b.rebuilds) << threads << " threads";
+    expect_identical(a.state, b.state);
+  }
+}
+
+// run stops after the first step that raises a flag: here an overlap beyond
+// integration.max_overlap, reached after some steps of a fast compression.
+TEST(Determinism, RunStopsAtTheFirstFlaggedStep) {
+  const SampleState& s = dense_sample();
+  IntegrationParams ip = integration(1, 2);
+  ip.max_overlap = 0.05;  // exceeded after about 700 steps
+  ContactParams c = contact();
+  c.mu = 0.5;
+  std::uint64_t first = 0;
+  {
+    System sys(s, c, ip);
+    sys.cell().velocity[1] = -0.05 * sys.cell().length[1];
+    while (sys.flags() == 0 && first < 5000) {
+      sys.step();
+      ++first;
+    }
+  }
+  ASSERT_GT(first, 10u);
+  ASSERT_LT(first, 5000u);
+  for (int threads : {1, 2}) {
+    ip.threads = threads;
+    System sys(s, c, ip);
+    sys.cell().velocity[1] = -0.05 * sys.cell().length[1];
+    const std::uint64_t s0 = sys.steps(), r0 = sys.rebuilds();
+    EXPECT_EQ(sys.run(5000), first) << threads << " threads";
+    EXPECT_EQ(sys.steps() - s0, first);
+    EXPECT_GT(sys.rebuilds(), r0);  // the list was rebuilt inside the run
+    EXPECT_EQ(sys.flags(), kFlagOverlap);
+  }
 }
 
 }  // namespace

@@ -204,17 +204,44 @@ class Runner {
     return is_equilibrium(out, s_.tol);
   }
 
-  // One step with its stability check and its series row.
-  void step() {
-    sys_.step();
-    ++pr_.steps;
-    if (pr_.in_state) ++pr_.state_steps;
+  // n steps (fewer if one raises a flag: System::run stops there) with the
+  // stability check and the series row; n must not pass an event
+  // (steps_to_event), so that the result is that of n single steps.
+  void step(std::uint64_t n = 1) {
+    const std::uint64_t done = sys_.run(n);
+    pr_.steps += done;
+    if (pr_.in_state) pr_.state_steps += done;
     check_stable(sys_);
     if (pr_.steps % s_.record_every == 0) {
       const Measurements mm = m();
       obs_.series(mm);
       obs_.progress(fraction(), mm);
     }
+  }
+
+  // Steps to the next event of the per-step checks: a series row, and inside
+  // a state or creep episode its next row or check. With drive (SRC, axis 2
+  // at a fixed rate), also half the steps to the next of snapshot_at,
+  // creep_at and eps2_max: the last steps before it are single steps, and it
+  // is found at the same step as with single steps throughout. (SIC resets
+  // its nominal targets every step and steps one at a time.)
+  std::uint64_t steps_to_event(bool drive) const {
+    std::uint64_t n = s_.record_every - pr_.steps % s_.record_every;
+    if (pr_.in_state) {
+      n = std::min(n, s_.check_every - pr_.state_steps % s_.check_every);
+      n = std::min(n, s_.record_every - pr_.state_steps % s_.record_every);
+    }
+    if (drive) {
+      double next = s_.eps2_max;
+      if (pr_.next_snapshot < s_.snapshot_at.size()) {
+        next = std::min(next, s_.snapshot_at[pr_.next_snapshot]);
+      }
+      if (pr_.next_creep < s_.creep_at.size()) next = std::min(next, s_.creep_at[pr_.next_creep]);
+      const double per_step = strain_rate(s_) * sys_.dt();
+      const double half = 0.5 * (next - eps().eps2) / per_step;
+      n = std::min<std::uint64_t>(n, half > 1.0 ? static_cast<std::uint64_t>(half) : 1);
+    }
+    return std::max<std::uint64_t>(n, 1);
   }
 
   double fraction() const {
@@ -327,7 +354,7 @@ StageStatus Runner::src() {
         start_episode();
       }
     }
-    step();
+    step(steps_to_event(!pr_.in_state));
     const Episode ep = pr_.in_state ? episode_check() : Episode::going;
     if (ep == Episode::flowing) {
       finish();
@@ -405,7 +432,7 @@ StageStatus Runner::creep() {
     start_episode();
   }
   for (;;) {
-    step();
+    step(steps_to_event(false));
     if (episode_check() != Episode::going) {
       finish();
       return StageStatus::done;
@@ -441,7 +468,7 @@ StageStatus Runner::perturb() {
       pr_.state_steps = 0;
       check_now = true;  // already in equilibrium (f0 = 0): no step at all
     } else {
-      step();
+      step(steps_to_event(false));
       check_now = pr_.state_steps % s_.check_every == 0;
     }
     if (check_now) {

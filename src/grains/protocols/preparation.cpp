@@ -93,9 +93,14 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
   bool test_mu = params.mu_test == params.mu_prep;
   if (on_record) on_record(measure(sys, params.pressure), false);
   while (res.steps < params.max_steps) {
-    sys.step();
-    ++res.steps;
-    check_stable(sys);  // every step: the diagnosis names the first bad state
+    // Up to the next check or record in one call (one parallel region); run
+    // stops at the first step that raises a flag, so that the diagnosis
+    // names the first bad state.
+    const std::uint64_t n = std::min({params.check_every - res.steps % params.check_every,
+                                      params.record_every - res.steps % params.record_every,
+                                      params.max_steps - res.steps});
+    res.steps += sys.run(n);
+    check_stable(sys);
     const bool check = res.steps % params.check_every == 0;
     const bool record = res.steps % params.record_every == 0;
     if (!check && !record) continue;
