@@ -325,8 +325,12 @@ void System::step() {
   open_step();
   Drift drift;  // thread 0's, committed after the region unless at a rebuild
   bool rebuilt = false;
-#pragma omp parallel num_threads(threads_) if (threads_ > 1)
-  { grain_step(drift, rebuilt); }
+  if (threads_ > 1) {
+#pragma omp parallel num_threads(threads_)
+    { grain_step(drift, rebuilt); }
+  } else {
+    grain_step(drift, rebuilt);  // no region at all (omp_get_num_threads() is 1)
+  }
   close_step(drift, rebuilt);
 }
 
