@@ -4,20 +4,30 @@
 # (the machines are shared and noisy: only the ratio in one run is meaningful).
 #
 # Usage: bench/compare_lammps.sh [--rounds R] [--steps S] [--threads T] [--pin CORE]
+#        bench/compare_lammps.sh --targets [--rounds R] [--steps S]
 # Installs lammps and openmpi-bin if missing (scripts/deps.sh --with-lammps),
 # builds grains if needed. Prints each run, the medians, their ratios and the
 # median of the ratios of each round.
 # --pin CORE (one thread only) runs both codes on that core (taskset): the
 # cores of a shared VM may differ in speed by 25% for minutes (docs/performance.md),
 # and an unpinned one-thread run lands on either.
+# --targets checks the targets of the core-engine issue against the best
+# LAMMPS style (gran/hooke/history) measured in the same rounds: in each
+# round LAMMPS and grains on one thread pinned to core 0, then to core 1,
+# then grains on two threads (cores 0 and 1). One core: grains / LAMMPS on
+# the same core >= 2. Two threads: grains on two threads / the faster of the
+# two one-core LAMMPS runs of the round >= 1.8 x 2 = 3.6. The verdict is on
+# the medians of the rounds' ratios.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rounds=3
 steps=20000
 threads=1
 pin=""
+targets=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
+    --targets) targets=1; shift ;;
     --rounds) rounds="$2"; shift 2 ;;
     --steps) steps="$2"; shift 2 ;;
     --threads) threads="$2"; shift 2 ;;
@@ -59,6 +69,29 @@ grains_run() {
 }
 
 median() { sort -g | awk '{a[NR]=$1} END {print (NR%2 ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2)}'; }
+
+if [[ $targets -eq 1 ]]; then
+  [[ $(nproc) -ge 2 ]] || { echo "--targets needs two cores" >&2; exit 2; }
+  : > "$work/r0" ; : > "$work/r1" ; : > "$work/r2" ; : > "$work/g2"
+  for r in $(seq "$rounds"); do
+    threads=1
+    on_core=(taskset -c 0); h0=$(lammps_run in.bench_hooke); g0=$(grains_run)
+    on_core=(taskset -c 1); h1=$(lammps_run in.bench_hooke); g1=$(grains_run)
+    threads=2
+    on_core=(taskset -c 0,1); g2=$(grains_run)
+    echo "round $r: core 0: grains $g0 lammps $h0; core 1: grains $g1 lammps $h1; two threads: grains $g2"
+    awk -v g="$g0" -v h="$h0" 'BEGIN {printf "%.6g\n", g/h}' >> "$work/r0"
+    awk -v g="$g1" -v h="$h1" 'BEGIN {printf "%.6g\n", g/h}' >> "$work/r1"
+    awk -v g="$g2" -v a="$h0" -v b="$h1" 'BEGIN {printf "%.6g\n", g/(a > b ? a : b)}' >> "$work/r2"
+    echo "$g2" >> "$work/g2"
+  done
+  r0=$(median < "$work/r0"); r1=$(median < "$work/r1"); r2=$(median < "$work/r2")
+  verdict() { awk -v r="$1" -v t="$2" 'BEGIN {print (r >= t ? "met" : "NOT met")}'; }
+  echo "median grains on two threads: $(median < "$work/g2") particle-steps/s"
+  echo "one core, grains / LAMMPS gran/hooke/history: core 0 $(printf %.2f "$r0"), core 1 $(printf %.2f "$r1") (target 2: $(verdict "$r0" 2), $(verdict "$r1" 2))"
+  echo "two threads, grains / faster one-core LAMMPS: $(printf %.2f "$r2") (target 3.6: $(verdict "$r2" 3.6))"
+  exit 0
+fi
 
 : > "$work/g" ; : > "$work/l" ; : > "$work/h" ; : > "$work/rl" ; : > "$work/rh"
 for r in $(seq "$rounds"); do
