@@ -117,9 +117,10 @@ int bench(const BenchOptions& o) {
   ip.dt = 5e-4;
   ip.threads = o.threads;
   ip.skin = o.skin;
-  if (o.domain_grains != 0 && o.domain_grains < 64) {
-    throw ParameterError("--domain-grains = " + std::to_string(o.domain_grains) +
-                         ": must be >= 64 (0: the default, " + std::to_string(ip.domain_grains) + ")");
+  if (o.domain_grains != 0 && o.domain_grains < IntegrationParams::kMinDomainGrains) {
+    throw ParameterError("--domain-grains = " + std::to_string(o.domain_grains) + ": must be >= " +
+                         std::to_string(IntegrationParams::kMinDomainGrains) + " (0: the default, " +
+                         std::to_string(ip.domain_grains) + ")");
   }
   if (o.domain_grains != 0) ip.domain_grains = o.domain_grains;
   double best = 0.0;

@@ -3,6 +3,7 @@
 #include "grains/params.hpp"
 
 #include <cmath>
+#include <string>
 
 #include "grains/core/error.hpp"
 
@@ -33,7 +34,8 @@ void IntegrationParams::validate() const {
   require(threads >= 0 && threads <= 1024, "integration.threads", threads, "in [0, 1024]");
   require(sort_every >= 0, "integration.sort_every", sort_every, ">= 0");
   require(max_overlap > 0.0 && max_overlap <= 2.0, "integration.max_overlap", max_overlap, "in (0, 2]");
-  require(domain_grains >= 64, "integration.domain_grains", domain_grains, ">= 64");
+  require(domain_grains >= kMinDomainGrains, "integration.domain_grains", domain_grains,
+          ">= " + std::to_string(kMinDomainGrains));
   require(wall_mass_factor > 0.0 && wall_mass_factor <= 1e6, "cell.wall_mass_factor", wall_mass_factor, "in (0, 1e6]");
   require(cell_mass_factor > 0.0 && cell_mass_factor <= 1e6, "cell.mass_factor", cell_mass_factor, "in (0, 1e6]");
 }

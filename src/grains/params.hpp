@@ -46,6 +46,8 @@ struct IntegrationParams {
   // 16 of them to 5600 grains, enough to balance two uneven cores (it was 512
   // before 2026-12-13: the same physics, other bits for n >= 1024).
   int domain_grains = 256;
+  // Domain boundaries fall on row blocks of System::kRowBlock = 64 grains.
+  static constexpr int kMinDomainGrains = 64;
   void validate() const;
 };
 

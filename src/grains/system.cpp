@@ -309,8 +309,13 @@ void System::compute_forces() {
   const double saved = dt_;
   // dt = 0: evaluate without advancing the tangential springs (Coulomb still applies).
   dt_ = 0.0;
-#pragma omp parallel num_threads(threads_) if (threads_ > 1)
-  { evaluate_forces(vmax_); }  // dt = 0: the closing kick only sums the kinetic stress
+  // dt = 0: the closing kick only sums the kinetic stress
+  if (threads_ > 1) {
+#pragma omp parallel num_threads(threads_)
+    { evaluate_forces(vmax_); }
+  } else {
+    evaluate_forces(vmax_);
+  }
   dt_ = saved;
   sum_contact_stress();
   g_.fx_prev = g_.fx;  // no earlier force: the predictor starts at first order

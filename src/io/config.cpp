@@ -17,6 +17,8 @@
 #include <utility>
 #include <variant>
 
+#include "grains/params.hpp"
+
 namespace grains::io {
 namespace {
 
@@ -170,7 +172,7 @@ const std::vector<Key<Study>>& study_key_table() {
       real_key<&S::integration, &IntegrationConfig::skin>("integration", "skin", open(0), closed(1),
                                                           "a", "Verlet list skin"),
       int_key<&S::integration, &IntegrationConfig::domain_grains>(
-          "integration", "domain_grains", 64, 1000000, "",
+          "integration", "domain_grains", grains::IntegrationParams::kMinDomainGrains, 1000000, "",
           "grains per force domain, about (their summation order; results depend on it)"),
 
       real_key<&S::cell, &CellConfig::mass_factor>(

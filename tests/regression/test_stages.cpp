@@ -475,36 +475,43 @@ TEST_F(Stages, PerturbedStatesAreEquilibriaWithTheAppliedForces) {
   EXPECT_GT(rec.state_steps[0], 0u);
 }
 
+// Cauchy targets: the steps up to each check run in one call, so the stop
+// is polled once per check (every 7th poll stops); nominal targets: one step
+// per call, polled every step (every 777th poll stops, off any check).
 TEST_F(Stages, InterruptedStageContinuesWithTheSameSteps) {
   ASSERT_TRUE(ok_);
-  StageSpec spec;
-  spec.kind = StageKind::sic;
-  spec.dq = 0.05;
-  spec.q_end = 0.1;
-  auto a = prepared();
-  const Reference ref = reference(*a);
-  Recorder ra;
-  StageProgress pa;
-  ASSERT_EQ(run(*a, spec, ref, ra, pa), StageStatus::done);
+  for (const auto& [measure, stop_after] :
+       {std::pair{StressMeasure::cauchy, 7}, std::pair{StressMeasure::nominal, 777}}) {
+    StageSpec spec;
+    spec.kind = StageKind::sic;
+    spec.dq = 0.05;
+    spec.q_end = 0.1;
+    spec.stress_measure = measure;
+    auto a = prepared();
+    const Reference ref = reference(*a);
+    Recorder ra;
+    StageProgress pa;
+    ASSERT_EQ(run(*a, spec, ref, ra, pa), StageStatus::done);
 
-  auto b = prepared();
-  Recorder rb;
-  rb.stop_after = 777;
-  StageProgress pb;
-  int interruptions = 0;
-  std::unique_ptr<System> cur = std::move(b);
-  while (run(*cur, spec, ref, rb, pb) == StageStatus::interrupted) {
-    ++interruptions;
-    cur = std::make_unique<System>(cur->save(), contact(), integration());  // as a restart does
+    auto b = prepared();
+    Recorder rb;
+    rb.stop_after = static_cast<std::uint64_t>(stop_after);
+    StageProgress pb;
+    int interruptions = 0;
+    std::unique_ptr<System> cur = std::move(b);
+    while (run(*cur, spec, ref, rb, pb) == StageStatus::interrupted) {
+      ++interruptions;
+      cur = std::make_unique<System>(cur->save(), contact(), integration());  // as a restart does
+    }
+    EXPECT_GT(interruptions, 3);
+    ASSERT_EQ(ra.states.size(), rb.states.size());
+    EXPECT_EQ(a->steps(), cur->steps());
+    for (std::size_t k = 0; k < ra.states.size(); ++k) {
+      EXPECT_EQ(ra.states[k].step, rb.states[k].step);
+      EXPECT_EQ(ra.states[k].q, rb.states[k].q);
+    }
+    EXPECT_EQ(a->grains().sx, cur->grains().sx);
   }
-  EXPECT_GT(interruptions, 3);
-  ASSERT_EQ(ra.states.size(), rb.states.size());
-  EXPECT_EQ(a->steps(), cur->steps());
-  for (std::size_t k = 0; k < ra.states.size(); ++k) {
-    EXPECT_EQ(ra.states[k].step, rb.states[k].step);
-    EXPECT_EQ(ra.states[k].q, rb.states[k].q);
-  }
-  EXPECT_EQ(a->grains().sx, cur->grains().sx);
 }
 
 // Between walls (SPEC §5b): SRC drives the top wall at exactly the prescribed

@@ -223,8 +223,8 @@ class Runner {
   // a state or creep episode its next row or check. With drive (SRC, axis 2
   // at a fixed rate), also half the steps to the next of snapshot_at,
   // creep_at and eps2_max: the last steps before it are single steps, and it
-  // is found at the same step as with single steps throughout. (SIC resets
-  // its nominal targets every step and steps one at a time.)
+  // is found at the same step as with single steps throughout. (SIC with
+  // nominal stresses resets its targets every step and steps one at a time.)
   std::uint64_t steps_to_event(bool drive) const {
     std::uint64_t n = s_.record_every - pr_.steps % s_.record_every;
     if (pr_.in_state) {
@@ -396,7 +396,9 @@ StageStatus Runner::sic() {
       store_eps(pr_.eps_state);
     }
     set_sic_targets(sys_, s_, ref_, pr_.q_target);  // nominal: follows the faces
-    step();
+    // Cauchy targets stay as set: the steps up to the next check in one call.
+    // Nominal targets follow the faces, so they are set before every step.
+    step(s_.stress_measure == StressMeasure::cauchy ? steps_to_event(false) : 1);
     if (pr_.state_steps % s_.check_every == 0) {
       Measurements mm;
       if (flowing()) {
