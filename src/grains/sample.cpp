@@ -22,6 +22,7 @@ void SampleState::resize(std::size_t n) {
   contact_i.clear();
   contact_j.clear();
   contact_ft.clear();
+  wall_ft.clear();
 }
 
 void SampleState::validate() const {
@@ -36,6 +37,11 @@ void SampleState::validate() const {
   }
   if (contact_i.size() != contact_j.size() || contact_i.size() != contact_ft.size()) {
     throw ParameterError("sample: contact_i, contact_j and contact_ft must have equal sizes");
+  }
+  if (!wall_ft.empty() && (!walls || wall_ft.size() != 4 * n)) {
+    throw ParameterError("sample: wall_ft must be empty or, with walls, have 4 x " +
+                         std::to_string(n) + " entries (it has " + std::to_string(wall_ft.size()) +
+                         (walls ? ")" : ", and the sample has no walls)"));
   }
   double rmax = 0.0;
   for (std::size_t k = 0; k < n; ++k) {

@@ -25,6 +25,9 @@ struct SampleState {
   bool walls = false;
   double wall_position[4] = {0.0, 0.0, 0.0, 0.0};
   double wall_velocity[4] = {0.0, 0.0, 0.0, 0.0};
+  // Tangential history of each grain's contact with each wall, 4 per grain
+  // (left, right, bottom, top: wall_ft[4 k + w]); empty: all zero.
+  std::vector<double> wall_ft;
 
   std::size_t size() const { return radius.size(); }
   // Zero velocities, angles and contacts for n grains (positions, radii untouched).

@@ -88,6 +88,11 @@ System::System(const SampleState& sample, const ContactParams& contact,
       cell_.wall[w].vpred = sample.wall_velocity[w];
       cell_.wall[w].mass = integ_.wall_mass_factor * total_mass;
     }
+    if (!sample.wall_ft.empty()) {
+      for (std::size_t k = 0; k < n; ++k) {
+        for (int w = 0; w < 4; ++w) g_.wall_ft[w][k] = sample.wall_ft[4 * k + w];
+      }
+    }
   }
   threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();
   dt_ = integ_.dt > 0.0 ? integ_.dt : integ_.dt_factor * contact_period(contact_.kn, min_mass);
@@ -238,6 +243,12 @@ SampleState System::export_state() const {
     s.vy[o] = g_.uy[k];
     s.omega[o] = g_.omega[k];
     s.theta[o] = g_.theta[k];
+  }
+  if (cell_.walls) {
+    s.wall_ft.assign(4 * n, 0.0);
+    for (std::size_t k = 0; k < n; ++k) {
+      for (int w = 0; w < 4; ++w) s.wall_ft[4 * g_.id[k] + w] = g_.wall_ft[w][k];
+    }
   }
   std::vector<Carry> contacts;  // by stable ids, independent of the internal order
   for (std::uint32_t i = 0; i < n; ++i) {

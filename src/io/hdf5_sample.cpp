@@ -239,6 +239,10 @@ void write_contents(const Context& ctx, hid_t f, const SampleState& s, const Att
     write_doubles(ctx, f, "wall_velocity",
                   {s.wall_velocity[0], s.wall_velocity[1], s.wall_velocity[2], s.wall_velocity[3]},
                   dims_4);
+    if (!s.wall_ft.empty()) {
+      const hsize_t dims_n4[] = {n, 4};
+      write_doubles(ctx, f, "wall_ft", s.wall_ft, dims_n4);
+    }
   }
 
   write_attribute(ctx, f, "time", s.time);
@@ -530,6 +534,11 @@ SampleFile read_sample_h5(const fs::path& path) {
       const auto v = read_dataset<double>(ctx, f, "wall_velocity", H5T_NATIVE_DOUBLE, {4});
       for (int w = 0; w < 4; ++w) s.wall_velocity[w] = v[w];
     }
+    if (has_link(f, "wall_ft")) {
+      s.wall_ft = read_dataset<double>(ctx, f, "wall_ft", H5T_NATIVE_DOUBLE, {n, 4});
+    }
+  } else if (has_link(f, "wall_ft")) {
+    ctx.fail("dataset wall_ft without wall_position (walls)");
   }
   const int contact_sets =
       has_link(f, "contact_i") + has_link(f, "contact_j") + has_link(f, "contact_ft");

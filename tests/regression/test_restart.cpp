@@ -12,6 +12,7 @@
 #include "grains/protocols/preparation.hpp"
 #include "grains/system.hpp"
 #include "io/checkpoint.hpp"
+#include "io/hdf5_sample.hpp"
 
 namespace grains {
 namespace {
@@ -145,6 +146,45 @@ TEST(Restart, WallsContinueBitForBitThroughACheckpointFile) {
   double ft = 0.0;
   for (int w = 0; w < 4; ++w) for (double v : a->grains().wall_ft[w]) ft += std::abs(v);
   EXPECT_GT(ft, 0.0);
+}
+
+// A sample file of a walled state carries the grain-wall tangential histories
+// (wall_ft), as the contact table carries the pairs': a run started from it
+// does not lose the wall friction.
+TEST(Restart, WallHistoriesGoThroughTheSampleFile) {
+  Params s = params();
+  s.c.wall_mu = 0.2;
+  SampleState gas = make_gas_in_walls(200, 0.3, 9);
+  Random rng(3);
+  for (std::size_t k = 0; k < gas.size(); ++k) {
+    gas.vx[k] = rng.uniform(-1.0, 1.0);
+    gas.vy[k] = rng.uniform(-1.0, 1.0);
+  }
+  System a(gas, s.c, s.ip);
+  for (int ax = 0; ax < 2; ++ax) a.cell().hold_stress(ax, 1.0);
+  a.run(6000);
+  const SampleState out = a.export_state();
+  ASSERT_EQ(out.wall_ft.size(), 4 * out.size());
+  std::size_t loaded = 0;
+  for (double v : out.wall_ft) loaded += v != 0.0;
+  EXPECT_GT(loaded, 5u);  // grains touch the walls with friction
+  const auto file = std::filesystem::temp_directory_path() /
+                    ("grains_wall_ft_" + std::to_string(::getpid()) + ".h5");
+  io::write_sample_h5(file, out, {});
+  const SampleState back = io::read_sample_h5(file).state;
+  std::filesystem::remove(file);
+  EXPECT_TRUE(same_bits(out.wall_ft, back.wall_ft));
+  // The system built from the file holds them (by grain id, whatever its
+  // internal order); its first evaluation (dt = 0) clips only sliding ones.
+  System b(back, s.c, s.ip);
+  const SampleState again = b.export_state();
+  ASSERT_EQ(again.wall_ft.size(), out.wall_ft.size());
+  std::size_t same = 0;
+  for (std::size_t q = 0; q < out.wall_ft.size(); ++q) {
+    EXPECT_LE(std::abs(again.wall_ft[q]), std::abs(out.wall_ft[q]) + 1e-15) << q;
+    same += out.wall_ft[q] != 0.0 && again.wall_ft[q] == out.wall_ft[q];
+  }
+  EXPECT_GT(same, loaded / 2);
 }
 
 TEST(Restart, ThreadCountMayChangeAcrossARestart) {
