@@ -39,6 +39,7 @@ struct RunOptions {
   bool quiet = false;
   std::uint64_t interrupt_after = 0;   // testing: behave as if interrupted at that step
   double checkpoint_every = 600.0;     // wall seconds between periodic checkpoints
+  bool pictures = true;                // false (--no-pictures): no snapshots/*.png at the end
 };
 int run(const RunOptions& o);
 
@@ -58,6 +59,7 @@ struct EnsembleOptions {
   int jobs = 0;                        // 0: one per core
   bool force = false;                  // replace another ensemble's directory
   bool quiet = false;
+  bool pictures = true;                // false: the samples run with --no-pictures
   std::string program;                 // the grains executable (argv[0] resolved)
 };
 int ensemble(const EnsembleOptions& o);
@@ -87,6 +89,7 @@ struct ResumeOptions {
   bool quiet = false;
   std::uint64_t interrupt_after = 0;
   double checkpoint_every = 600.0;
+  bool pictures = true;
 };
 int resume(const ResumeOptions& o);
 

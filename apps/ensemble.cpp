@@ -448,6 +448,7 @@ int ensemble(const EnsembleOptions& o) {
       for (const std::string& ov : point_overrides[s.point]) args.insert(args.end(), {"--set", ov});
       args.insert(args.end(), {"--set", fmt::format("sample.seed={}", s.seed)});
     }
+    if (!o.pictures) args.push_back("--no-pictures");
     std::vector<char*> argv;
     for (std::string& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);

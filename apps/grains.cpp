@@ -9,6 +9,11 @@
 #include "grains/core/error.hpp"
 #include "io/output.hpp"
 
+namespace {
+constexpr const char* kNoPictures =
+    "no pictures of the snapshots (snapshots/*.png) at the end; draw them later with grains render";
+}  // namespace
+
 int main(int argc, char** argv) {
   CLI::App app{"grains: discrete element simulation of dense granular materials"};
   app.set_version_flag("--version", std::string("grains ") + GRAINS_VERSION);
@@ -34,6 +39,7 @@ int main(int argc, char** argv) {
                       "override a study key: section.key=value or stage.K.key=value (repeatable)");
   cmd_run->add_flag("--force", run.force, "replace an existing grains output directory");
   cmd_run->add_flag("--quiet,-q", run.quiet, "no progress line (log.txt still gets it)");
+  cmd_run->add_flag("!--no-pictures", run.pictures, kNoPictures);
   cmd_run->add_option("--interrupt-after", run.interrupt_after,
                       "testing: stop as on SIGINT once the run reaches that step");
   cmd_run->add_option("--checkpoint-every", run.checkpoint_every,
@@ -43,6 +49,7 @@ int main(int argc, char** argv) {
   auto* cmd_resume = app.add_subcommand("resume", "continue an interrupted run from its checkpoint");
   cmd_resume->add_option("dir", resume.dir, "the run's output directory")->required();
   cmd_resume->add_flag("--quiet,-q", resume.quiet, "no progress line");
+  cmd_resume->add_flag("!--no-pictures", resume.pictures, kNoPictures);
   cmd_resume->add_option("--interrupt-after", resume.interrupt_after,
                          "testing: stop as on SIGINT once the run reaches that step");
   cmd_resume->add_option("--checkpoint-every", resume.checkpoint_every,
@@ -58,6 +65,7 @@ int main(int argc, char** argv) {
   cmd_ens->add_option("--set", ens.overrides, "override a study key for every sample (repeatable)");
   cmd_ens->add_flag("--force", ens.force, "replace a directory holding another ensemble");
   cmd_ens->add_flag("--quiet,-q", ens.quiet, "no progress line");
+  cmd_ens->add_flag("!--no-pictures", ens.pictures, kNoPictures);
 
   grains::app::AggregateOptions agg;
   auto* cmd_agg = app.add_subcommand("aggregate", "mean and r.m.s. deviation of an ensemble's samples");

@@ -146,10 +146,11 @@ const T& checkpoint_entry(const Map& map, const char* key, const fs::path& file)
 class Runner final : public StageObserver {
  public:
   Runner(fs::path out, io::Study study, bool quiet, std::uint64_t interrupt_after,
-         double checkpoint_every)
+         double checkpoint_every, bool pictures)
       : out_(std::move(out)),
         study_(std::move(study)),
         quiet_(quiet),
+        pictures_(pictures),
         interrupt_after_(interrupt_after),
         progress_(quiet),
         checkpoint_seconds_(checkpoint_every) {
@@ -221,6 +222,7 @@ class Runner final : public StageObserver {
   fs::path out_;
   io::Study study_;
   bool quiet_;
+  bool pictures_;
   std::uint64_t interrupt_after_;
   Progress progress_;
   std::unique_ptr<System> sys_;
@@ -660,7 +662,7 @@ int Runner::finish() {
   }
   write_summary("");
   plot(out_, [this](const std::string& s) { say(s); });
-  render_snapshots(out_, [this](const std::string& s) { say(s); });
+  if (pictures_) render_snapshots(out_, [this](const std::string& s) { say(s); });
   std::error_code ec;
   fs::remove(out_ / "checkpoint.h5", ec);
   say(fmt::format("done in {:.1f} s; outputs in {}", wall_before_ + seconds_since(t0_),
@@ -797,7 +799,7 @@ int run(const RunOptions& o) {
   }
   prepare_output_dir(out, replace);
   SignalScope signals;
-  Runner r(out, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every);
+  Runner r(out, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every, o.pictures);
   return r.fresh();
 }
 
@@ -814,10 +816,10 @@ int resume(const ResumeOptions& o) {
     }
     // Interrupted before the first checkpoint: start again, same study.
     prepare_output_dir(dir, true);
-    Runner r(dir, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every);
+    Runner r(dir, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every, o.pictures);
     return r.fresh();
   }
-  Runner r(dir, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every);
+  Runner r(dir, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every, o.pictures);
   return r.resume();
 }
 

@@ -106,6 +106,20 @@ TEST_F(Ensemble, SamplesAreTheRunsOfTheirSeeds) {
   }
 }
 
+// --no-pictures reaches the samples: their snapshots are written, not drawn.
+TEST_F(Ensemble, NoPicturesReachesTheSamples) {
+  ASSERT_EQ(code_, 0);
+  const fs::path drawn = root_ / "ens" / "samples" / "000" / "snapshots";
+  ASSERT_TRUE(fs::exists(drawn / "stage1_end.png"));
+  ASSERT_EQ(grains("ensemble study.toml --samples 1 --out nopic -q --no-pictures"), 0)
+      << slurp(root_ / "stderr.txt");
+  const fs::path snaps = root_ / "nopic" / "samples" / "000" / "snapshots";
+  EXPECT_TRUE(fs::exists(snaps / "stage1_end.h5"));
+  EXPECT_FALSE(fs::exists(snaps / "stage1_end.png"));
+  EXPECT_EQ(slurp(root_ / "nopic" / "samples" / "000" / "states.csv"),
+            slurp(root_ / "ens" / "samples" / "000" / "states.csv"));
+}
+
 // A removed sample and an interrupted one (a checkpoint left by a run stopped
 // on purpose): the same command again runs the first, resumes the second, and
 // does not touch the third.

@@ -120,6 +120,25 @@ double json_number(const std::string& json, const std::string& key, std::size_t 
 
 // One test, so that the reference run is made once: its outputs, then the same
 // study interrupted (at points inside every stage) and resumed, then a real SIGINT.
+// --no-pictures leaves out the pictures of the snapshots, and nothing else.
+TEST_F(Run, NoPicturesLeavesOutOnlyTheSnapshotPictures) {
+  ASSERT_EQ(reference_.code, 0) << reference_.err;
+  const Result r = grains("run study.toml --out nopic -q --no-pictures");
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::size_t pictures = 0;
+  for (const auto& e : fs::recursive_directory_iterator(root_ / "ref")) {
+    if (!e.is_regular_file()) continue;
+    const fs::path rel = fs::relative(e.path(), root_ / "ref");
+    const bool snapshot_picture =
+        rel.parent_path() == "snapshots" && rel.extension() == ".png";
+    pictures += snapshot_picture;
+    EXPECT_EQ(fs::exists(root_ / "nopic" / rel), !snapshot_picture) << rel;
+  }
+  EXPECT_GT(pictures, 3u);
+  EXPECT_EQ(slurp(root_ / "ref" / "series.csv"), slurp(root_ / "nopic" / "series.csv"));
+  EXPECT_TRUE(fs::exists(root_ / "nopic" / "stage1_sic.png"));  // the plots are still made
+}
+
 TEST_F(Run, InterruptedAndResumedRunsWriteTheSameBytes) {
   ASSERT_EQ(reference_.code, 0) << reference_.err;
   const std::string states = slurp(root_ / "ref" / "states.csv");
