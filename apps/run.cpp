@@ -46,8 +46,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 volatile std::sig_atomic_t g_signal = 0;
 extern "C" void on_signal(int sig) { g_signal = sig; }
 
-// Thrown to leave the preparation (which has no checkpoint of its own).
-struct Interrupted {};
 
 // The built-in study of `grains run` without a file (and `make run`).
 io::Study default_run_study(const std::vector<std::string>& overrides) {
@@ -209,6 +207,7 @@ class Runner final : public StageObserver {
   void say(const std::string& line);  // stderr (unless quiet) and log
   void open_tables(bool resume, const io::Checkpoint* cp);
   int prepare();
+  int after_preparation();
   int stages();
   void write_checkpoint();
   void write_snapshot(const std::string& name);
@@ -246,6 +245,9 @@ class Runner final : public StageObserver {
   std::string range_end_;       // static stage: why its stability range ended
   double q1_ = std::numeric_limits<double>::quiet_NaN();
   bool preparing_ = false;
+  bool resuming_prep_ = false;  // prepare() continues a checkpointed preparation
+  PreparationProgress prep_;
+  std::optional<io::CsvWriter> prep_table_;  // preparation.csv while preparing
   std::uint64_t rate_steps0_ = 0;
   Clock::time_point rate_t0_ = Clock::now();
 };
@@ -417,7 +419,11 @@ void Runner::write_checkpoint() {
   std::vector<double> finals;
   for (const auto& r : stage_final_) finals.insert(finals.end(), r.begin(), r.end());
   cp.arrays["run_stage_final"] = finals;
-  for (auto* w : {&series_, &states_, &creep_, &perturb_}) {
+  a["run_preparing"] = i64(preparing_ ? 1 : 0);
+  a["prep_started"] = i64(prep_.started);
+  a["prep_steps"] = i64(prep_.steps);
+  a["prep_test_mu"] = i64(prep_.test_mu);
+  for (auto* w : {&series_, &states_, &creep_, &perturb_, &prep_table_}) {
     if (*w) a[fmt::format("bytes_{}", (*w)->path().filename().string())] = i64((*w)->bytes());
   }
   io::write_checkpoint(out_ / "checkpoint.h5", cp);
@@ -426,15 +432,17 @@ void Runner::write_checkpoint() {
 
 int Runner::stop_for_resume() {
   write_checkpoint();
-  for (auto* w : {&series_, &states_, &creep_, &perturb_}) {
+  for (auto* w : {&series_, &states_, &creep_, &perturb_, &prep_table_}) {
     if (*w) (*w)->suspend();
   }
   const std::string why = g_signal != 0 ? fmt::format("signal {}", static_cast<int>(g_signal))
                                         : fmt::format("--interrupt-after {}", interrupt_after_);
+  const std::string where =
+      preparing_ ? std::string("the preparation") : fmt::format("stage {}", stage_ + 1);
   const std::string msg =
-      fmt::format("interrupted ({}) at step {}, stage {}; checkpoint written. Continue with:\n"
+      fmt::format("interrupted ({}) at step {}, {}; checkpoint written. Continue with:\n"
                   "  grains resume {}",
-                  why, sys_->steps(), stage_ + 1, out_.string());
+                  why, sys_->steps(), where, out_.string());
   progress_.done();
   std::fprintf(stderr, "grains run: %s\n", msg.c_str());  // even with --quiet
   log(msg);
@@ -477,7 +485,7 @@ int Runner::guarded(int (Runner::*f)()) {
 
 int Runner::prepare() {
   const io::Study& s = study_;
-  if (!s.sample.from.empty()) {
+  if (!resuming_prep_ && !s.sample.from.empty()) {
     // A given sample is taken as it is (e.g. the sample.h5 of `grains prepare`).
     const SampleState sample = load_sample(s.sample.from);
     sys_ = std::make_unique<System>(sample, contact_params(s, s.contact.mu), integration_params(s));
@@ -486,23 +494,34 @@ int Runner::prepare() {
     return 0;
   }
   preparing_ = true;
-  const SampleState gas = study_sample(s);
-  sys_ = std::make_unique<System>(gas, contact_params(s, s.preparation.mu), integration_params(s));
-  say(fmt::format("preparation of {} disks, dt = {:.4g}, {} thread(s), output {}",
-                  sys_->grains().size(), sys_->dt(), sys_->threads(), out_.string()));
+  if (!resuming_prep_) {
+    const SampleState gas = study_sample(s);
+    sys_ = std::make_unique<System>(gas, contact_params(s, s.preparation.mu), integration_params(s));
+    say(fmt::format("preparation of {} disks, dt = {:.4g}, {} thread(s), output {}",
+                    sys_->grains().size(), sys_->dt(), sys_->threads(), out_.string()));
+    prep_table_.emplace(out_ / "preparation.csv", io::measurement_columns(walls()));
+  }
   const PreparationParams pp = preparation_params(s);
-  io::CsvWriter table(out_ / "preparation.csv", io::measurement_columns(gas.walls));
   const auto t0 = Clock::now();
-  const PreparationResult res = prepare_isotropic(*sys_, pp,
-                                                  [&](const Measurements& m, bool) {
-    table.row(io::measurement_row(m, gas.walls));
-    if (g_signal != 0 || (interrupt_after_ > 0 && m.step >= interrupt_after_)) throw Interrupted{};
+  const std::uint64_t step0 = sys_->steps();
+  const auto record = [&](const Measurements& m, bool) {
+    prep_table_->row(io::measurement_row(m, walls()));
     const double sec = seconds_since(t0);
+    const double rate = sec > 0 ? static_cast<double>(sys_->grains().size() * (m.step - step0)) / sec : 0.0;
     progress_.update(fmt::format("prepare  step {:>9}  phi {:.4f}  p {:.4f}  fmax {:.2e}  {:.3g} p-steps/s",
-                                 m.step, m.phi, m.p, m.fmax,
-                                 sec > 0 ? static_cast<double>(sys_->grains().size() * m.step) / sec : 0.0));
-  });
-  table.close();
+                                 m.step, m.phi, m.p, m.fmax, rate));
+  };
+  // Between steps after each check or record: stop for a resume, or write a
+  // periodic checkpoint and go on.
+  const auto stop = [&] {
+    if (interrupted()) return true;
+    if (seconds_since(last_checkpoint_) > checkpoint_seconds_) write_checkpoint();
+    return false;
+  };
+  const PreparationResult res = prepare_isotropic(*sys_, pp, record, prep_, stop);
+  if (res.interrupted) return stop_for_resume();
+  prep_table_->close();
+  prep_table_.reset();
   io::write_sample_h5(out_ / "prepared.h5", sys_->export_state(), model_attributes(s, *sys_));
   if (!res.equilibrium) {
     throw SimulationError(fmt::format(
@@ -679,18 +698,12 @@ int Runner::finish() {
 int Runner::fresh() {
   open_log(false);
   io::write_file_atomic(out_ / "study.toml", io::to_toml(study_, GRAINS_VERSION));
-  try {
-    if (const int rc = guarded(&Runner::prepare); rc != 0) return rc;
-  } catch (const Interrupted&) {
-    const std::string msg = fmt::format(
-        "interrupted during the preparation (no checkpoint yet). Continue with:\n"
-        "  grains resume {}   (it starts the preparation again)",
-        out_.string());
-    progress_.done();
-    std::fprintf(stderr, "grains run: %s\n", msg.c_str());
-    log(msg);
-    return 130;
-  }
+  return after_preparation();
+}
+
+// The preparation (from the start, or resumed), then the stages.
+int Runner::after_preparation() {
+  if (const int rc = guarded(&Runner::prepare); rc != 0) return rc;
   open_tables(false, nullptr);
   if (study_.stages.empty()) return finish();
   write_checkpoint();
@@ -743,6 +756,20 @@ int Runner::resume() {
   stage_steps_ = checkpoint_entry<std::vector<std::int64_t>>(cp.arrays, "run_stage_steps", file);
   sys_ = std::make_unique<System>(cp.engine, contact_params(study_, cp.engine.mu),
                                   integration_params(study_));
+  if (const auto it = a.find("run_preparing");
+      it != a.end() && std::holds_alternative<std::int64_t>(it->second) &&
+      std::get<std::int64_t>(it->second) != 0) {
+    // Stopped inside the preparation: it goes on from its progress.
+    prep_.started = i64("prep_started") != 0;
+    prep_.steps = static_cast<std::uint64_t>(i64("prep_steps"));
+    prep_.test_mu = i64("prep_test_mu") != 0;
+    prep_table_.emplace(io::CsvWriter::resume(
+        out_ / "preparation.csv", io::measurement_columns(walls()),
+        static_cast<std::uint64_t>(i64("bytes_preparation.csv"))));
+    resuming_prep_ = true;
+    say(fmt::format("resuming the preparation at step {}", sys_->steps()));
+    return after_preparation();
+  }
   const std::vector<double> finals = doubles("run_stage_final");
   const std::size_t width = stage_columns(walls(), {"stage"}).size();
   for (std::size_t k = 0; k + width <= finals.size(); k += width) {

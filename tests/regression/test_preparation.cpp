@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -154,6 +155,54 @@ TEST(Preparation, LowerTestFrictionRestoresEquilibrium) {
   for (std::size_t k = 0; k < cd.i.size(); ++k) {
     EXPECT_LE(std::abs(cd.ft[k]), 0.05 * cd.fn_el[k] * (1.0 + 1e-12));
   }
+}
+
+// Stopped every 7th poll and rebuilt from save() each time, as a resumed run
+// does: the same records, steps and final bits as without stops (with the
+// switch to a lower mu_test on the way, so that some stops fall after it).
+TEST(Preparation, StoppedAndResumedEndsWithTheSameBits) {
+  ContactParams c;
+  c.kn = c.kt = 1e4;
+  IntegrationParams ip;
+  ip.threads = 2;
+  PreparationParams pp;
+  pp.mu_prep = 0.4;
+  pp.mu_test = 0.05;
+  pp.record_every = 600;
+  const SampleState gas = make_gas(200, 0.2, 8);
+  System a(gas, c, ip);
+  std::vector<Measurements> ra;
+  const PreparationResult r = prepare_isotropic(
+      a, pp, [&](const Measurements& m, bool) { ra.push_back(m); });
+  ASSERT_TRUE(r.equilibrium);
+
+  auto b = std::make_unique<System>(gas, c, ip);
+  std::vector<Measurements> rb;
+  PreparationProgress progress;
+  int polls = 0, stops = 0;
+  bool stopped_after_switch = false;
+  PreparationResult q;
+  for (;;) {
+    q = prepare_isotropic(*b, pp, [&](const Measurements& m, bool) { rb.push_back(m); }, progress,
+                          [&] { return ++polls % 7 == 0; });
+    if (!q.interrupted) break;
+    ++stops;
+    stopped_after_switch = stopped_after_switch || progress.test_mu;
+    EXPECT_EQ(q.steps, progress.steps);
+    b = std::make_unique<System>(b->save(), c, ip);
+  }
+  EXPECT_GT(stops, 3);
+  EXPECT_TRUE(stopped_after_switch);
+  EXPECT_TRUE(q.equilibrium);
+  EXPECT_EQ(q.steps, r.steps);
+  ASSERT_EQ(rb.size(), ra.size());
+  for (std::size_t k = 0; k < ra.size(); ++k) {
+    EXPECT_EQ(ra[k].step, rb[k].step);
+    EXPECT_EQ(ra[k].p, rb[k].p);
+  }
+  EXPECT_EQ(a.grains().sx, b->grains().sx);
+  EXPECT_EQ(a.grains().omega, b->grains().omega);
+  EXPECT_EQ(b->contact().mu, 0.05);
 }
 
 TEST(Preparation, MaxStepsRunOutWithoutEquilibrium) {

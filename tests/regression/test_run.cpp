@@ -168,11 +168,19 @@ TEST_F(Run, InterruptedAndResumedRunsWriteTheSameBytes) {
       static_cast<long>(prep + 0.5 * stage[0]), static_cast<long>(prep + stage[0] + stage[1] / 3),
       static_cast<long>(prep + stage[0] + 2 * stage[1] / 3),
       static_cast<long>(prep + stage[0] + stage[1] + stage[2] / 2)};
-  // First inside the preparation (no checkpoint yet: resume starts it again).
+  // First twice inside the preparation (its checkpoint carries its progress
+  // and preparation.csv goes on where it stopped), the second time with
+  // periodic checkpoints on the way.
+  ASSERT_GT(prep, 8000.0);
   Result r = grains("run study.toml --out cut -q --interrupt-after 2000");
   ASSERT_EQ(r.code, 130) << r.err;
-  EXPECT_NE(r.err.find("interrupted during the preparation"), std::string::npos) << r.err;
-  EXPECT_FALSE(fs::exists(root_ / "cut" / "checkpoint.h5"));
+  EXPECT_NE(r.err.find("the preparation; checkpoint written"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(root_ / "cut" / "checkpoint.h5"));
+  EXPECT_TRUE(fs::exists(root_ / "cut" / "preparation.csv.partial"));
+  r = grains("resume cut -q --checkpoint-every 0.05 --interrupt-after " +
+             std::to_string(static_cast<long>(prep / 2)));
+  ASSERT_EQ(r.code, 130) << r.err;
+  EXPECT_NE(r.err.find("the preparation; checkpoint written"), std::string::npos) << r.err;
   r = grains("resume cut -q --interrupt-after " + std::to_string(points[0]));
   ASSERT_EQ(r.code, 130) << r.err;
   EXPECT_NE(r.err.find("grains resume cut"), std::string::npos) << r.err;

@@ -84,14 +84,26 @@ void check_stable(const System& sys) {
 
 PreparationResult prepare_isotropic(System& sys, const PreparationParams& params,
                                     const RecordObserver& on_record) {
+  PreparationProgress progress;
+  return prepare_isotropic(sys, params, on_record, progress, {});
+}
+
+PreparationResult prepare_isotropic(System& sys, const PreparationParams& params,
+                                    const RecordObserver& on_record, PreparationProgress& pr,
+                                    const std::function<bool()>& stop) {
   params.validate();
-  Cell& cell = sys.cell();
-  for (int a = 0; a < 2; ++a) cell.hold_stress(a, params.pressure);  // cell sides or walls
-  sys.set_mu(params.mu_prep);
-  sys.compute_forces();
+  if (!pr.started) {
+    Cell& cell = sys.cell();
+    for (int a = 0; a < 2; ++a) cell.hold_stress(a, params.pressure);  // cell sides or walls
+    sys.set_mu(params.mu_prep);
+    sys.compute_forces();
+    pr.test_mu = params.mu_test == params.mu_prep;
+    pr.steps = 0;
+    pr.started = true;
+    if (on_record) on_record(measure(sys, params.pressure), false);
+  }
   PreparationResult res;
-  bool test_mu = params.mu_test == params.mu_prep;
-  if (on_record) on_record(measure(sys, params.pressure), false);
+  res.steps = pr.steps;
   while (res.steps < params.max_steps) {
     // Up to the next check or record in one call (one parallel region); run
     // stops at the first step that raises a flag, so that the diagnosis
@@ -100,6 +112,7 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
                                       params.record_every - res.steps % params.record_every,
                                       params.max_steps - res.steps});
     res.steps += sys.run(n);
+    pr.steps = res.steps;
     check_stable(sys);
     const bool check = res.steps % params.check_every == 0;
     const bool record = res.steps % params.record_every == 0;
@@ -107,23 +120,28 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
     const Measurements m = measure(sys, params.pressure);
     if (record && on_record) on_record(m, false);
     if (check && is_equilibrium(m, params.tol)) {
-      if (test_mu) {
+      if (pr.test_mu) {
         res.equilibrium = true;
         break;
       }
       // The cone widens (or narrows): equilibrium holds again unless mu < mu_prep.
       sys.set_mu(params.mu_test);
       sys.compute_forces();
-      test_mu = true;
+      pr.test_mu = true;
       if (is_equilibrium(measure(sys, params.pressure), params.tol)) {
         res.equilibrium = true;
         break;
       }
     }
+    if (stop && stop()) {
+      res.interrupted = true;
+      return res;
+    }
   }
-  if (!test_mu) {
+  if (!pr.test_mu) {
     sys.set_mu(params.mu_test);
     sys.compute_forces();
+    pr.test_mu = true;
   }
   res.final = measure(sys, params.pressure);
   if (on_record) on_record(res.final, true);

@@ -28,8 +28,17 @@ struct PreparationParams {
 
 struct PreparationResult {
   bool equilibrium = false;
-  std::uint64_t steps = 0;  // steps taken by this protocol
-  Measurements final;
+  bool interrupted = false;  // stopped on request (resumable), not finished
+  std::uint64_t steps = 0;   // steps taken by this protocol
+  Measurements final;        // (not set when interrupted)
+};
+
+// What a preparation has done so far: with the System's saved state, all a
+// resumed preparation needs to go on as if never stopped.
+struct PreparationProgress {
+  bool started = false;     // controls and mu_prep set, first record made
+  std::uint64_t steps = 0;  // steps made
+  bool test_mu = false;     // mu_test in force (after the first equilibrium)
 };
 
 // Called with every recorded measurement (and the final one); the flag says
@@ -40,6 +49,16 @@ using RecordObserver = std::function<void(const Measurements&, bool final)>;
 // system goes unstable; returns equilibrium = false if max_steps ran out.
 PreparationResult prepare_isotropic(System& sys, const PreparationParams& params,
                                     const RecordObserver& on_record = {});
+
+// The same, resumable: starts from progress (a fresh one: the beginning) and
+// keeps it current. stop is called between steps after every check or
+// record, once the measurement is recorded; when it returns true the
+// preparation returns with interrupted = true, and calling this again with
+// the System (or one rebuilt from its save()) and the progress continues
+// exactly where it stopped.
+PreparationResult prepare_isotropic(System& sys, const PreparationParams& params,
+                                    const RecordObserver& on_record, PreparationProgress& progress,
+                                    const std::function<bool()>& stop);
 
 // Text describing the step flags raised (empty if none).
 std::string describe_flags(unsigned flags);
