@@ -46,7 +46,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 volatile std::sig_atomic_t g_signal = 0;
 extern "C" void on_signal(int sig) { g_signal = sig; }
 
-
 // The built-in study of `grains run` without a file (and `make run`).
 io::Study default_run_study(const std::vector<std::string>& overrides) {
   std::string text = R"(# the built-in default study of `grains run`
@@ -462,7 +461,7 @@ int Runner::failed(const SimulationError& e) {
           : std::string("the end of the run");
   log(fmt::format("simulation failed in {}: {}", where, e.what()));
   std::fprintf(stderr, "grains run: simulation failed in %s: %s\n", where.c_str(), e.what());
-  for (auto* w : {&series_, &states_, &creep_, &perturb_}) {
+  for (auto* w : {&series_, &states_, &creep_, &perturb_, &prep_table_}) {
     if (*w) (*w)->suspend();
   }
   if (sys_) write_summary(e.what());

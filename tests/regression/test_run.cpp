@@ -357,6 +357,10 @@ TEST_F(RunInput, FarTooLargeTimeStepStopsWithTheDiagnosis) {
     }
   }
   EXPECT_NE(slurp(root_ / "unstable" / "summary.json").find("\"error\""), std::string::npos);
+  // It failed in the preparation, whose table stays incomplete (.partial).
+  EXPECT_NE(r.err.find("failed in the preparation"), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(root_ / "unstable" / "preparation.csv.partial"));
+  EXPECT_FALSE(fs::exists(root_ / "unstable" / "preparation.csv"));
 }
 
 TEST_F(RunInput, StageKeysOutOfRangeNameTheKey) {

@@ -239,7 +239,7 @@ class Runner {
       if (pr_.next_creep < s_.creep_at.size()) next = std::min(next, s_.creep_at[pr_.next_creep]);
       const double per_step = strain_rate(s_) * sys_.dt();
       const double half = 0.5 * (next - eps().eps2) / per_step;
-      n = std::min<std::uint64_t>(n, half > 1.0 ? static_cast<std::uint64_t>(half) : 1);
+      if (half < static_cast<double>(n)) n = half > 1.0 ? static_cast<std::uint64_t>(half) : 1;
     }
     return std::max<std::uint64_t>(n, 1);
   }
