@@ -30,7 +30,8 @@ struct SampleState {
   std::vector<double> wall_ft;
 
   std::size_t size() const { return radius.size(); }
-  // Zero velocities, angles and contacts for n grains (positions, radii untouched).
+  // Zero velocities, angles, contacts and wall histories for n grains
+  // (positions, radii untouched).
   void resize(std::size_t n);
   // Throws ParameterError for inconsistent sizes, non-positive radii, a grain
   // outside the cell or a cell too small for its grains.

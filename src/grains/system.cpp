@@ -4,7 +4,8 @@
 // not depend on the number of threads (each grain adds its pair forces in an
 // order fixed by the force domains, see evaluate_forces; stress and
 // other reductions by fixed-size blocks summed serially). One parallel region
-// per step. Its three phases (kick and drift, pair forces, cross forces and
+// per step (step), or for many steps (run), none on one thread (in_region).
+// A step's three phases (kick and drift, pair forces, cross forces and
 // closing kick) hand out the force domains as work units (next_domain): each
 // thread starts with its own share and then takes what is left of the
 // others', so a thread on a slower core does less, and which thread does a
@@ -25,6 +26,19 @@
 namespace grains {
 
 namespace {
+// body() on `threads` threads in one parallel region; on one thread without a
+// region at all (libgomp sets up a team, with an allocation, even for a
+// region whose `if` clause is false). omp_get_num_threads() is 1 there.
+template <class F>
+void in_region(int threads, F&& body) {
+  if (threads > 1) {
+#pragma omp parallel num_threads(threads)
+    body();
+  } else {
+    body();
+  }
+}
+
 // Velocity predictor: a(t + 3dt/4) = mean + 1.75 dt slope of the least-squares
 // line through a(t), a(t - dt), a(t - 2dt) (mean at t - dt, slope
 // (a(t) - a(t - 2dt)) / 2dt): weights 29/24, 8/24, -13/24.
@@ -321,12 +335,7 @@ void System::compute_forces() {
   // dt = 0: evaluate without advancing the tangential springs (Coulomb still applies).
   dt_ = 0.0;
   // dt = 0: the closing kick only sums the kinetic stress
-  if (threads_ > 1) {
-#pragma omp parallel num_threads(threads_)
-    { evaluate_forces(vmax_); }
-  } else {
-    evaluate_forces(vmax_);
-  }
+  in_region(threads_, [&] { evaluate_forces(vmax_); });
   dt_ = saved;
   sum_contact_stress();
   g_.fx_prev = g_.fx;  // no earlier force: the predictor starts at first order
@@ -341,12 +350,7 @@ void System::step() {
   open_step();
   Drift drift;  // thread 0's, committed after the region unless at a rebuild
   bool rebuilt = false;
-  if (threads_ > 1) {
-#pragma omp parallel num_threads(threads_)
-    { grain_step(drift, rebuilt); }
-  } else {
-    grain_step(drift, rebuilt);  // no region at all (omp_get_num_threads() is 1)
-  }
+  in_region(threads_, [&] { grain_step(drift, rebuilt); });
   close_step(drift, rebuilt);
 }
 

@@ -39,7 +39,7 @@ void write_sample_h5(const std::filesystem::path& path, const SampleState& s,
                      const Attributes& attrs);
 
 // Reads a sample file. Missing optional datasets (velocity, omega, theta,
-// cell_velocity, the contact table) read as zeros or empty; values are returned
+// cell_velocity, the contact table, wall_ft) read as zeros or empty; values are returned
 // bit-exact, positions not wrapped. Throws IoError naming the path (and the
 // dataset) if the file is missing or not HDF5, a required dataset is missing, a
 // shape is wrong, the format is another one or newer, or the sample fails

@@ -103,19 +103,17 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
     if (on_record) on_record(measure(sys, params.pressure), false);
   }
   PreparationResult res;
-  res.steps = pr.steps;
-  while (res.steps < params.max_steps) {
+  while (pr.steps < params.max_steps) {
     // Up to the next check or record in one call (one parallel region); run
     // stops at the first step that raises a flag, so that the diagnosis
     // names the first bad state.
-    const std::uint64_t n = std::min({params.check_every - res.steps % params.check_every,
-                                      params.record_every - res.steps % params.record_every,
-                                      params.max_steps - res.steps});
-    res.steps += sys.run(n);
-    pr.steps = res.steps;
+    const std::uint64_t n = std::min({params.check_every - pr.steps % params.check_every,
+                                      params.record_every - pr.steps % params.record_every,
+                                      params.max_steps - pr.steps});
+    pr.steps += sys.run(n);
     check_stable(sys);
-    const bool check = res.steps % params.check_every == 0;
-    const bool record = res.steps % params.record_every == 0;
+    const bool check = pr.steps % params.check_every == 0;
+    const bool record = pr.steps % params.record_every == 0;
     if (!check && !record) continue;
     const Measurements m = measure(sys, params.pressure);
     if (record && on_record) on_record(m, false);
@@ -135,9 +133,11 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
     }
     if (stop && stop()) {
       res.interrupted = true;
+      res.steps = pr.steps;
       return res;
     }
   }
+  res.steps = pr.steps;
   if (!pr.test_mu) {
     sys.set_mu(params.mu_test);
     sys.compute_forces();
