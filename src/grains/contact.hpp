@@ -51,47 +51,64 @@ struct PairForce {
   bool sliding = false;
 };
 
-// One contact evaluation of a touching pair (precondition |rij| < ri + rj).
+// One evaluation of a pair: MayBeApart = false for a touching pair (precondition
+// |rij| < ri + rj: contact_force); MayBeApart = true for any pair of the neighbour
+// list, touching or apart (listed_pair_force).
 // rij: branch vector; dv_half, dv_pred: relative translational velocity v_j - v_i
 // (affine part included) at the half step and predicted; wi, wj: half-step
 // angular velocities; c: damping coefficient; ft: tangential history, updated
-// in place.
+// in place. Written without branches (both sides of each choice computed, one
+// selected), so that the force loop over the pairs vectorizes.
+// A pair apart (gap |rij| - ri - rj >= 0) has no elastic or tangential force,
+// its history is dropped (ft = 0), and it keeps the viscous share of a pair
+// that touched during part of the interval [t - dt/2, t + dt/2] ("Contact
+// boundaries" above, with h <= 0).
+template <LeverArm Lever, bool MayBeApart>
+inline PairForce pair_force(Vec2 rij, double d2, double ri, double rj, Vec2 dv_half, Vec2 dv_pred,
+                            double wi, double wj, double kn, double kt, double mu, double c,
+                            double dt, double& ft) {
+  const double rsum = ri + rj;
+  const bool touching = !MayBeApart || d2 < rsum * rsum;
+  const double d = std::sqrt(d2);
+  const double inv_d = 1.0 / d;
+  const Vec2 n = inv_d * rij;
+  const double h = rsum - d;
+  const Vec2 t = perp(n);
+  const double li = Lever == LeverArm::contact_point ? ri - 0.5 * h : ri;
+  const double lj = Lever == LeverArm::contact_point ? rj - 0.5 * h : rj;
+  const double fn_el = kn * h;
+  const double vn = dot(dv_pred, n);
+  const double avn = std::abs(vn) * dt;
+  // Share of the step in contact: 1/2 + h / (|v_n| dt) where the contact formed or
+  // ends within the step (h < |v_n| dt / 2), else 1; never below 0 (a pair
+  // apart). A pair at rest (avn = 0, as the static method evaluates a closing
+  // gap) has no such share: h < 0 selects -inf, clamped to 0; h >= 0 selects 1
+  // (the 0/0 of h = 0 is never selected).
+  const double share = 0.5 + h / avn;
+  const double w = h < 0.5 * avn ? share : 1.0;
+  const double fn_v = -c * vn * (w > 0.0 ? w : 0.0);
+  const double vt = dot(dv_half, t) - (wi * li + wj * lj);
+  const double trial = ft - kt * vt * dt;
+  const double limit = mu * fn_el;
+  const double capped = std::copysign(limit, trial);
+  const bool over = std::abs(trial) > limit;
+  const double next = over ? capped : trial;
+  ft = touching ? next : 0.0;
+  return PairForce{touching ? fn_el : 0.0, fn_v, ft, n, li, lj, h, touching, touching && over};
+}
+
 template <LeverArm Lever>
 inline PairForce contact_force(Vec2 rij, double d2, double ri, double rj, Vec2 dv_half,
                                Vec2 dv_pred, double wi, double wj, double kn, double kt, double mu,
                                double c, double dt, double& ft) {
-  PairForce f;
-  const double rsum = ri + rj;
-  const double d = std::sqrt(d2);
-  const double inv_d = 1.0 / d;
-  f.n = inv_d * rij;
-  f.h = rsum - d;
-  f.touching = true;
-  const Vec2 t = perp(f.n);
-  if constexpr (Lever == LeverArm::contact_point) {
-    f.li = ri - 0.5 * f.h;
-    f.lj = rj - 0.5 * f.h;
-  } else {
-    f.li = ri;
-    f.lj = rj;
-  }
-  f.fn_el = kn * f.h;
-  const double vn = dot(dv_pred, f.n);
-  f.fn_v = -c * vn;
-  const double avn = std::abs(vn) * dt;
-  // contact formed or ends within the step (avn > 0: a pair evaluated at rest, as
-  // the static method does for a closing gap, has no such share and no 0/0)
-  if (avn > 0.0 && f.h < 0.5 * avn) f.fn_v *= 0.5 + f.h / avn;
-  const double vt = dot(dv_half, t) - (wi * f.li + wj * f.lj);
-  double trial = ft - kt * vt * dt;
-  const double limit = mu * f.fn_el;
-  if (std::abs(trial) > limit) {
-    trial = std::copysign(limit, trial);
-    f.sliding = true;
-  }
-  ft = trial;
-  f.ft = trial;
-  return f;
+  return pair_force<Lever, false>(rij, d2, ri, rj, dv_half, dv_pred, wi, wj, kn, kt, mu, c, dt, ft);
+}
+
+template <LeverArm Lever>
+inline PairForce listed_pair_force(Vec2 rij, double d2, double ri, double rj, Vec2 dv_half,
+                                   Vec2 dv_pred, double wi, double wj, double kn, double kt,
+                                   double mu, double c, double dt, double& ft) {
+  return pair_force<Lever, true>(rij, d2, ri, rj, dv_half, dv_pred, wi, wj, kn, kt, mu, c, dt, ft);
 }
 
 // Grain-wall contact (SPEC §5b): the law above with the wall as partner i, of
@@ -130,32 +147,11 @@ inline PairForce wall_force(Vec2 nw, double d, double r, Vec2 dv_half, Vec2 dv_p
 
 // Viscous share of a grain apart from a wall (gap d - r >= 0) that touched it
 // during part of the step (approaching or just separated): weight
-// 1/2 + (r - d)/(|v_n| dt) when positive, as boundary_viscous_force.
+// 1/2 + (r - d)/(|v_n| dt) when positive, as listed_pair_force for a pair apart.
 inline double wall_boundary_viscous_force(Vec2 nw, double d, double r, Vec2 dv_pred, double c,
                                           double dt) {
   const double vn = dot(dv_pred, nw);
   const double w = 0.5 + (r - d) / (std::abs(vn) * dt);
-  return w > 0.0 ? -w * c * vn : 0.0;
-}
-
-// Necessary condition for a pair that is apart (gap = |rij| - rsum >= 0) to be
-// within |dv| dt / 2 of touching: (d^2 - rsum^2) < 2 d |dv| dt / 2, squared.
-// vbound2 is an upper bound of |dv|^2.
-inline bool may_touch_within_step(double d2, double rsum, double vbound2, double dt) {
-  const double g2 = d2 - rsum * rsum;
-  return g2 * g2 < d2 * dt * dt * vbound2;
-}
-
-// Viscous force share of a pair that is apart but touched during part of the
-// interval [t - dt/2, t + dt/2] (see "Contact boundaries" above). Returns F_N^v
-// (0 if none) and the unit normal.
-inline double boundary_viscous_force(Vec2 rij, double d2, double rsum, Vec2 dv_pred, double c,
-                                     double dt, Vec2& n) {
-  if (!may_touch_within_step(d2, rsum, dot(dv_pred, dv_pred), dt)) return 0.0;
-  const double d = std::sqrt(d2);
-  n = (1.0 / d) * rij;
-  const double vn = dot(dv_pred, n);
-  const double w = 0.5 + (rsum - d) / (std::abs(vn) * dt);
   return w > 0.0 ? -w * c * vn : 0.0;
 }
 

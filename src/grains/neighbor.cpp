@@ -241,7 +241,6 @@ void System::derive_pair_data() {
   block_wall_.assign(4 * nrb, 0.0);
   block_wall_flags_.assign(nrb, 0u);
   block_umax_.assign(domains_.count(), 0.0);  // per domain
-  block_vmax_.assign(domains_.count(), 0.0);
 }
 
 // Force-stage domains (system.cpp, evaluate_forces): contiguous grain ranges,

@@ -157,7 +157,6 @@ System::System(const EngineState& st, const ContactParams& contact,
   flags_ = st.flags;
   force_rebuild_ = st.force_rebuild;
   max_disp_ = st.max_disp;
-  vmax_ = st.vmax;
   for (int a = 0; a < 2; ++a) {
     drift_bound_[a] = st.drift_bound[a];
     build_length_[a] = st.build_length[a];
@@ -194,7 +193,6 @@ EngineState System::save() const {
   st.flags = flags_;
   st.force_rebuild = force_rebuild_;
   st.max_disp = max_disp_;
-  st.vmax = vmax_;
   for (int a = 0; a < 2; ++a) {
     st.drift_bound[a] = drift_bound_[a];
     st.build_length[a] = build_length_[a];
@@ -335,7 +333,7 @@ void System::compute_forces() {
   // dt = 0: evaluate without advancing the tangential springs (Coulomb still applies).
   dt_ = 0.0;
   // dt = 0: the closing kick only sums the kinetic stress
-  in_region(threads_, [&] { evaluate_forces(vmax_); });
+  in_region(threads_, [&] { evaluate_forces(); });
   dt_ = saved;
   sum_contact_stress();
   g_.fx_prev = g_.fx;  // no earlier force: the predictor starts at first order
@@ -425,7 +423,7 @@ void System::grain_step(Drift& drift, bool& rebuilt) {
     }
     barrier_.wait(nt);
   }
-  evaluate_forces(dr.vmax);  // ends with the second half kick of every grain
+  evaluate_forces();  // ends with the second half kick of every grain
 }
 
 void System::close_step(const Drift& drift, bool rebuilt) {
@@ -438,20 +436,18 @@ void System::close_step(const Drift& drift, bool rebuilt) {
 }
 
 // |Delta s_a| <= sum over steps of dt max|u| / L_a: a bound of every grain's
-// fluctuating displacement since the build, in the current cell; and the
-// largest predicted velocity of this step (domain maxima of kick_drift).
+// fluctuating displacement since the build, in the current cell (max|u| from
+// the domain maxima of kick_drift).
 System::Drift System::drift_after_kick() const {
   double umax = 0.0;
   Drift dr;
   for (double u : block_umax_) umax = std::max(umax, u);
-  for (double v : block_vmax_) dr.vmax = std::max(dr.vmax, v);
   for (int a = 0; a < 2; ++a) dr.bound[a] = drift_bound_[a] + dt_ * umax / mid_length_[a];
   dr.max_disp = std::hypot(cell_.length[0] * dr.bound[0], cell_.length[1] * dr.bound[1]);
   return dr;
 }
 
 void System::commit(const Drift& dr) {
-  vmax_ = dr.vmax;
   drift_bound_[0] = dr.bound[0];
   drift_bound_[1] = dr.bound[1];
   max_disp_ = dr.max_disp;
@@ -477,7 +473,7 @@ void System::kick_drift_cell() {
 }
 
 // Stage 1: first half kick of the grains, drift, predicted velocities, by
-// domains (any partition would do: the maxima are exact in any order).
+// domains (any partition would do: the maximum is exact in any order).
 void System::kick_drift() {
   const double dt = dt_, hdt = 0.5 * dt_;
   const double inv_l0 = 1.0 / mid_length_[0], inv_l1 = 1.0 / mid_length_[1];
@@ -503,9 +499,9 @@ void System::kick_drift() {
   for (long dl; (dl = next_domain(kKickPhase, t)) >= 0;) {
     const std::size_t b = static_cast<std::size_t>(dl);
     const std::size_t lo = domains_.grain[b], hi = domains_.grain[b + 1];
-    double umax2 = 0.0, vmax2 = 0.0;
+    double umax2 = 0.0;
     // max is exact in any order: let the compiler vectorize the reductions.
-#pragma omp simd reduction(max : umax2, vmax2)
+#pragma omp simd reduction(max : umax2)
     for (std::size_t k = lo; k < hi; ++k) {
       const double ax = fx[k] * im[k], ay = fy[k] * im[k];
       // a over [t + dt/2, t + dt]: a(t + 3dt/4) from the straight line fitted
@@ -522,10 +518,8 @@ void System::kick_drift() {
       vpx[k] = ux[k] + hdt * px;
       vpy[k] = uy[k] + hdt * py;
       umax2 = std::max(umax2, ux[k] * ux[k] + uy[k] * uy[k]);
-      vmax2 = std::max(vmax2, vpx[k] * vpx[k] + vpy[k] * vpy[k]);
     }
     block_umax_[b] = std::sqrt(umax2);
-    block_vmax_[b] = std::sqrt(vmax2);
   }
 }
 
@@ -537,29 +531,25 @@ void System::kick_drift() {
 // domain is stored and added by j's domain after a barrier, again in pair order.
 // So grain k's force is ext + (pairs of its domain's rows, in pair order) +
 // (pairs of other domains' rows, in pair order) for any number of threads.
-void System::evaluate_forces(double vmax) {
+void System::evaluate_forces() {
   switch (contact_.lever_arm) {
     case LeverArm::radius:
-      evaluate_forces_impl<LeverArm::radius>(vmax);
+      evaluate_forces_impl<LeverArm::radius>();
       break;
     case LeverArm::contact_point:
-      evaluate_forces_impl<LeverArm::contact_point>(vmax);
+      evaluate_forces_impl<LeverArm::contact_point>();
       break;
   }
 }
 
 template <LeverArm Lever>
-void System::evaluate_forces_impl(double vmax) {
+void System::evaluate_forces_impl() {
   const double l0 = cell_.length[0], l1 = cell_.length[1];
   // Affine velocity gradients D = diag(L'/L) at the half step and predicted.
   const double dh0 = cell_.velocity[0] / l0, dh1 = cell_.velocity[1] / l1;
   const double dp0 = vpred_cell_[0] / l0, dp1 = vpred_cell_[1] / l1;
   const double kn = contact_.kn, kt = contact_.kt, mu = contact_.mu, dt = dt_;
   const double max_overlap = integ_.max_overlap;
-  // Bound of |dv_pred|^2 over listed pairs, to skip velocity loads of pairs apart.
-  const double reach = 4.0 * rmax_ + 2.0 * integ_.skin;
-  const double vb = 2.0 * vmax + std::max(std::abs(dp0), std::abs(dp1)) * reach;
-  const double vbound2 = contact_.zeta > 0.0 ? vb * vb : 0.0;
   const double* __restrict sx = g_.sx.data();
   const double* __restrict sy = g_.sy.data();
   const double* __restrict ux = g_.ux.data();
@@ -598,60 +588,62 @@ void System::evaluate_forces_impl(double vmax) {
     double* __restrict cross = domains_.cross_force.data() + 3 * domains_.cross[d];
     const std::size_t p_end = start[g_end];
     std::size_t b = domains_.block[d];
-    // One flat loop over the pairs of the domain (a loop per row would mispredict
-    // its exit at almost every row), in blocks for the stress sums.
+    // The pairs of the domain in blocks (of the stress sums), each in two
+    // passes: the forces of the block's pairs, vectorized (listed_pair_force
+    // has no branches; the grains' data gathered), into the block's buffers;
+    // then, in pair order, their sums on the grains (rows in order, a flat loop).
     for (std::size_t lo = start[g_begin]; lo < p_end; lo += kPairBlock, ++b) {
-      const std::size_t hi = std::min(p_end, lo + kPairBlock);
-      double sxx = 0.0, syy = 0.0, sxy = 0.0;
+      const std::size_t m = std::min(p_end, lo + kPairBlock) - lo;
+      const std::uint32_t* __restrict qi = pi + lo;
+      const std::uint32_t* __restrict qj = pj + lo;
+      const std::int8_t* __restrict qsx = shx + lo;
+      const std::int8_t* __restrict qsy = shy + lo;
+      const double* __restrict qc = damp + lo;
+      double* __restrict qft = ft + lo;
+      std::uint8_t* __restrict qsl = sliding + lo;
+      alignas(64) double bfx[kPairBlock], bfy[kPairBlock], bti[kPairBlock], btj[kPairBlock],
+          brx[kPairBlock], bry[kPairBlock];
       unsigned flags = 0;
-      for (std::size_t p = lo; p < hi; ++p) {
-        const std::uint32_t i = pi[p], j = pj[p];
-        const Vec2 r{l0 * (sx[j] + shx[p] - sx[i]), l1 * (sy[j] + shy[p] - sy[i])};
+#pragma GCC ivdep
+      for (std::size_t q = 0; q < m; ++q) {
+        const std::uint32_t i = qi[q], j = qj[q];
+        const Vec2 r{l0 * (sx[j] + qsx[q] - sx[i]), l1 * (sy[j] + qsy[q] - sy[i])};
         const double ri = rad[i], rj = rad[j];
-        const double rs = ri + rj;
-        const double d2 = dot(r, r);
-        double fxj = 0.0, fyj = 0.0, ti = 0.0, tj = 0.0;
-        if (d2 < rs * rs) {
-          const Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
-          const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
-          const PairForce f = contact_force<Lever>(r, d2, ri, rj, dvh, dvp, w[i], w[j], kn, kt,
-                                                   mu, damp[p], dt, ft[p]);
-          const Vec2 tv = perp(f.n);
-          const double fn = f.fn_el + f.fn_v;
-          fxj = fn * f.n.x + f.ft * tv.x;
-          fyj = fn * f.n.y + f.ft * tv.y;
-          ti = -f.li * f.ft;
-          tj = -f.lj * f.ft;
-          sliding[p] = f.sliding;
-          if (f.h > max_overlap * std::min(ri, rj)) flags |= kFlagOverlap;
-        } else {
-          ft[p] = 0.0;
-          sliding[p] = 0;
-          // Pre-contact / post-contact share of the viscous force (contact.hpp).
-          if (may_touch_within_step(d2, rs, vbound2, dt)) {
-            const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
-            Vec2 nn;
-            const double fv = boundary_viscous_force(r, d2, rs, dvp, damp[p], dt, nn);
-            fxj = fv * nn.x;
-            fyj = fv * nn.y;
-          }
-        }
+        const Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
+        const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
+        const PairForce f = listed_pair_force<Lever>(r, dot(r, r), ri, rj, dvh, dvp, w[i], w[j],
+                                                     kn, kt, mu, qc[q], dt, qft[q]);
+        const Vec2 tv = perp(f.n);
+        const double fn = f.fn_el + f.fn_v;
+        bfx[q] = fn * f.n.x + f.ft * tv.x;
+        bfy[q] = fn * f.n.y + f.ft * tv.y;
+        bti[q] = -f.li * f.ft;
+        btj[q] = -f.lj * f.ft;
+        brx[q] = r.x;
+        bry[q] = r.y;
+        qsl[q] = f.sliding;
+        flags |= f.touching & (f.h > max_overlap * std::min(ri, rj)) ? kFlagOverlap : 0u;
+      }
+      double sxx = 0.0, syy = 0.0, sxy = 0.0;
+      for (std::size_t q = 0; q < m; ++q) {
+        const std::uint32_t i = qi[q], j = qj[q];
+        const double fxj = bfx[q], fyj = bfy[q];
         fx[i] -= fxj;
         fy[i] -= fyj;
-        tq[i] += ti;
+        tq[i] += bti[q];
         if (j < g_end) {
           fx[j] += fxj;
           fy[j] += fyj;
-          tq[j] += tj;
+          tq[j] += btj[q];
         } else {  // j belongs to a later domain
           cross[0] = fxj;
           cross[1] = fyj;
-          cross[2] = tj;
+          cross[2] = btj[q];
           cross += 3;
         }
-        sxx += fxj * r.x;
-        syy += fyj * r.y;
-        sxy += 0.5 * (fxj * r.y + fyj * r.x);
+        sxx += fxj * brx[q];
+        syy += fyj * bry[q];
+        sxy += 0.5 * (fxj * bry[q] + fyj * brx[q]);
       }
       bs[3 * b] = sxx;
       bs[3 * b + 1] = syy;

@@ -49,7 +49,7 @@ struct EngineState {
   std::uint64_t steps = 0, rebuilds = 0;
   unsigned flags = 0;
   bool force_rebuild = false;
-  double max_disp = 0.0, vmax = 0.0;
+  double max_disp = 0.0;
   double drift_bound[2] = {0.0, 0.0}, build_length[2] = {1.0, 1.0};
   double vpred_cell[2] = {0.0, 0.0}, mid_length[2] = {1.0, 1.0};
   StressTensor stress, contact_stress;
@@ -137,7 +137,7 @@ class System {
   bool needs_rebuild(double max_disp) const;
   bool needs_rebuild() const { return needs_rebuild(max_disp_); }
   struct Drift {
-    double vmax = 0.0, bound[2] = {0.0, 0.0}, max_disp = 0.0;
+    double bound[2] = {0.0, 0.0}, max_disp = 0.0;
   };
   Drift drift_after_kick() const;
   void commit(const Drift& dr);
@@ -152,9 +152,9 @@ class System {
   void check_list_against_brute_force() const;
 #endif
   void sort_grains(const std::vector<std::uint32_t>& order);
-  void evaluate_forces(double vmax);
+  void evaluate_forces();
   template <LeverArm Lever>
-  void evaluate_forces_impl(double vmax);
+  void evaluate_forces_impl();
   void build_domains();
   void derive_pair_data();
   void set_mass_properties();  // damping, domains and block arrays from the pair list
@@ -192,11 +192,9 @@ class System {
   std::vector<double> block_stress_;   // per row-block partial sums (xx, yy, xy)
   std::vector<unsigned> block_flags_;
   std::vector<double> block_umax_;  // per force domain, from kick_drift
-  std::vector<double> block_vmax_;
   std::vector<double> block_kinetic_;  // per row block (xx, yy, xy, finiteness probe)
   std::vector<double> block_wall_;     // per row block: normal force on each wall
   std::vector<unsigned> block_wall_flags_;
-  double vmax_ = 0.0;                  // largest |predicted velocity| of this step
   std::vector<Carry> carry_;
   // Domains of the force stage (see evaluate_forces in system.cpp), set at rebuild.
   struct Domains {

@@ -99,7 +99,8 @@ void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c) {
     at[key("walls_on")] = static_cast<std::int64_t>(cl.walls ? 1 : 0);
     for (int w = 0; w < 4; ++w) a[key(("wall_ft" + std::to_string(w)).c_str())] = g.wall_ft[w];
   }
-  a[key("bounds")] = std::vector<double>{e.max_disp, e.vmax, e.drift_bound[0], e.drift_bound[1],
+  // Slot 1 held the largest predicted speed (no longer used): written as 0, ignored.
+  a[key("bounds")] = std::vector<double>{e.max_disp, 0.0, e.drift_bound[0], e.drift_bound[1],
                                          e.build_length[0], e.build_length[1], e.vpred_cell[0],
                                          e.vpred_cell[1], e.mid_length[0], e.mid_length[1]};
   a[key("stress")] = std::vector<double>{e.stress.xx, e.stress.yy, e.stress.xy,
@@ -186,7 +187,6 @@ Checkpoint read_checkpoint(const std::filesystem::path& path) {
     }
   }
   e.max_disp = b[0];
-  e.vmax = b[1];
   for (int a = 0; a < 2; ++a) {
     e.drift_bound[a] = b[2 + a];
     e.build_length[a] = b[4 + a];
