@@ -229,8 +229,12 @@ void System::derive_pair_data() {
   const std::size_t n = g_.size();
   PairList& pl = pairs_;
   pl.damp.resize(pl.size());
+  pl.ri.resize(pl.size());
+  pl.rj.resize(pl.size());
   for (std::uint32_t i = 0; i < n; ++i) {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+      pl.ri[p] = g_.radius[i];
+      pl.rj[p] = g_.radius[pl.j[p]];
       const double mi = g_.mass[i], mj = g_.mass[pl.j[p]];
       pl.damp[p] = 2.0 * contact_.zeta * std::sqrt(contact_.kn * mi * mj / (mi + mj));
     }

@@ -125,6 +125,7 @@ struct PairList {
   std::vector<std::uint32_t> j;
   std::vector<std::int8_t> shift_x, shift_y;  // periodic image of j: s_j + shift
   std::vector<double> damp;   // 2 zeta sqrt(K_N m_i m_j / (m_i + m_j))
+  std::vector<double> ri, rj;  // radii of i and j (read in order by the force loop, not gathered)
   std::vector<double> ft;     // tangential force history (scalar along t)
   std::vector<std::uint8_t> sliding;  // Coulomb projection applied in the last step
   std::size_t size() const { return j.size(); }

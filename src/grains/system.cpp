@@ -557,7 +557,6 @@ void System::evaluate_forces_impl() {
   const double* __restrict vpx = g_.vpx.data();
   const double* __restrict vpy = g_.vpy.data();
   const double* __restrict w = g_.omega.data();
-  const double* __restrict rad = g_.radius.data();
   const double* __restrict efx = g_.ext_fx.data();
   const double* __restrict efy = g_.ext_fy.data();
   double* __restrict fx = g_.fx.data();
@@ -569,6 +568,8 @@ void System::evaluate_forces_impl() {
   const std::int8_t* __restrict shx = pairs_.shift_x.data();
   const std::int8_t* __restrict shy = pairs_.shift_y.data();
   const double* __restrict damp = pairs_.damp.data();
+  const double* __restrict pri = pairs_.ri.data();
+  const double* __restrict prj = pairs_.rj.data();
   double* __restrict ft = pairs_.ft.data();
   std::uint8_t* __restrict sliding = pairs_.sliding.data();
   double* __restrict bs = block_stress_.data();
@@ -599,6 +600,8 @@ void System::evaluate_forces_impl() {
       const std::int8_t* __restrict qsx = shx + lo;
       const std::int8_t* __restrict qsy = shy + lo;
       const double* __restrict qc = damp + lo;
+      const double* __restrict qri = pri + lo;
+      const double* __restrict qrj = prj + lo;
       double* __restrict qft = ft + lo;
       std::uint8_t* __restrict qsl = sliding + lo;
       alignas(64) double bfx[kPairBlock], bfy[kPairBlock], bti[kPairBlock], btj[kPairBlock],
@@ -608,7 +611,7 @@ void System::evaluate_forces_impl() {
       for (std::size_t q = 0; q < m; ++q) {
         const std::uint32_t i = qi[q], j = qj[q];
         const Vec2 r{l0 * (sx[j] + qsx[q] - sx[i]), l1 * (sy[j] + qsy[q] - sy[i])};
-        const double ri = rad[i], rj = rad[j];
+        const double ri = qri[q], rj = qrj[q];
         const Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
         const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
         const PairForce f = listed_pair_force<Lever>(r, dot(r, r), ri, rj, dvh, dvp, w[i], w[j],
