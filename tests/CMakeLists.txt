@@ -25,6 +25,7 @@ grains_test(unit_tests
 
 grains_test(physics_tests
   physics/test_collision.cpp
+  physics/test_kernel.cpp
   physics/test_energy.cpp
   physics/test_coulomb.cpp
   physics/test_objectivity.cpp
