@@ -31,7 +31,7 @@ figures-full: build
 	scripts/figures.sh --full
 
 bench: build
-	$(BUILD)/bin/grains bench --sample ../shared/bench/dense_5600.txt --steps 20000 --threads 1
+	$(BUILD)/bin/grains bench --sample bench/data/dense_5600.txt --steps 20000 --threads 1
 
 clean:
 	rm -rf $(BUILD)

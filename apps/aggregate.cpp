@@ -1,5 +1,5 @@
 // `grains aggregate`: the statistics of an ensemble's samples, stage by stage,
-// on a common eps_2 grid (SPEC §9).
+// on a common eps_2 grid (docs/model.md §9).
 #include <fmt/format.h>
 
 #include <algorithm>

@@ -103,7 +103,7 @@ int prepare(const PrepareOptions& o) {
 }
 
 int bench(const BenchOptions& o) {
-  // The workload of shared/bench/README.md: K_N = K_T = 1e4, mu = 0.5, critical
+  // The workload of bench/data/README.md: K_N = K_T = 1e4, mu = 0.5, critical
   // damping, dt = 5e-4, axis 2 shortened at engineering rate 1e-4, axis 1 fixed.
   if (o.steps < 1) throw ParameterError("--steps = 0: must be >= 1");
   if (o.threads < 1) throw ParameterError("--threads = " + std::to_string(o.threads) + ": must be >= 1");

@@ -1,6 +1,7 @@
 // Helpers shared by the subcommands: output directories, samples from files,
 // study -> library parameters, file attributes, the terminal progress line.
 #pragma once
+#include <signal.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -40,6 +41,23 @@ class Progress {
   bool on_;
   bool dirty_ = false;
 };
+
+// SIGINT and SIGTERM recorded for the lifetime of a command (the handler only
+// stores the signal number; the command polls signal_received()). With
+// restart = false, blocking calls (waitpid, sleep) return early with EINTR, so
+// a waiting loop sees the signal at once; with true they are restarted.
+class SignalScope {
+ public:
+  explicit SignalScope(bool restart);
+  ~SignalScope();
+  SignalScope(const SignalScope&) = delete;
+  SignalScope& operator=(const SignalScope&) = delete;
+
+ private:
+  struct sigaction old_int_ {}, old_term_ {};
+};
+// The last signal received inside a SignalScope (0: none).
+int signal_received();
 
 // Refuses to overwrite a non-empty directory unless force, and then only an
 // earlier grains output (one with a study.toml); creates the directory.

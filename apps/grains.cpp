@@ -21,7 +21,7 @@ int main(int argc, char** argv) {
 
   grains::app::PrepareOptions prep;
   auto* cmd_prep = app.add_subcommand(
-      "prepare", "isotropic compression of a granular gas to equilibrium (SPEC 7a)");
+      "prepare", "isotropic compression of a granular gas to equilibrium (docs/model.md §7a)");
   cmd_prep->add_option("study", prep.study, "study file (TOML); omitted: the built-in default study");
   cmd_prep->add_option("--out,-o", prep.out, "output directory")->required();
   cmd_prep->add_option("--set", prep.overrides, "override a study key: section.key=value (repeatable)");
@@ -91,7 +91,7 @@ int main(int argc, char** argv) {
   cmd_render->add_flag("--quiet,-q", rend.quiet, "no summary line");
 
   grains::app::BenchOptions bench;
-  auto* cmd_bench = app.add_subcommand("bench", "throughput benchmark of shared/bench/README.md");
+  auto* cmd_bench = app.add_subcommand("bench", "throughput on a packing (the reference workload: bench/data/README.md)");
   cmd_bench->add_option("--sample", bench.sample, "packing (.txt: 'Lx Ly' then 'x y d' lines, or .h5)")->required();
   cmd_bench->add_option("--steps", bench.steps, "time steps")->default_val(20000);
   cmd_bench->add_option("--threads", bench.threads, "OpenMP threads")->default_val(1);

@@ -43,9 +43,6 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-volatile std::sig_atomic_t g_signal = 0;
-extern "C" void on_signal(int sig) { g_signal = sig; }
-
 // The built-in study of `grains run` without a file (and `make run`).
 io::Study default_run_study(const std::vector<std::string>& overrides) {
   std::string text = R"(# the built-in default study of `grains run`
@@ -211,7 +208,7 @@ class Runner final : public StageObserver {
   void write_checkpoint();
   void write_snapshot(const std::string& name);
   int finish();
-  bool interrupted() const { return g_signal != 0 || (interrupt_after_ > 0 && sys_->steps() >= interrupt_after_); }
+  bool interrupted() const { return signal_received() != 0 || (interrupt_after_ > 0 && sys_->steps() >= interrupt_after_); }
   int stop_for_resume();
   int failed(const SimulationError& e);
   int guarded(int (Runner::*f)());
@@ -434,7 +431,7 @@ int Runner::stop_for_resume() {
   for (auto* w : {&series_, &states_, &creep_, &perturb_, &prep_table_}) {
     if (*w) (*w)->suspend();
   }
-  const std::string why = g_signal != 0 ? fmt::format("signal {}", static_cast<int>(g_signal))
+  const std::string why = signal_received() != 0 ? fmt::format("signal {}", signal_received())
                                         : fmt::format("--interrupt-after {}", interrupt_after_);
   const std::string where =
       preparing_ ? std::string("the preparation") : fmt::format("stage {}", stage_ + 1);
@@ -782,21 +779,6 @@ int Runner::resume() {
   return guarded(&Runner::stages);
 }
 
-// Installs the SIGINT/SIGTERM handlers for the lifetime of a run.
-struct SignalScope {
-  SignalScope() {
-    g_signal = 0;
-    prev_int = std::signal(SIGINT, on_signal);
-    prev_term = std::signal(SIGTERM, on_signal);
-  }
-  ~SignalScope() {
-    std::signal(SIGINT, prev_int);
-    std::signal(SIGTERM, prev_term);
-  }
-  void (*prev_int)(int);
-  void (*prev_term)(int);
-};
-
 }  // namespace
 
 io::Study load_run_study(const std::string& file, const std::vector<std::string>& overrides) {
@@ -824,7 +806,7 @@ int run(const RunOptions& o) {
         out.string(), out.string()));
   }
   prepare_output_dir(out, replace);
-  SignalScope signals;
+  SignalScope signals(true);
   Runner r(out, std::move(study), o.quiet, o.interrupt_after, o.checkpoint_every, o.pictures);
   return r.fresh();
 }
@@ -835,7 +817,7 @@ int resume(const ResumeOptions& o) {
     throw ParameterError(fmt::format("resume {}: not a grains run directory (no study.toml)", o.dir));
   }
   io::Study study = io::load_study(dir / "study.toml");
-  SignalScope signals;
+  SignalScope signals(true);
   if (!fs::exists(dir / "checkpoint.h5")) {
     if (fs::exists(dir / "summary.json") && !fs::exists(dir / "series.csv.partial")) {
       throw ParameterError(fmt::format("resume {}: the run is complete (no checkpoint left)", o.dir));

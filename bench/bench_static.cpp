@@ -1,4 +1,4 @@
-// Google Benchmark of the static method (SPEC §8) on a prepared packing of
+// Google Benchmark of the static method (docs/model.md §8) on a prepared packing of
 // 5600 disks (kappa = 1e4, K_T = K_N, mu = 0.5, prepared at mu = 0.15; the
 // preparation, about 20 s, is done once before the benchmarks):
 //   StaticFirstSolve   one increment (dq = 0.002), a fresh solver: network,

@@ -1,6 +1,6 @@
 // Google Benchmark of the time step on the reference packing of
-// shared/bench (the workload of `grains bench`), and of the neighbour rebuild.
-// Run: build/bin/bench_step --benchmark_filter=. (needs ../shared/bench/dense_5600.txt)
+// bench/data (the workload of `grains bench`), and of the neighbour rebuild.
+// Run: build/bin/bench_step --benchmark_filter=.
 #include <benchmark/benchmark.h>
 
 #include <filesystem>
@@ -12,7 +12,7 @@ namespace {
 
 const grains::SampleState& reference_sample() {
   static const grains::SampleState s = grains::io::read_text_sample(
-      std::filesystem::path(GRAINS_SOURCE_DIR) / ".." / "shared" / "bench" / "dense_5600.txt");
+      std::filesystem::path(GRAINS_SOURCE_DIR) / "bench" / "data" / "dense_5600.txt");
   return s;
 }
 

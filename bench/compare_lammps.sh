@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Side-by-side throughput of grains and LAMMPS (Debian's `lammps`) on the
-# reference workload of shared/bench/README.md, alternating the two codes
+# reference workload of bench/data/README.md, alternating the two codes
 # (the machines are shared and noisy: only the ratio in one run is meaningful).
 #
 # Usage: bench/compare_lammps.sh [--rounds R] [--steps S] [--threads T] [--pin CORE]
@@ -11,7 +11,7 @@
 # --pin CORE (one thread only) runs both codes on that core (taskset): the
 # cores of a shared VM may differ in speed by 25% for minutes (docs/performance.md),
 # and an unpinned one-thread run lands on either.
-# --targets checks the targets of the core-engine issue against the best
+# --targets checks grains's speed targets (docs/performance.md) against the best
 # LAMMPS style (gran/hooke/history) measured in the same rounds: in each
 # round LAMMPS and grains on one thread pinned to core 0, then to core 1,
 # then grains on two threads (cores 0 and 1). One core: grains / LAMMPS on
@@ -38,14 +38,15 @@ done
 if [[ -n $pin && $threads -ne 1 ]]; then echo "--pin needs --threads 1" >&2; exit 2; fi
 on_core=()
 [[ -n $pin ]] && on_core=(taskset -c "$pin")
-bench_dir=../shared/bench
+bench_dir=bench/data
 [[ -f $bench_dir/dense_5600.txt ]] || { echo "missing $bench_dir/dense_5600.txt" >&2; exit 2; }
 scripts/deps.sh --with-lammps
 [[ -x build/bin/grains ]] || make build >/dev/null
 
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-cp "$bench_dir/in.bench_granular" "$bench_dir/dense_5600.data" "$work/"
+cp "$bench_dir/in.bench_granular" "$work/"
+"$bench_dir/make_lammps_data.sh" "$bench_dir/dense_5600.txt" > "$work/dense_5600.data"
 # The faster LAMMPS style of the README: gran/hooke/history (damping per unit
 # effective mass: gamma_n = 2 sqrt(K_N / m_eff) for two disks of diameter 0.75,
 # i.e. critical for the mean pair; no tangential damping; same K_N, K_T, mu).

@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Plots of an ensemble's aggregate (SPEC 9): per stage, q and eps_v against
+"""Plots of an ensemble's aggregate (docs/model.md §9): per stage, q and eps_v against
 eps_2 as mean ± r.m.s. bands, one band per sweep point; with two sizes N or
 more, an inset of the band width against N with the N^-1/2 reference.
 

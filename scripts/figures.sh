@@ -1,5 +1,5 @@
 #!/bin/sh
-# The figures of the original studies (SPEC §10), see docs/reproduction.md.
+# The figures of the original studies (docs/model.md §10), see docs/reproduction.md.
 # Quick mode (default): smaller samples and ensembles, larger load steps, and
 # for some figures faster rates than the originals; about 20 minutes on the
 # 2-core machine. Full mode (--full): the sizes, rates and load steps of the

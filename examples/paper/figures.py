@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The plots of examples/paper/ (SPEC §10) that are not the per-stage plots of
+"""The plots of examples/paper/ (docs/model.md §10) that are not the per-stage plots of
 a run or the aggregate plots of an ensemble; scripts/figures.sh calls them.
 
 usage:
@@ -66,7 +66,7 @@ def sweep(ens, out, title):
 
 def rate(ens, sic, out):
     """q and eps_v against eps_2 for each SRC point (gamma, zeta) and the SIC
-    states of the same sample (SPEC §10: gamma -> 0)."""
+    states of the same sample (docs/model.md §10: gamma -> 0)."""
     fig, (aq, av) = plt.subplots(1, 2, figsize=(11, 4.2))
     gammas = []
     for label, point, rows in sweep_samples(ens):

@@ -1,5 +1,5 @@
 #!/bin/sh
-# Static versus dynamic (SPEC §8): one prepared sample; from it a SIC
+# Static versus dynamic (docs/model.md §8): one prepared sample; from it a SIC
 # staircase (dynamic, each state to equilibrium) and the static method (no
 # inertia, the contact network followed increment by increment); one figure
 # of both q(eps_2) curves with the small-strain range blown up.

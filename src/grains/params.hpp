@@ -1,4 +1,4 @@
-// Model and run parameters of the physics library, in reduced units (SPEC §1):
+// Model and run parameters of the physics library, in reduced units (docs/model.md §1):
 // lengths in a (largest diameter), masses in m (mass of a disk of diameter a),
 // stresses in P (2D: force per unit length). Every struct has documented
 // defaults and a validate() that names the offending field and its range.
@@ -8,7 +8,7 @@
 
 namespace grains {
 
-// Lever arms of the tangential force (SPEC §3).
+// Lever arms of the tangential force (docs/model.md §3).
 enum class LeverArm {
   radius,         // l = R (LAMMPS, YADE default; no ratcheting)
   contact_point,  // l = R - h/2 (exactly objective)
@@ -28,7 +28,7 @@ struct ContactParams {
 };
 
 struct IntegrationParams {
-  double dt = 0.0;          // time step; 0: dt_factor * T_c (SPEC §4)
+  double dt = 0.0;          // time step; 0: dt_factor * T_c (docs/model.md §4)
   double dt_factor = 0.02;  // dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N))
   double skin = 0.1;        // Verlet skin, in units of a
   int threads = 0;          // OpenMP threads; 0: all cores
@@ -51,7 +51,7 @@ struct IntegrationParams {
   void validate() const;
 };
 
-// Equilibrium criterion (SPEC §7e), in units of aP, a^2 P and relative.
+// Equilibrium criterion (docs/model.md §7e), in units of aP, a^2 P and relative.
 struct EquilibriumTolerances {
   double force = 1e-4;
   double torque = 1e-4;

@@ -1,5 +1,5 @@
-// Sample generation: random diameters (SPEC §2) and the granular gas of the
-// preparation (SPEC §7a) by random sequential addition with a bin grid.
+// Sample generation: random diameters (docs/model.md §2) and the granular gas of the
+// preparation (docs/model.md §7a) by random sequential addition with a bin grid.
 #include "grains/sample.hpp"
 
 #include <algorithm>

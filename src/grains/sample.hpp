@@ -19,7 +19,7 @@ struct SampleState {
   std::vector<double> contact_ft;
   double time = 0.0;
   std::uint64_t steps = 0;
-  // Rigid walls (SPEC §5b); none for a periodic sample. [0, lx) x [0, ly] is
+  // Rigid walls (docs/model.md §5b); none for a periodic sample. [0, lx) x [0, ly] is
   // then the fixed container and the walls (left, right, bottom, top) lie inside
   // it, at least a neighbour cutoff from its edges.
   bool walls = false;
@@ -38,7 +38,7 @@ struct SampleState {
   void validate() const;
 };
 
-// Diameters uniform on [a/2, a] (SPEC §2) from the generator.
+// Diameters uniform on [a/2, a] (docs/model.md §2) from the generator.
 std::vector<double> random_radii(std::size_t n, Random& rng);
 
 // Random non-overlapping disks at solid fraction phi in a square periodic cell
@@ -50,7 +50,7 @@ SampleState make_gas(std::size_t n, double phi, std::uint64_t seed);
 // container exceeds the box by `margin` times its side on every edge.
 SampleState make_gas_in_walls(std::size_t n, double phi, std::uint64_t seed, double margin = 0.25);
 
-// Mass and moment of inertia of homogeneous disks (SPEC §2): m = (d/a)^2, I = m d^2 / 8.
+// Mass and moment of inertia of homogeneous disks (docs/model.md §2): m = (d/a)^2, I = m d^2 / 8.
 inline double disk_mass(double radius) { return 4.0 * radius * radius; }
 inline double disk_inertia(double radius) { return disk_mass(radius) * radius * radius * 0.5; }
 

@@ -1,6 +1,6 @@
 // Study file (TOML) <-> plain config structs: parse with `--set key=value`
 // overrides, validate against the documented ranges, and write every key back.
-// Reduced units throughout (SPEC §1): a = largest diameter, m = mass of a disk
+// Reduced units throughout (docs/model.md §1): a = largest diameter, m = mass of a disk
 // of diameter a, P = confining pressure. docs/config.md is the user reference.
 #pragma once
 #include <cstdint>
@@ -18,11 +18,11 @@ struct SampleConfig {
   std::int64_t n = 1400;  // number of disks, [2, 1e8]
   std::int64_t seed = 1;  // random generator seed, >= 0
   std::string from;       // .h5 or .txt sample to start from; empty: generate a gas
-  std::string boundary = "periodic";  // "periodic" (deformable cell) or "walls" (SPEC 5b)
+  std::string boundary = "periodic";  // "periodic" (deformable cell) or "walls" (docs/model.md §5b)
   bool operator==(const SampleConfig&) const = default;
 };
 
-// [contact]: grain-grain contact law during the tests (SPEC §3).
+// [contact]: grain-grain contact law during the tests (docs/model.md §3).
 struct ContactConfig {
   double kappa = 1e4;                // K_N / P, [1, 1e9]
   double kt_ratio = 1.0;             // K_T / K_N, [0, 10]
@@ -33,7 +33,7 @@ struct ContactConfig {
   bool operator==(const ContactConfig&) const = default;
 };
 
-// [integration]: time step and parallel run settings (SPEC §4).
+// [integration]: time step and parallel run settings (docs/model.md §4).
 struct IntegrationConfig {
   double dt_factor = 0.02;   // dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N)), (0, 0.2]
   std::int64_t threads = 0;  // OpenMP threads, 0: all cores, [0, 1024]
@@ -42,14 +42,14 @@ struct IntegrationConfig {
   bool operator==(const IntegrationConfig&) const = default;
 };
 
-// [cell]: the periodic deformable cell (SPEC §5a).
+// [cell]: the periodic deformable cell (docs/model.md §5a).
 struct CellConfig {
   double mass_factor = 0.01;      // M_cell / total grain mass, (0, 1e6]
   double wall_mass_factor = 0.1;  // mass of each wall / total grain mass, (0, 1e6]
   bool operator==(const CellConfig&) const = default;
 };
 
-// [preparation]: isotropic compression of a granular gas (SPEC §7a, §7e).
+// [preparation]: isotropic compression of a granular gas (docs/model.md §7a, §7e).
 struct PreparationConfig {
   double mu = 0.15;                   // friction during the compression, [0, 100]
   double phi_gas = 0.2;               // solid fraction of the initial gas, (0, 0.5]
@@ -63,7 +63,7 @@ struct PreparationConfig {
   bool operator==(const PreparationConfig&) const = default;
 };
 
-// One [[stage]] table (SPEC §7b-7d). Which keys apply depends on `kind`; the
+// One [[stage]] table (docs/model.md §7b-7d). Which keys apply depends on `kind`; the
 // others keep their defaults and are not written back.
 struct StageConfig {
   std::string kind = "src";  // "src", "sic", "creep", "perturb" or "static"

@@ -1,4 +1,4 @@
-// Plain-text samples: the format of shared/bench/dense_5600.txt
+// Plain-text samples: the format of bench/data/dense_5600.txt
 // (first line "Lx Ly", then "x y d" per disk, d the diameter; '#' starts a
 // comment). Only the cell and the disks travel: velocities, angles, contacts,
 // time and steps are not stored. See docs/file-formats.md.

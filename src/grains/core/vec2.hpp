@@ -16,7 +16,7 @@ inline constexpr Vec2 operator-(Vec2 a, Vec2 b) { return {a.x - b.x, a.y - b.y};
 inline constexpr Vec2 operator*(double s, Vec2 a) { return {s * a.x, s * a.y}; }
 inline constexpr double dot(Vec2 a, Vec2 b) { return a.x * b.x + a.y * b.y; }
 inline double norm(Vec2 a) { return std::sqrt(dot(a, a)); }
-// In-plane tangent of SPEC §3: t = (-n_y, n_x), i.e. n rotated by +90 degrees.
+// In-plane tangent of docs/model.md §3: t = (-n_y, n_x), i.e. n rotated by +90 degrees.
 inline constexpr Vec2 perp(Vec2 n) { return {-n.y, n.x}; }
 
 }  // namespace grains

@@ -503,7 +503,7 @@ StageStatus Runner::perturb() {
   }
 }
 
-// SPEC 8: q stepped by dq on the contact network without inertia, each
+// docs/model.md §8: q stepped by dq on the contact network without inertia, each
 // increment solved with consistent statuses and applied; the stage ends at the
 // last target or where the stability range ends: the matrix is singular, no
 // consistent status set exists, the increment needs more than max_events

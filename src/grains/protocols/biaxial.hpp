@@ -1,9 +1,9 @@
-// Biaxial tests on a prepared sample (SPEC §7b-7d): strain rate controlled
+// Biaxial tests on a prepared sample (docs/model.md §7b-7d): strain rate controlled
 // compression (SRC) with optional creep episodes, stress increment controlled
 // compression and unloading (SIC), creep, and random-force perturbations.
 //
 // Axis 0 is the lateral direction "1", axis 1 the axial direction "2".
-// Strains (SPEC §6) are relative to a Reference, the cell at the start of the
+// Strains (docs/model.md §6) are relative to a Reference, the cell at the start of the
 // first biaxial stage: eps_a = 1 - L_a / L_a^0, eps_v = 1 - A / A^0.
 //
 // A stage is a resumable state machine: run_stage() advances it step by step
@@ -27,7 +27,7 @@ class System;
 enum class StageKind { src, sic, creep, perturb, static_method };
 const char* to_string(StageKind k);
 
-// Control of the stresses in SIC (SPEC §7c): Cauchy (force / current face
+// Control of the stresses in SIC (docs/model.md §7c): Cauchy (force / current face
 // length) or nominal (force / face length of the reference state).
 enum class StressMeasure { cauchy, nominal };
 const char* to_string(StressMeasure m);
@@ -65,7 +65,7 @@ struct StageSpec {
   // progress.no_equilibrium set (for creep: the regime of creep that goes on).
   double max_strain_per_state = 0.05;
   std::uint64_t snapshot_every = 0;   // states (sic) or repeats (perturb); 0: none
-  // static (SPEC 8; uses dq, q_end, snapshot_every, tol): status iterations
+  // static (docs/model.md §8; uses dq, q_end, snapshot_every, tol): status iterations
   // allowed per part, parts (status changes) per increment, and whether the
   // loss of positive definiteness of the symmetric part ends the range
   int max_status_iterations = 20;

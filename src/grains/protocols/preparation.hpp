@@ -1,7 +1,7 @@
-// Isotropic compression of a granular gas under a constant pressure (SPEC §7a).
+// Isotropic compression of a granular gas under a constant pressure (docs/model.md §7a).
 //
 // Both sides of the cell are stress controlled at sigma^ext = P; the friction
-// coefficient is mu_prep until the equilibrium criterion (SPEC §7e) holds, then
+// coefficient is mu_prep until the equilibrium criterion (docs/model.md §7e) holds, then
 // the test value mu replaces it. If mu < mu_prep some contacts leave the Coulomb
 // cone, so the compression goes on with mu until equilibrium holds again.
 #pragma once

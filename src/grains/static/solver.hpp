@@ -1,4 +1,4 @@
-// The linear solves of the static method (SPEC §8): K x = b for the reduced
+// The linear solves of the static method (docs/model.md §8): K x = b for the reduced
 // Jacobian of a contact network, K = [A B; C D] with A the grain block
 // (sparse) and B, C, D the couplings of the (at most two) cell unknowns, whose
 // rows and columns are dense.
