@@ -9,7 +9,7 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
-option(GRAINS_HEAVY_CHECKS "Heavy validation mode (cell list vs brute force, Newton's third law)" OFF)
+option(GRAINS_HEAVY_CHECKS "Heavy validation mode (GRAINS_ASSERT on, every neighbour list checked against an all-pairs search)" OFF)
 option(GRAINS_NATIVE "Tune for the build machine (-march=native)" ON)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -60,12 +60,15 @@ add_library(grains_io
   src/io/records.cpp
   src/io/checkpoint.cpp
   src/io/vtk.cpp
+  src/io/study_params.cpp
+  src/io/sweep.cpp
 )
 target_include_directories(grains_io PUBLIC src ${HDF5_INCLUDE_DIRS})
 target_link_libraries(grains_io PUBLIC grains_core fmt::fmt PkgConfig::TOMLPP ${HDF5_C_LIBRARIES})
 target_compile_options(grains_io PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
 
-add_executable(grains apps/grains.cpp apps/commands.cpp apps/common.cpp apps/run.cpp apps/ensemble.cpp apps/aggregate.cpp apps/render.cpp)
+add_executable(grains apps/grains.cpp apps/commands.cpp apps/common.cpp apps/run.cpp apps/ensemble.cpp apps/aggregate.cpp apps/render.cpp
+  apps/snapshot.cpp apps/run_tables.cpp)
 target_link_libraries(grains PRIVATE grains_io CLI11::CLI11)
 target_compile_options(grains PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
 target_compile_definitions(grains PRIVATE GRAINS_PYTHON_DIR="${PROJECT_SOURCE_DIR}/python")

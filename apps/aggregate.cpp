@@ -87,9 +87,11 @@ double aggregate_point(const std::vector<fs::path>& samples, const fs::path& out
   fs::create_directories(out);
   double band = std::numeric_limits<double>::quiet_NaN();
   for (std::size_t stage = 1; stage <= kinds.size(); ++stage) {
-    const std::string& kind = kinds[stage - 1];
+    const StageKind kind = parse_name<StageKind>(kinds[stage - 1], "summary.json stage kind");
     // SRC: the time series; SIC and static: the equilibrium states.
-    const char* source = kind == "src" ? "series.csv" : (kind == "sic" || kind == "static") ? "states.csv" : nullptr;
+    const char* source = kind == StageKind::src ? "series.csv"
+                         : kind == StageKind::sic || kind == StageKind::static_method ? "states.csv"
+                                                                                       : nullptr;
     if (!source) continue;
     // Per sample and quantity, (eps_2, value) sorted by eps_2.
     std::vector<std::map<std::string, std::vector<std::pair<double, double>>>> curves;
@@ -149,7 +151,7 @@ double aggregate_point(const std::vector<fs::path>& samples, const fs::path& out
       }
       text += "\n";
     }
-    io::write_file_atomic(out / fmt::format("stage{}_{}.csv", stage, kind), text);
+    io::write_file_atomic(out / fmt::format("stage{}_{}.csv", stage, to_string(kind)), text);
     ++written;
     if (!std::isfinite(band)) band = q_rms_sum / static_cast<double>(points);
   }

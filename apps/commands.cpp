@@ -29,14 +29,16 @@ namespace grains::app {
 int prepare(const PrepareOptions& o) {
   const io::Study study = o.study.empty() ? io::parse_study("", o.overrides, "default study")
                                           : io::load_study(o.study, o.overrides);
-  const SampleState sample = study_sample(study);
-  const PreparationParams pp = preparation_params(study);
+  if (study.sample.from.empty()) io::check_memory(study, static_cast<std::size_t>(study.sample.n));
+  const SampleState sample = io::study_sample(study);
+  io::check_memory(study, sample.size());
+  const PreparationParams pp = io::preparation_params(study);
 
   const fs::path out(o.out);
   prepare_output_dir(out, o.force);
   io::write_file_atomic(out / "study.toml", io::to_toml(study, GRAINS_VERSION));
 
-  System sys(sample, contact_params(study, study.preparation.mu), integration_params(study));
+  System sys(sample, io::contact_params(study, study.preparation.mu_prep), io::integration_params(study));
   io::CsvWriter series(out / "series.csv", io::measurement_columns(sample.walls));
   Progress progress(o.quiet);
   const auto t0 = Clock::now();
@@ -65,8 +67,13 @@ int prepare(const PrepareOptions& o) {
   series.close();
   const double wall = seconds_since(t0);
 
-  SampleState state = sys.export_state();
-  io::write_sample_h5(out / "sample.h5", state, model_attributes(study, sys));
+  // A state that is not in equilibrium is kept under a name that says so,
+  // and marked: a study refuses it as sample.from (io::load_sample).
+  const bool good = failure.empty() && res.equilibrium;
+  const fs::path sample_file = out / (good ? "sample.h5" : "sample.failed.h5");
+  io::Attributes attrs = io::model_attributes(study, sys.dt());
+  attrs[io::kEquilibriumAttribute] = std::int64_t{good ? 1 : 0};
+  io::write_sample_h5(sample_file, sys.export_state(), attrs);
   io::JsonObject summary;
   io::add_measurements(summary, res.final);
   summary.set("steps", res.steps)
@@ -89,7 +96,7 @@ int prepare(const PrepareOptions& o) {
                  "or the tolerances. The last state is in %s.\n",
                  static_cast<unsigned long long>(res.steps), res.final.fmax, res.final.torque_max,
                  res.final.stress_error, pp.tol.force, pp.tol.torque, pp.tol.stress,
-                 (out / "sample.h5").string().c_str());
+                 sample_file.string().c_str());
     return 3;
   }
   if (!o.quiet) {
@@ -107,22 +114,21 @@ int bench(const BenchOptions& o) {
   // damping, dt = 5e-4, axis 2 shortened at engineering rate 1e-4, axis 1 fixed.
   if (o.steps < 1) throw ParameterError("--steps = 0: must be >= 1");
   if (o.threads < 1) throw ParameterError("--threads = " + std::to_string(o.threads) + ": must be >= 1");
-  const SampleState sample = load_sample(o.sample);
-  ContactParams c;
-  c.kn = 1e4;
-  c.kt = 1e4;
-  c.mu = 0.5;
-  c.zeta = 1.0;
-  IntegrationParams ip;
+  const SampleState sample = io::load_sample(o.sample);
+  // The workload's model, through the same mapping as a study (its values are
+  // the workload's definition, not defaults: they stay if defaults change).
+  const io::Study workload = io::parse_study(
+      "[contact]\nkappa = 1e4\nkt_ratio = 1.0\nmu = 0.5\nzeta = 1.0\n[preparation]\npressure = 1.0\n",
+      {}, "bench workload");
+  const ContactParams c = io::contact_params(workload);
+  IntegrationParams ip = io::integration_params(workload);
   ip.dt = 5e-4;
   ip.threads = o.threads;
   ip.skin = o.skin;
-  if (o.domain_grains != 0 && o.domain_grains < IntegrationParams::kMinDomainGrains) {
-    throw ParameterError("--domain-grains = " + std::to_string(o.domain_grains) + ": must be >= " +
-                         std::to_string(IntegrationParams::kMinDomainGrains) + " (0: the default, " +
-                         std::to_string(ip.domain_grains) + ")");
+  if (o.domain_grains != 0) {
+    check_range(IntegrationParams::kDomainGrains, o.domain_grains, "--domain-grains");
+    ip.domain_grains = o.domain_grains;
   }
-  if (o.domain_grains != 0) ip.domain_grains = o.domain_grains;
   double best = 0.0;
   for (int r = 0; r < o.repeat; ++r) {
     System sys(sample, c, ip);

@@ -1,5 +1,5 @@
-// Helpers shared by the subcommands: output directories, samples from files,
-// study -> library parameters, file attributes, the terminal progress line.
+// Helpers shared by the subcommands: output directories, signals, the terminal progress line, the Python scripts. (A study becomes
+// library parameters through io/study_params.hpp.)
 #pragma once
 #include <signal.h>
 #include <unistd.h>
@@ -16,6 +16,7 @@
 #include "grains/system.hpp"
 #include "io/config.hpp"
 #include "io/hdf5_sample.hpp"
+#include "io/study_params.hpp"
 
 namespace grains::app {
 
@@ -62,19 +63,6 @@ int signal_received();
 // Refuses to overwrite a non-empty directory unless force, and then only an
 // earlier grains output (one with a study.toml); creates the directory.
 void prepare_output_dir(const std::filesystem::path& out, bool force);
-
-// A .h5 or .txt sample; ParameterError if the file does not exist.
-SampleState load_sample(const std::string& from);
-// The study's sample: [sample] from, else a gas at phi_gas, in a periodic cell
-// or between walls ([sample] boundary).
-SampleState study_sample(const io::Study& s);
-
-ContactParams contact_params(const io::Study& s, double mu);
-// The [preparation] section as library parameters (validated).
-PreparationParams preparation_params(const io::Study& s);
-IntegrationParams integration_params(const io::Study& s);
-// Model parameters as root attributes of sample and snapshot files.
-io::Attributes model_attributes(const io::Study& s, const System& sys);
 
 // The whole content of a file ("" if it cannot be read).
 std::string read_file(const std::filesystem::path& path);

@@ -17,6 +17,7 @@
 #include "grains/core/error.hpp"
 #include "grains/system.hpp"
 #include "io/hdf5_sample.hpp"
+#include "snapshot.hpp"
 
 namespace fs = std::filesystem;
 
@@ -67,78 +68,55 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
   if (!fs::is_regular_file(sample)) throw ParameterError(sample.string() + ": not a file");
   const io::SampleFile file = io::read_sample_h5(sample);
   const io::Attributes& at = file.attributes;
-  // The model of the file (its attributes; the defaults of docs/config.md where absent).
-  const double pressure = attr_real(at, "pressure", 1.0);
-  ContactParams cp;
-  cp.kn = attr_real(at, "kappa", 1e4) * pressure;
-  cp.kt = attr_real(at, "kt_ratio", 1.0) * cp.kn;
-  cp.mu = attr_real(at, "mu", 0.5);
-  cp.zeta = attr_real(at, "zeta", 1.0);
-  cp.wall_mu = attr_real(at, "wall_mu", 0.0);
-  cp.lever_arm = lever_arm_from_string(attr_text(at, "lever_arm", "radius"));
-  IntegrationParams ip;
+  // The model of the file (its attributes; the study defaults where absent).
+  const io::Study model = io::model_from_attributes(file.attributes);
+  const double pressure = model.preparation.pressure;
+  const ContactParams cp = io::contact_params(model);
+  IntegrationParams ip = io::integration_params(model);
   ip.threads = 1;
-  ip.dt_factor = attr_real(at, "dt_factor", ip.dt_factor);
   const System sys(file.state, cp, ip);
   const Measurements m = measure(sys, pressure);
-  const ContactData cd = contact_data(sys);
-  const WallContactData wd = wall_contact_data(sys);
-  const std::vector<std::uint8_t> internal = state_rattlers(sys, cd, wd);
-  const SampleState st = sys.export_state();  // id order, as the file
-  const Grains& g = sys.grains();
-  const std::size_t n = g.size();
+  const Snapshot snap = make_snapshot(sys);
+  const SampleState& st = snap.state;
+  const std::size_t n = snap.size();
 
   io::Arrays arrays;
   std::vector<double> x(n), y(n), speed(n);
-  std::vector<std::uint8_t> rattler(n);
   for (std::size_t k = 0; k < n; ++k) {
     x[k] = st.walls ? st.x[k] : st.x[k] - st.lx * std::floor(st.x[k] / st.lx);
     y[k] = st.walls ? st.y[k] : st.y[k] - st.ly * std::floor(st.y[k] / st.ly);
     speed[k] = std::hypot(st.vx[k], st.vy[k]);
   }
-  for (std::size_t k = 0; k < n; ++k) rattler[g.id[k]] = internal[k];
-  // Grain-grain contacts: from i's centre along the branch vector to j's image.
-  std::vector<std::uint32_t> ci;
-  std::vector<double> bx, by, fn;
-  std::vector<std::uint8_t> sliding;
-  for (std::size_t c = 0; c < cd.i.size(); ++c) {
-    const double d = g.radius[cd.i[c]] + g.radius[cd.j[c]] - cd.h[c];
-    ci.push_back(g.id[cd.i[c]]);
-    bx.push_back(cd.nx[c] * d);
-    by.push_back(cd.ny[c] * d);
-    fn.push_back(cd.fn_el[c] / pressure);
-    sliding.push_back(cd.sliding[c]);
-  }
+  // Grain-grain contacts: from i's centre along the branch vector to j's
+  // image; forces in units of P.
+  std::vector<double> fn(snap.fn);
+  for (double& f : fn) f /= pressure;
   // Grain-wall contacts: from the centre to the contact point on the wall.
-  std::vector<std::uint32_t> wg;
   std::vector<double> wx, wy, wfn;
-  std::vector<std::uint8_t> wsliding;
-  for (std::size_t c = 0; c < wd.grain.size(); ++c) {
-    const std::uint32_t k = g.id[wd.grain[c]];
-    const int w = wd.wall[c];
+  for (std::size_t c = 0; c < snap.wall_grain.size(); ++c) {
+    const std::uint32_t k = snap.wall_grain[c];
+    const int w = snap.wall[c];
     const double s = wall_sign(w);
-    wg.push_back(k);
-    wx.push_back(wall_axis(w) == 0 ? x[k] - s * wd.d[c] : x[k]);
-    wy.push_back(wall_axis(w) == 1 ? y[k] - s * wd.d[c] : y[k]);
-    wfn.push_back(wd.fn_el[c] / pressure);
-    wsliding.push_back(wd.sliding[c]);
+    wx.push_back(wall_axis(w) == 0 ? x[k] - s * snap.wall_d[c] : x[k]);
+    wy.push_back(wall_axis(w) == 1 ? y[k] - s * snap.wall_d[c] : y[k]);
+    wfn.push_back(snap.wall_fn[c] / pressure);
   }
   arrays["x"] = std::move(x);
   arrays["y"] = std::move(y);
   arrays["radius"] = st.radius;
   arrays["theta"] = st.theta;
   arrays["speed"] = std::move(speed);
-  arrays["rattler"] = std::move(rattler);
-  arrays["contact_i"] = std::move(ci);
-  arrays["contact_bx"] = std::move(bx);
-  arrays["contact_by"] = std::move(by);
+  arrays["rattler"] = snap.rattler;
+  arrays["contact_i"] = snap.contact_i;
+  arrays["contact_bx"] = snap.branch_x;
+  arrays["contact_by"] = snap.branch_y;
   arrays["contact_fn"] = std::move(fn);
-  arrays["contact_sliding"] = std::move(sliding);
-  arrays["wall_grain"] = std::move(wg);
+  arrays["contact_sliding"] = snap.sliding;
+  arrays["wall_grain"] = snap.wall_grain;
   arrays["wall_x"] = std::move(wx);
   arrays["wall_y"] = std::move(wy);
   arrays["wall_fn"] = std::move(wfn);
-  arrays["wall_sliding"] = std::move(wsliding);
+  arrays["wall_sliding"] = snap.wall_sliding;
 
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const double ref_l2 = attr_real(at, "ref_l2", nan);

@@ -5,7 +5,8 @@ include(GoogleTest)
 function(grains_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE grains_io GTest::gtest GTest::gtest_main)
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  # tests/: the shared helpers are "common/test_helpers.hpp".
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_definitions(${name} PRIVATE
     GRAINS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     GRAINS_BINARY="$<TARGET_FILE:grains>")
@@ -21,6 +22,8 @@ grains_test(unit_tests
   unit/test_sample.cpp
   unit/test_vtk.cpp
   unit/test_spin_barrier.cpp
+  unit/test_sweep.cpp
+  unit/test_study_params.cpp
 )
 
 grains_test(physics_tests
@@ -35,6 +38,7 @@ grains_test(physics_tests
   physics/test_domains.cpp
   physics/test_walls.cpp
   physics/test_stiffness.cpp
+  physics/test_contact_pieces.cpp
 )
 
 grains_test(regression_tests
@@ -46,6 +50,8 @@ grains_test(regression_tests
   regression/test_run.cpp
   regression/test_ensemble.cpp
   regression/test_render.cpp
+  regression/test_fuzz.cpp
+  regression/test_checkpoint_compat.cpp
 )
 
 # `grains ensemble` under mpirun (two ranks on this machine), where OpenMPI's
@@ -55,8 +61,9 @@ find_program(GRAINS_MPIRUN NAMES mpirun)
 if(GRAINS_MPIRUN)
   add_executable(mpi_tests regression/test_ensemble_mpi.cpp)
   target_link_libraries(mpi_tests PRIVATE grains_io GTest::gtest GTest::gtest_main)
-  target_include_directories(mpi_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_include_directories(mpi_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_definitions(mpi_tests PRIVATE
+    GRAINS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     GRAINS_BINARY="$<TARGET_FILE:grains>" GRAINS_MPIRUN="${GRAINS_MPIRUN}")
   add_dependencies(mpi_tests grains)
   gtest_discover_tests(mpi_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS mpi)
@@ -74,4 +81,13 @@ if(GRAINS_SYSTEM_PYTHON)
   add_test(NAME python.render
            COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_render.py)
   set_tests_properties(python.render PROPERTIES TIMEOUT 300)
+endif()
+
+# The repository on its own: a clone into an empty folder builds and runs a
+# short study (tests/standalone/clone_build.sh; skipped outside a git checkout).
+find_program(GRAINS_GIT NAMES git)
+if(GRAINS_GIT)
+  add_test(NAME standalone.clone_build
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/standalone/clone_build.sh ${PROJECT_SOURCE_DIR})
+  set_tests_properties(standalone.clone_build PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
 endif()

@@ -1,4 +1,4 @@
-// Measurements of SPEC §6 and the equilibrium criterion of SPEC §7e.
+// Measurements of docs/model.md §6 and the equilibrium criterion of docs/model.md §7e.
 #include "grains/analysis.hpp"
 
 #include <algorithm>
@@ -6,6 +6,7 @@
 #include <limits>
 #include <numbers>
 
+#include "grains/contact.hpp"
 #include "grains/core/vec2.hpp"
 #include "grains/system.hpp"
 
@@ -46,25 +47,29 @@ WallContactData wall_contact_data(const System& sys) {
   const Cell& cell = sys.cell();
   if (!cell.walls) return wd;
   const Grains& g = sys.grains();
-  const double mu = sys.contact().wall_mu;
+  const double mu = sys.contact().wall_mu, kn = sys.contact().kn;
   for (std::uint32_t k = 0; k < g.size(); ++k) {
-    const double pos[2] = {cell.length[0] * g.sx[k], cell.length[1] * g.sy[k]};
-    const double v[2] = {g.ux[k], g.uy[k]};
     for (int w = 0; w < 4; ++w) {
-      const int a = wall_axis(w);
-      const double d = wall_sign(w) * (pos[a] - cell.wall[w].position);
+      // The time step's geometry and law (contact.hpp), at the full-step velocities.
+      const double d = wall_distance(cell, w, g.sx[k], g.sy[k]);
       const double h = g.radius[k] - d;
       if (!(h > 0.0)) continue;
-      const double vn = wall_sign(w) * (v[a] - cell.wall[w].velocity);
-      const double c = 2.0 * sys.contact().zeta * std::sqrt(sys.contact().kn * g.mass[k]);
+      const Vec2 dv = relative_to_wall(w, {g.ux[k], g.uy[k]}, cell.wall[w].velocity);
+      const double vn = dot(dv, wall_normal(w));
+      const double c = 2.0 * sys.contact().zeta * std::sqrt(kn * g.mass[k]);
+      const double fn_el = kn * h;
+      const double ft = g.wall_ft[w][k];
       wd.grain.push_back(k);
       wd.wall.push_back(w);
       wd.h.push_back(h);
       wd.d.push_back(d);
-      wd.fn_el.push_back(sys.contact().kn * h);
+      wd.fn_el.push_back(fn_el);
       wd.fn_v.push_back(-c * vn);
-      wd.ft.push_back(g.wall_ft[w][k]);
-      wd.sliding.push_back(mu > 0.0 && std::abs(g.wall_ft[w][k]) >= mu * sys.contact().kn * h);
+      wd.ft.push_back(ft);
+      // Sliding: where the kernel's projection (coulomb_projection) put F_T, on
+      // its cone; a frictionless wall's contacts are always there (F_T = 0),
+      // as a frictionless pair's are flagged whenever they move.
+      wd.sliding.push_back(std::abs(ft) >= coulomb_limit(mu, fn_el));
     }
   }
   return wd;
@@ -122,7 +127,7 @@ Measurements measure(const System& sys, double pressure) {
   const Cell& cell = sys.cell();
   const std::size_t n = g.size();
   const ContactData cd = contact_data(sys);
-  const bool cp = sys.contact().lever_arm == LeverArm::contact_point;
+  const LeverArm lever = sys.contact().lever_arm;
 
   std::vector<double> fx(g.ext_fx), fy(g.ext_fy), tq(n, 0.0);
   double s_xx = 0.0, s_yy = 0.0, s_xy = 0.0, d_xx = 0.0, d_yy = 0.0;
@@ -139,8 +144,8 @@ Measurements measure(const System& sys, double pressure) {
     fy[j] += fe.y;
     fx[i] -= fe.x;
     fy[i] -= fe.y;
-    const double li = cp ? g.radius[i] - 0.5 * cd.h[c] : g.radius[i];
-    const double lj = cp ? g.radius[j] - 0.5 * cd.h[c] : g.radius[j];
+    const double li = lever_arm(lever, g.radius[i], cd.h[c]);
+    const double lj = lever_arm(lever, g.radius[j], cd.h[c]);
     tq[i] -= li * cd.ft[c];
     tq[j] -= lj * cd.ft[c];
     s_xx += fe.x * r.x;
@@ -157,14 +162,14 @@ Measurements measure(const System& sys, double pressure) {
   double wall_f[4] = {0.0, 0.0, 0.0, 0.0};
   for (std::size_t c = 0; c < wd.grain.size(); ++c) {
     const std::uint32_t k = wd.grain[c];
-    const int w = wd.wall[c], a = wall_axis(w);
-    const Vec2 nw = a == 0 ? Vec2{wall_sign(w), 0.0} : Vec2{0.0, wall_sign(w)};
+    const int w = wd.wall[c];
+    const Vec2 nw = wall_normal(w);
     const Vec2 fe = wd.fn_el[c] * nw + wd.ft[c] * perp(nw);
     const Vec2 fd = fe + wd.fn_v[c] * nw;
     const Vec2 r = wd.d[c] * nw;
     fx[k] += fe.x;
     fy[k] += fe.y;
-    tq[k] -= (cp ? g.radius[k] - 0.5 * wd.h[c] : g.radius[k]) * wd.ft[c];
+    tq[k] -= lever_arm(lever, g.radius[k], wd.h[c]) * wd.ft[c];
     s_xx += fe.x * r.x;
     s_yy += fe.y * r.y;
     s_xy += 0.5 * (fe.x * r.y + fe.y * r.x);

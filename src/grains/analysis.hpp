@@ -1,4 +1,4 @@
-// Measured quantities of a state (SPEC §6) and the equilibrium criterion (SPEC §7e).
+// Measured quantities of a state (docs/model.md §6) and the equilibrium criterion (docs/model.md §7e).
 //
 // A measurement recomputes every listed contact from the current positions and
 // full-step velocities, without touching the tangential histories:
@@ -46,7 +46,7 @@ struct Measurements {
 // pressure: the stress unit P (forces scale with a P, torques with a^2 P; a = 1).
 Measurements measure(const System& sys, double pressure = 1.0);
 
-// SPEC §7e on a measurement of sys.
+// docs/model.md §7e on a measurement of sys.
 bool is_equilibrium(const Measurements& m, const EquilibriumTolerances& tol);
 
 // Rattlers: repeatedly remove grains with fewer than 2 force-carrying contacts
@@ -72,6 +72,8 @@ struct WallContactData {
   std::vector<std::uint32_t> grain;
   std::vector<int> wall;  // kLeft ... kTop
   std::vector<double> fn_el, fn_v, ft, h, d;  // d: distance of the centre from the wall
+  // F_T on its Coulomb cone (|F_T| >= wall_mu F_N^el, where the kernel's
+  // projection puts it): every contact of a frictionless wall.
   std::vector<std::uint8_t> sliding;
 };
 WallContactData wall_contact_data(const System& sys);

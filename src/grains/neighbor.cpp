@@ -11,6 +11,7 @@
 // steps of dt max|u|) and for the affine contraction of the cell.
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 #include "grains/core/error.hpp"
 #include "grains/system.hpp"
@@ -33,15 +34,14 @@ inline std::uint32_t bin_index(double s, int nb) {
 }  // namespace
 
 void System::sort_grains(const std::vector<std::uint32_t>& order) {
-  std::vector<double>& tmp = sort_tmp_;
-  for (auto* v : {&g_.sx, &g_.sy, &g_.ux, &g_.uy, &g_.vpx, &g_.vpy, &g_.omega, &g_.theta, &g_.fx,
-                  &g_.fy, &g_.torque, &g_.ext_fx, &g_.ext_fy, &g_.fx_prev, &g_.fy_prev, &g_.fx_prev2, &g_.fy_prev2, &g_.radius, &g_.mass, &g_.inv_mass,
-                  &g_.inv_inertia}) {
-    permute(*v, order, tmp);
-  }
-  for (auto& v : g_.wall_ft) permute(v, order, tmp);
-  std::vector<std::uint32_t>& itmp = sort_itmp_;
-  permute(g_.id, order, itmp);
+  // Every per-grain array (derived ones too: they stay valid).
+  g_.for_each_array([&](const GrainArrayInfo&, auto& v) {
+    if constexpr (std::is_same_v<std::decay_t<decltype(v)>, std::vector<double>>) {
+      permute(v, order, sort_tmp_);
+    } else {
+      permute(v, order, sort_itmp_);
+    }
+  });
   std::vector<std::uint32_t>& inv = sort_inv_;
   inv.resize(order.size());
   for (std::size_t k = 0; k < order.size(); ++k) inv[order[k]] = static_cast<std::uint32_t>(k);

@@ -2,9 +2,13 @@
 // lengths in a (largest diameter), masses in m (mass of a disk of diameter a),
 // stresses in P (2D: force per unit length). Every struct has documented
 // defaults and a validate() that names the offending field and its range.
+// The allowed range of each user-facing field is a constant beside it (kX),
+// read by validate() and by the study file's key table alike.
 #pragma once
 #include <cstdint>
 #include <string>
+
+#include "grains/core/range.hpp"
 
 namespace grains {
 
@@ -14,8 +18,11 @@ enum class LeverArm {
   contact_point,  // l = R - h/2 (exactly objective)
 };
 
-const char* to_string(LeverArm l);
-LeverArm lever_arm_from_string(const std::string& s);  // throws ParameterError
+template <>
+struct EnumNames<LeverArm> {
+  static constexpr std::array<std::pair<LeverArm, std::string_view>, 2> values{
+      {{LeverArm::radius, "radius"}, {LeverArm::contact_point, "contact_point"}}};
+};
 
 struct ContactParams {
   double kn = 1e4;    // K_N, normal stiffness (force per unit overlap)
@@ -24,7 +31,11 @@ struct ContactParams {
   double zeta = 1.0;  // normal viscous damping, fraction of critical, [0, 1]
   LeverArm lever_arm = LeverArm::radius;
   double wall_mu = 0.0;  // grain-wall friction (walls only; 0: frictionless walls)
+  static constexpr RealRange kMu = closed(0.0, 100.0);
+  static constexpr RealRange kZeta = closed(0.0, 1.0);
+  static constexpr RealRange kWallMu = closed(0.0, 100.0);
   void validate() const;
+  bool operator==(const ContactParams&) const = default;
 };
 
 struct IntegrationParams {
@@ -48,7 +59,16 @@ struct IntegrationParams {
   int domain_grains = 256;
   // Domain boundaries fall on row blocks of System::kRowBlock = 64 grains.
   static constexpr int kMinDomainGrains = 64;
+  static constexpr RealRange kDtFactor = open_closed(0.0, 1.0);
+  static constexpr IntRange kThreads{0, 1024};
+  static constexpr RealRange kSkin = open_closed(0.0, 1.0);
+  static constexpr IntRange kSortEvery = at_least(0);
+  static constexpr RealRange kMaxOverlap = open_closed(0.0, 2.0);
+  static constexpr IntRange kDomainGrains{kMinDomainGrains, 1000000};
+  static constexpr RealRange kCellMassFactor = open_closed(0.0, 1e6);
+  static constexpr RealRange kWallMassFactor = open_closed(0.0, 1e6);
   void validate() const;
+  bool operator==(const IntegrationParams&) const = default;
 };
 
 // Equilibrium criterion (docs/model.md §7e), in units of aP, a^2 P and relative.
@@ -56,7 +76,10 @@ struct EquilibriumTolerances {
   double force = 1e-4;
   double torque = 1e-4;
   double stress = 1e-4;
-  void validate() const;
+  static constexpr RealRange kTolerance = open_closed(0.0, 1.0);  // each of the three
+  // prefix: "preparation" or "stage.2", for the keys of the messages
+  void validate(const std::string& prefix = "preparation") const;
+  bool operator==(const EquilibriumTolerances&) const = default;
 };
 
 }  // namespace grains

@@ -115,8 +115,8 @@ SampleState make_gas_in_walls(std::size_t n, double phi, std::uint64_t seed, dou
 }
 
 SampleState make_gas(std::size_t n, double phi, std::uint64_t seed) {
-  require(n >= 2, "sample.n", n, ">= 2");
-  require(phi > 0.0 && phi <= 0.5, "preparation.phi_gas", phi, "in (0, 0.5]");
+  check_range(kGasGrains, n, "sample.n");
+  check_range(kGasSolidFraction, phi, "preparation.phi_gas");
   Random rng(seed);
   std::vector<double> radii = random_radii(n, rng);
   double solid = 0.0;

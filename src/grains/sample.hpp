@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "grains/core/random.hpp"
+#include "grains/core/range.hpp"
 
 namespace grains {
 
@@ -38,12 +39,27 @@ struct SampleState {
   void validate() const;
 };
 
+// The boundary of a generated sample: a deformable periodic cell (docs/model.md
+// §5a) or four rigid walls (§5b).
+enum class Boundary { periodic, walls };
+template <>
+struct EnumNames<Boundary> {
+  static constexpr std::array<std::pair<Boundary, std::string_view>, 2> values{
+      {{Boundary::periodic, "periodic"}, {Boundary::walls, "walls"}}};
+};
+
+// Number of grains and solid fraction of a generated gas: allowed and default.
+constexpr IntRange kGasGrains{2, 100000000};
+constexpr std::int64_t kGasGrainsDefault = 1400;
+constexpr RealRange kGasSolidFraction = open_closed(0.0, 0.5);
+constexpr double kGasSolidFractionDefault = 0.2;
+
 // Diameters uniform on [a/2, a] (docs/model.md §2) from the generator.
 std::vector<double> random_radii(std::size_t n, Random& rng);
 
 // Random non-overlapping disks at solid fraction phi in a square periodic cell
 // (random sequential addition, largest disks first). Throws ParameterError if
-// n < 2 or phi is outside (0, 0.5].
+// n or phi is outside kGasGrains, kGasSolidFraction.
 SampleState make_gas(std::size_t n, double phi, std::uint64_t seed);
 
 // The same gas between four walls: the walls touch the outermost grains, the

@@ -2,7 +2,7 @@
 //
 // Positions are fractional coordinates s in the rectangular cell of sides
 // L = (L_1, L_2): r = (L_1 s_x, L_2 s_y). Velocities are the fluctuating part u
-// of SPEC §5a: v = u + D r, D = diag(Ldot_1/L_1, Ldot_2/L_2), so that
+// of docs/model.md §5a: v = u + D r, D = diag(Ldot_1/L_1, Ldot_2/L_2), so that
 // ds/dt = u / L and the cell deformation carries the grains affinely.
 // Between neighbour-list rebuilds s is not wrapped (pair image shifts stay
 // valid); at each rebuild it is wrapped into [0, 1).
@@ -13,6 +13,19 @@
 #include "grains/core/vec2.hpp"
 
 namespace grains {
+
+// What a per-grain array is to a restart: part of the engine state (a
+// checkpoint must hold it for the run to continue bit for bit), or derived
+// (recomputed by System(const EngineState&, ...): the masses and inverses from
+// the radii, the predicted velocities by the first half kick before any use).
+enum class GrainArrayRole { state, derived };
+
+// A per-grain array's name (stable: checkpoint entries are named after it)
+// and role.
+struct GrainArrayInfo {
+  const char* name;
+  GrainArrayRole role;
+};
 
 struct Grains {
   std::vector<double> sx, sy;          // fractional coordinates
@@ -30,12 +43,55 @@ struct Grains {
   std::vector<double> wall_ft[4];
 
   std::size_t size() const { return radius.size(); }
+  // Every array n values: 0, and id[k] = k.
   void resize(std::size_t n);
+
+  // The one list of the per-grain arrays: f(const GrainArrayInfo&, v) for each,
+  // v a std::vector<double>& (a const& on a const Grains), or for id a
+  // std::vector<std::uint32_t>&; in the order of the members. Re-sorts,
+  // resizes and checkpoints go through it, so an array added here (and
+  // declared above) is carried by all of them.
+  template <class F>
+  void for_each_array(F&& f) { visit_arrays(*this, f); }
+  template <class F>
+  void for_each_array(F&& f) const { visit_arrays(*this, f); }
+
+ private:
+  template <class G, class F>
+  static void visit_arrays(G& g, F& f) {
+    constexpr GrainArrayRole S = GrainArrayRole::state, D = GrainArrayRole::derived;
+    f(GrainArrayInfo{"sx", S}, g.sx);
+    f(GrainArrayInfo{"sy", S}, g.sy);
+    f(GrainArrayInfo{"ux", S}, g.ux);
+    f(GrainArrayInfo{"uy", S}, g.uy);
+    f(GrainArrayInfo{"vpx", D}, g.vpx);
+    f(GrainArrayInfo{"vpy", D}, g.vpy);
+    f(GrainArrayInfo{"omega", S}, g.omega);
+    f(GrainArrayInfo{"theta", S}, g.theta);
+    f(GrainArrayInfo{"fx", S}, g.fx);
+    f(GrainArrayInfo{"fy", S}, g.fy);
+    f(GrainArrayInfo{"torque", S}, g.torque);
+    f(GrainArrayInfo{"fx_prev", S}, g.fx_prev);
+    f(GrainArrayInfo{"fy_prev", S}, g.fy_prev);
+    f(GrainArrayInfo{"fx_prev2", S}, g.fx_prev2);
+    f(GrainArrayInfo{"fy_prev2", S}, g.fy_prev2);
+    f(GrainArrayInfo{"ext_fx", S}, g.ext_fx);
+    f(GrainArrayInfo{"ext_fy", S}, g.ext_fy);
+    f(GrainArrayInfo{"radius", S}, g.radius);
+    f(GrainArrayInfo{"mass", D}, g.mass);
+    f(GrainArrayInfo{"inv_mass", D}, g.inv_mass);
+    f(GrainArrayInfo{"inv_inertia", D}, g.inv_inertia);
+    f(GrainArrayInfo{"id", S}, g.id);
+    f(GrainArrayInfo{"wall_ft0", S}, g.wall_ft[0]);
+    f(GrainArrayInfo{"wall_ft1", S}, g.wall_ft[1]);
+    f(GrainArrayInfo{"wall_ft2", S}, g.wall_ft[2]);
+    f(GrainArrayInfo{"wall_ft3", S}, g.wall_ft[3]);
+  }
 };
 
 enum class AxisControl { strain, stress };
 
-// The four walls of a box (SPEC §5b), and the axis each moves along.
+// The four walls of a box (docs/model.md §5b), and the axis each moves along.
 enum WallId : int { kLeft = 0, kRight = 1, kBottom = 2, kTop = 3 };
 inline int wall_axis(int w) { return w / 2; }
 // +1 for the left and bottom walls (their inward normal points along +axis), -1 else.

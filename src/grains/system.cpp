@@ -52,14 +52,8 @@ double contact_period(double kn, double min_mass) {
 }
 
 void Grains::resize(std::size_t n) {
-  for (auto* v : {&sx, &sy, &ux, &uy, &vpx, &vpy, &omega, &theta, &fx, &fy, &torque, &ext_fx,
-                  &ext_fy, &fx_prev, &fy_prev, &fx_prev2, &fy_prev2, &radius, &mass, &inv_mass,
-                  &inv_inertia}) {
-    v->assign(n, 0.0);
-  }
-  id.resize(n);
+  for_each_array([n](const GrainArrayInfo&, auto& v) { v.assign(n, {}); });
   for (std::size_t k = 0; k < n; ++k) id[k] = static_cast<std::uint32_t>(k);
-  for (auto& v : wall_ft) v.assign(n, 0.0);
 }
 
 System::System(const SampleState& sample, const ContactParams& contact,
@@ -122,7 +116,7 @@ System::System(const SampleState& sample, const ContactParams& contact,
 }
 
 // Masses, inverse masses and inertias of homogeneous disks from the radii
-// (SPEC §2), and the largest radius.
+// (docs/model.md §2), and the largest radius.
 void System::set_mass_properties() {
   const std::size_t n = g_.size();
   g_.mass.resize(n);
@@ -145,10 +139,13 @@ System::System(const EngineState& st, const ContactParams& contact,
   contact_.validate();
   integ_.validate();
   const std::size_t n = g_.size();
+  // Derived arrays are recomputed (the predicted velocities by the first half
+  // kick before any use); wall histories are 0 where the state has none.
+  g_.for_each_array([n](const GrainArrayInfo& a, auto& v) {
+    if (a.role == GrainArrayRole::derived) v.resize(n);
+  });
   set_mass_properties();
   for (auto& v : g_.wall_ft) v.resize(n, 0.0);
-  g_.vpx.resize(n);  // recomputed by the first half kick before any use
-  g_.vpy.resize(n);
   threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();
   dt_ = st.dt;
   time_ = st.time;
@@ -685,47 +682,36 @@ void System::evaluate_forces_impl() {
 
 // Grain-wall contacts of grains [lo, hi) (contact.hpp, wall_force), added to
 // their forces after all pair forces; the normal forces on each wall summed in
-// grain order into wall_sum[0..3].
+// grain order into wall_sum[0..3]. A grain within reach of a wall over the step
+// goes through the kernel, touching or not (apart, it keeps only the viscous
+// share of the contact boundary, as a pair apart does).
 template <LeverArm Lever>
 void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, unsigned& flags) {
-  const double l[2] = {cell_.length[0], cell_.length[1]};
   const double kn = contact_.kn, kt = contact_.kt, mu = contact_.wall_mu, dt = dt_;
   const double zeta2 = 2.0 * contact_.zeta;
   double f[4] = {0.0, 0.0, 0.0, 0.0};
   unsigned fl = 0;
   for (std::size_t k = lo; k < hi; ++k) {
     const double r = g_.radius[k];
-    const double pos[2] = {l[0] * g_.sx[k], l[1] * g_.sy[k]};
     for (int w = 0; w < 4; ++w) {
       const Wall& wl = cell_.wall[w];
-      const int a = wall_axis(w);
-      const double sg = wall_sign(w);
-      const double d = sg * (pos[a] - wl.position);
+      const double d = wall_distance(cell_, w, g_.sx[k], g_.sy[k]);
       double& ft = g_.wall_ft[w][k];
       // Far from the wall (the usual case): nothing, not even a velocity load.
       if (d > r + 0.5 * dt * (std::abs(g_.vpx[k]) + std::abs(g_.vpy[k]) + std::abs(wl.vpred))) {
         ft = 0.0;
         continue;
       }
-      const Vec2 nw = a == 0 ? Vec2{sg, 0.0} : Vec2{0.0, sg};
-      const Vec2 dvp{g_.vpx[k] - (a == 0 ? wl.vpred : 0.0), g_.vpy[k] - (a == 1 ? wl.vpred : 0.0)};
+      const Vec2 nw = wall_normal(w);
+      const Vec2 dvh = relative_to_wall(w, {g_.ux[k], g_.uy[k]}, wl.velocity);
+      const Vec2 dvp = relative_to_wall(w, {g_.vpx[k], g_.vpy[k]}, wl.vpred);
       const double c = zeta2 * std::sqrt(kn * g_.mass[k]);
-      double fn = 0.0;
-      Vec2 force{0.0, 0.0};
-      if (d < r) {
-        const Vec2 dvh{g_.ux[k] - (a == 0 ? wl.velocity : 0.0),
-                       g_.uy[k] - (a == 1 ? wl.velocity : 0.0)};
-        const PairForce pf =
-            wall_force<Lever>(nw, d, r, dvh, dvp, g_.omega[k], kn, kt, mu, c, dt, ft);
-        fn = pf.fn_el + pf.fn_v;
-        force = fn * nw + pf.ft * perp(nw);
-        g_.torque[k] -= pf.lj * pf.ft;
-        if (pf.h > integ_.max_overlap * r) fl |= kFlagOverlap;
-      } else {
-        ft = 0.0;
-        fn = wall_boundary_viscous_force(nw, d, r, dvp, c, dt);
-        force = fn * nw;
-      }
+      const PairForce pf =
+          wall_force<Lever, true>(nw, d, r, dvh, dvp, g_.omega[k], kn, kt, mu, c, dt, ft);
+      const double fn = pf.fn_el + pf.fn_v;
+      const Vec2 force = fn * nw + pf.ft * perp(nw);
+      g_.torque[k] -= pf.lj * pf.ft;
+      if (pf.h > integ_.max_overlap * r) fl |= kFlagOverlap;
       g_.fx[k] += force.x;
       g_.fy[k] += force.y;
       f[w] += fn;

@@ -1,9 +1,9 @@
 // The simulation: grains, periodic cell, Verlet list, contact law, integrator.
 //
 // One time step (step()) is this fixed sequence of stages (velocity Verlet,
-// SPEC §4):
+// docs/model.md §4):
 //   1. kick_drift     u += dt/2 F/m, omega += dt/2 T/I; L' += dt/2 L''; s += dt u/L;
-//                     L += dt L'; predicted velocities u + dt/2 F/m for damping
+//                     L += dt L'; predicted velocities for the damping (contact.hpp)
 //   2. neighbors      rebuild the Verlet list when the skin criterion (with the
 //                     affine motion of the cell) says so
 //   3. forces         contact law on every listed pair, by force domains; each
@@ -42,7 +42,7 @@ struct StressTensor {
 // restarts that continue bit for bit (System(const EngineState&, ...)). Plain
 // data; io/checkpoint writes it to HDF5.
 struct EngineState {
-  Grains grains;  // mass, inv_mass, inv_inertia are recomputed from the radii
+  Grains grains;  // arrays of role derived (Grains::for_each_array) are recomputed
   Cell cell;
   PairList pairs;  // start, i, j, shift_x, shift_y, ft, sliding
   double time = 0.0, dt = 0.0, mu = 0.0;

@@ -1,212 +1,329 @@
-// EngineState <-> named arrays and attributes; see checkpoint.hpp.
+// Checkpoint <-> named arrays and attributes; see checkpoint.hpp.
+//
+// One table, checkpoint_fields(), lists every scalar and array of a
+// checkpoint with its name in the file; write and read both walk it, as they
+// walk Grains::for_each_array for the per-grain arrays and pair_arrays() for
+// the Verlet list. The engine's entries are prefixed "engine_"; the run's
+// are not (the names of format version 1, which older checkpoints have).
 #include "io/checkpoint.hpp"
 
 #include <fmt/format.h>
 
-#include <array>
 #include <type_traits>
+#include <variant>
 
 namespace grains::io {
 namespace {
 
-constexpr const char* kPrefix = "engine_";
+using C = Checkpoint;
 
-std::string key(const char* name) { return std::string(kPrefix) + name; }
+// References into a Checkpoint. Writing goes through them too, on a
+// const_cast of the checkpoint being written: nothing is modified.
+using RealRef = double& (*)(C&);
+struct IntRef {
+  std::int64_t (*get)(const C&);
+  void (*set)(C&, std::int64_t);
+};
+using TextRef = std::string& (*)(C&);
+struct RealPack {  // several reals as one array (the order is the format)
+  std::vector<RealRef> members;
+};
+struct IntPack {
+  std::vector<IntRef> members;
+};
+using RealVec = std::vector<double>& (*)(C&);
+using IntVec = std::vector<std::int64_t>& (*)(C&);
 
-template <class T>
-const std::vector<T>& array(const ArraysFile& f, const std::filesystem::path& path, const char* name) {
-  const auto it = f.arrays.find(key(name));
-  if (it == f.arrays.end()) {
-    throw IoError(fmt::format("{}: checkpoint entry '{}' is missing", path.string(), key(name)));
+using Ref = std::variant<RealRef, IntRef, TextRef, RealPack, IntPack, RealVec, IntVec>;
+
+struct Entry {
+  const char* name;
+  Ref ref;
+  // Absent from a file: the field keeps its default (entries added after
+  // format version 1 must be optional).
+  bool optional = false;
+};
+
+#define GRAINS_REAL(path) RealRef([](C & c) -> double& { return c.path; })
+#define GRAINS_INT(path)                                                        \
+  IntRef {                                                                      \
+    [](const C& c) { return static_cast<std::int64_t>(c.path); },               \
+        [](C& c, std::int64_t v) { c.path = static_cast<std::remove_cvref_t<decltype(c.path)>>(v); } \
   }
-  const auto* v = std::get_if<std::vector<T>>(&it->second);
-  if (!v) throw IoError(fmt::format("{}: checkpoint entry '{}' has the wrong type", path.string(), key(name)));
-  return *v;
+#define GRAINS_CONTROL(path)                                                          \
+  IntRef {                                                                            \
+    [](const C& c) { return std::int64_t{c.path == AxisControl::stress ? 1 : 0}; },   \
+        [](C& c, std::int64_t v) { c.path = v ? AxisControl::stress : AxisControl::strain; } \
+  }
+
+std::vector<RealRef> wall_members() {
+  std::vector<RealRef> m;
+  // Per wall: position, velocity, acceleration, vpred, target_stress, mass, force.
+#define GRAINS_WALL(w)                                                                       \
+  m.insert(m.end(), {GRAINS_REAL(engine.cell.wall[w].position), GRAINS_REAL(engine.cell.wall[w].velocity), \
+                     GRAINS_REAL(engine.cell.wall[w].acceleration), GRAINS_REAL(engine.cell.wall[w].vpred), \
+                     GRAINS_REAL(engine.cell.wall[w].target_stress), GRAINS_REAL(engine.cell.wall[w].mass), \
+                     GRAINS_REAL(engine.cell.wall[w].force)})
+  GRAINS_WALL(0);
+  GRAINS_WALL(1);
+  GRAINS_WALL(2);
+  GRAINS_WALL(3);
+#undef GRAINS_WALL
+  return m;
+}
+
+// The engine's bounds slot 1 held the largest predicted speed (no longer used):
+// written as 0, ignored on reading.
+double& unused_slot(C&) {
+  static double slot;
+  slot = 0.0;
+  return slot;
+}
+
+// Every entry but the per-grain and per-pair arrays, and the table lengths.
+const std::vector<Entry>& checkpoint_fields() {
+  static const std::vector<Entry> fields = {
+      // The engine: scalars,
+      {"engine_time", GRAINS_REAL(engine.time)},
+      {"engine_dt", GRAINS_REAL(engine.dt)},
+      {"engine_mu", GRAINS_REAL(engine.mu)},
+      {"engine_steps", GRAINS_INT(engine.steps)},
+      {"engine_rebuilds", GRAINS_INT(engine.rebuilds)},
+      {"engine_flags", GRAINS_INT(engine.flags)},
+      {"engine_force_rebuild", GRAINS_INT(engine.force_rebuild)},
+      {"engine_walls_on", GRAINS_INT(engine.cell.walls)},
+      // the cell and the walls,
+      {"engine_cell",
+       RealPack{{GRAINS_REAL(engine.cell.length[0]), GRAINS_REAL(engine.cell.length[1]),
+                 GRAINS_REAL(engine.cell.velocity[0]), GRAINS_REAL(engine.cell.velocity[1]),
+                 GRAINS_REAL(engine.cell.acceleration[0]), GRAINS_REAL(engine.cell.acceleration[1]),
+                 GRAINS_REAL(engine.cell.target_stress[0]), GRAINS_REAL(engine.cell.target_stress[1]),
+                 GRAINS_REAL(engine.cell.mass)}}},
+      {"engine_cell_control",
+       IntPack{{GRAINS_CONTROL(engine.cell.control[0]), GRAINS_CONTROL(engine.cell.control[1])}}},
+      {"engine_walls", RealPack{wall_members()}},
+      {"engine_walls_control",
+       IntPack{{GRAINS_CONTROL(engine.cell.wall[0].control), GRAINS_CONTROL(engine.cell.wall[1].control),
+                GRAINS_CONTROL(engine.cell.wall[2].control), GRAINS_CONTROL(engine.cell.wall[3].control)}}},
+      // the running bounds and stresses.
+      {"engine_bounds",
+       RealPack{{GRAINS_REAL(engine.max_disp), unused_slot, GRAINS_REAL(engine.drift_bound[0]),
+                 GRAINS_REAL(engine.drift_bound[1]), GRAINS_REAL(engine.build_length[0]),
+                 GRAINS_REAL(engine.build_length[1]), GRAINS_REAL(engine.vpred_cell[0]),
+                 GRAINS_REAL(engine.vpred_cell[1]), GRAINS_REAL(engine.mid_length[0]),
+                 GRAINS_REAL(engine.mid_length[1])}}},
+      {"engine_stress",
+       RealPack{{GRAINS_REAL(engine.stress.xx), GRAINS_REAL(engine.stress.yy),
+                 GRAINS_REAL(engine.stress.xy), GRAINS_REAL(engine.contact_stress.xx),
+                 GRAINS_REAL(engine.contact_stress.yy), GRAINS_REAL(engine.contact_stress.xy)}}},
+
+      // The run: where the study stands,
+      {"run_stage", GRAINS_INT(run.stage)},
+      {"run_have_ref", GRAINS_INT(run.have_ref)},
+      {"run_ref_l1", GRAINS_REAL(run.ref.l1)},
+      {"run_ref_l2", GRAINS_REAL(run.ref.l2)},
+      {"run_q_prev", GRAINS_REAL(run.q_prev)},
+      {"run_states_written", GRAINS_INT(run.states_written)},
+      {"run_wall_seconds", GRAINS_REAL(run.wall_seconds)},
+      {"run_stage_steps", IntVec([](C& c) -> std::vector<std::int64_t>& { return c.run.stage_steps; })},
+      {"run_stage_final", RealVec([](C& c) -> std::vector<double>& { return c.run.stage_final; })},
+      // the preparation's progress,
+      {"run_preparing", GRAINS_INT(run.preparing), true},
+      {"prep_started", GRAINS_INT(run.prep.started)},
+      {"prep_steps", GRAINS_INT(run.prep.steps)},
+      {"prep_test_mu", GRAINS_INT(run.prep.test_mu)},
+      // the stage's progress.
+      {"pr_started", GRAINS_INT(run.progress.started)},
+      {"pr_done", GRAINS_INT(run.progress.done)},
+      {"pr_steps", GRAINS_INT(run.progress.steps)},
+      {"pr_state", GRAINS_INT(run.progress.state)},
+      {"pr_state_steps", GRAINS_INT(run.progress.state_steps)},
+      {"pr_in_state", GRAINS_INT(run.progress.in_state)},
+      {"pr_episode", GRAINS_INT(run.progress.episode)},
+      {"pr_next_creep", GRAINS_INT(run.progress.next_creep)},
+      {"pr_next_snapshot", GRAINS_INT(run.progress.next_snapshot)},
+      {"pr_relaxing", GRAINS_INT(run.progress.relaxing)},
+      {"pr_no_equilibrium", GRAINS_INT(run.progress.no_equilibrium)},
+      {"pr_range_end", TextRef([](C& c) -> std::string& { return c.run.progress.range_end; }), true},
+      {"pr_last_deps2", GRAINS_REAL(run.progress.last_deps2)},
+      {"pr_values",
+       RealPack{{GRAINS_REAL(run.progress.q_start), GRAINS_REAL(run.progress.q_target),
+                 GRAINS_REAL(run.progress.hold[0]), GRAINS_REAL(run.progress.hold[1]),
+                 GRAINS_REAL(run.progress.episode_t0), GRAINS_REAL(run.progress.eps_stage[0]),
+                 GRAINS_REAL(run.progress.eps_stage[1]), GRAINS_REAL(run.progress.eps_stage[2]),
+                 GRAINS_REAL(run.progress.eps_state[0]), GRAINS_REAL(run.progress.eps_state[1]),
+                 GRAINS_REAL(run.progress.eps_state[2])}}},
+  };
+  return fields;
+}
+
+#undef GRAINS_REAL
+#undef GRAINS_INT
+#undef GRAINS_CONTROL
+
+// The Verlet list's arrays, each with its name in the file.
+template <class P, class F>
+void pair_arrays(P& pairs, F&& f) {
+  f("engine_pair_start", pairs.start);
+  f("engine_pair_i", pairs.i);
+  f("engine_pair_j", pairs.j);
+  f("engine_pair_shift_x", pairs.shift_x);
+  f("engine_pair_shift_y", pairs.shift_y);
+  f("engine_pair_ft", pairs.ft);
+  f("engine_pair_sliding", pairs.sliding);
+}
+
+constexpr const char* kTableBytes = "bytes_";  // + the table's file name
+
+// One entry into the file's maps.
+void put(const Entry& e, C& c, Arrays& a, Attributes& at) {
+  std::visit(
+      [&](const auto& r) {
+        using R = std::decay_t<decltype(r)>;
+        if constexpr (std::is_same_v<R, RealRef>) {
+          at[e.name] = r(c);
+        } else if constexpr (std::is_same_v<R, IntRef>) {
+          at[e.name] = r.get(c);
+        } else if constexpr (std::is_same_v<R, TextRef>) {
+          at[e.name] = r(c);
+        } else if constexpr (std::is_same_v<R, RealPack>) {
+          std::vector<double> v;
+          for (RealRef m : r.members) v.push_back(m(c));
+          a[e.name] = std::move(v);
+        } else if constexpr (std::is_same_v<R, IntPack>) {
+          std::vector<std::int64_t> v;
+          for (const IntRef& m : r.members) v.push_back(m.get(c));
+          a[e.name] = std::move(v);
+        } else {
+          a[e.name] = r(c);
+        }
+      },
+      e.ref);
+}
+
+[[noreturn]] void bad(const std::filesystem::path& path, const std::string& what) {
+  throw IoError(fmt::format("{}: checkpoint {}", path.string(), what));
 }
 
 template <class T>
-T scalar(const ArraysFile& f, const std::filesystem::path& path, const char* name) {
-  const auto it = f.attributes.find(key(name));
-  const T* v = it == f.attributes.end() ? nullptr : std::get_if<T>(&it->second);
-  if (!v) {
-    throw IoError(fmt::format("{}: checkpoint attribute '{}' is missing or of the wrong type",
-                              path.string(), key(name)));
-  }
-  return *v;
+const T* find_attribute(const ArraysFile& f, const char* name) {
+  const auto it = f.attributes.find(name);
+  return it == f.attributes.end() ? nullptr : std::get_if<T>(&it->second);
 }
 
-// The per-grain and per-pair float arrays of the engine, one list for writing
-// and reading (G, P const or not).
-template <class G, class P>
-auto double_entries(G& g, P& pairs) {
-  using V = std::conditional_t<std::is_const_v<G>, const std::vector<double>*, std::vector<double>*>;
-  return std::array<std::pair<const char*, V>, 17>{{{"sx", &g.sx},
-                                                     {"sy", &g.sy},
-                                                     {"ux", &g.ux},
-                                                     {"uy", &g.uy},
-                                                     {"omega", &g.omega},
-                                                     {"theta", &g.theta},
-                                                     {"fx", &g.fx},
-                                                     {"fy", &g.fy},
-                                                     {"torque", &g.torque},
-                                                     {"fx_prev", &g.fx_prev},
-                                                     {"fy_prev", &g.fy_prev},
-                                                     {"fx_prev2", &g.fx_prev2},
-                                                     {"fy_prev2", &g.fy_prev2},
-                                                     {"ext_fx", &g.ext_fx},
-                                                     {"ext_fy", &g.ext_fy},
-                                                     {"radius", &g.radius},
-                                                     {"pair_ft", &pairs.ft}}};
+template <class T>
+const std::vector<T>* find_array(const ArraysFile& f, const char* name) {
+  const auto it = f.arrays.find(name);
+  return it == f.arrays.end() ? nullptr : std::get_if<std::vector<T>>(&it->second);
+}
+
+// One entry from the file; a missing or mistyped one is an error unless optional.
+void get(const Entry& e, const ArraysFile& f, C& c, const std::filesystem::path& path) {
+  const bool present = f.attributes.count(e.name) || f.arrays.count(e.name);
+  if (!present && e.optional) return;
+  const auto missing = [&] { bad(path, fmt::format("entry '{}' is missing or of the wrong type", e.name)); };
+  std::visit(
+      [&](const auto& r) {
+        using R = std::decay_t<decltype(r)>;
+        if constexpr (std::is_same_v<R, RealRef>) {
+          const double* v = find_attribute<double>(f, e.name);
+          if (!v) missing();
+          r(c) = *v;
+        } else if constexpr (std::is_same_v<R, IntRef>) {
+          const std::int64_t* v = find_attribute<std::int64_t>(f, e.name);
+          if (!v) missing();
+          r.set(c, *v);
+        } else if constexpr (std::is_same_v<R, TextRef>) {
+          const std::string* v = find_attribute<std::string>(f, e.name);
+          if (!v) missing();
+          r(c) = *v;
+        } else if constexpr (std::is_same_v<R, RealPack> || std::is_same_v<R, IntPack>) {
+          using V = std::conditional_t<std::is_same_v<R, RealPack>, double, std::int64_t>;
+          const std::vector<V>* v = find_array<V>(f, e.name);
+          if (!v) missing();
+          if (v->size() != r.members.size()) {
+            bad(path, fmt::format("entry '{}' has {} values, not {}", e.name, v->size(), r.members.size()));
+          }
+          for (std::size_t k = 0; k < v->size(); ++k) {
+            if constexpr (std::is_same_v<R, RealPack>) {
+              r.members[k](c) = (*v)[k];
+            } else {
+              r.members[k].set(c, (*v)[k]);
+            }
+          }
+        } else {
+          using V = typename std::remove_reference_t<decltype(r(c))>::value_type;
+          const std::vector<V>* v = find_array<V>(f, e.name);
+          if (!v) missing();
+          r(c) = *v;
+        }
+      },
+      e.ref);
+}
+
+template <class T>
+void read_array(const ArraysFile& f, const std::string& name, std::vector<T>& out,
+                const std::filesystem::path& path) {
+  const std::vector<T>* v = find_array<T>(f, name.c_str());
+  if (!v) bad(path, fmt::format("entry '{}' is missing or of the wrong type", name));
+  out = *v;
 }
 
 }  // namespace
 
 void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c) {
-  const EngineState& e = c.engine;
-  const Grains& g = e.grains;
-  Arrays a = c.arrays;
-  Attributes at = c.attributes;
-  for (const auto& [name, v] : c.arrays) {
-    if (name.starts_with(kPrefix)) throw IoError(fmt::format("{}: reserved checkpoint entry '{}'", path.string(), name));
+  C& cc = const_cast<C&>(c);  // read only: see RealRef
+  Arrays a;
+  Attributes at;
+  for (const Entry& e : checkpoint_fields()) put(e, cc, a, at);
+  c.engine.grains.for_each_array([&](const GrainArrayInfo& info, const auto& v) {
+    if (info.role == GrainArrayRole::state) a[std::string("engine_") + info.name] = v;
+  });
+  pair_arrays(c.engine.pairs, [&](const char* name, const auto& v) { a[name] = v; });
+  for (const auto& [table, bytes] : c.run.table_bytes) {
+    at[kTableBytes + table] = static_cast<std::int64_t>(bytes);
   }
-  for (const auto& [name, v] : c.attributes) {
-    if (name.starts_with(kPrefix)) throw IoError(fmt::format("{}: reserved checkpoint attribute '{}'", path.string(), name));
-  }
-  for (const auto& [name, v] : double_entries(g, e.pairs)) a[key(name)] = *v;
-  a[key("id")] = g.id;
-  a[key("pair_start")] = e.pairs.start;
-  a[key("pair_i")] = e.pairs.i;
-  a[key("pair_j")] = e.pairs.j;
-  a[key("pair_shift_x")] = e.pairs.shift_x;
-  a[key("pair_shift_y")] = e.pairs.shift_y;
-  a[key("pair_sliding")] = e.pairs.sliding;
-  const Cell& cl = e.cell;
-  a[key("cell")] = std::vector<double>{cl.length[0], cl.length[1], cl.velocity[0], cl.velocity[1],
-                                       cl.acceleration[0], cl.acceleration[1],
-                                       cl.target_stress[0], cl.target_stress[1], cl.mass};
-  a[key("cell_control")] = std::vector<std::int64_t>{
-      cl.control[0] == AxisControl::stress ? 1 : 0, cl.control[1] == AxisControl::stress ? 1 : 0};
-  {
-    std::vector<double> walls;
-    std::vector<std::int64_t> wctl;
-    for (const Wall& w : cl.wall) {
-      walls.insert(walls.end(), {w.position, w.velocity, w.acceleration, w.vpred, w.target_stress,
-                                 w.mass, w.force});
-      wctl.push_back(w.control == AxisControl::stress ? 1 : 0);
-    }
-    a[key("walls")] = walls;
-    a[key("walls_control")] = wctl;
-    at[key("walls_on")] = static_cast<std::int64_t>(cl.walls ? 1 : 0);
-    for (int w = 0; w < 4; ++w) a[key(("wall_ft" + std::to_string(w)).c_str())] = g.wall_ft[w];
-  }
-  // Slot 1 held the largest predicted speed (no longer used): written as 0, ignored.
-  a[key("bounds")] = std::vector<double>{e.max_disp, 0.0, e.drift_bound[0], e.drift_bound[1],
-                                         e.build_length[0], e.build_length[1], e.vpred_cell[0],
-                                         e.vpred_cell[1], e.mid_length[0], e.mid_length[1]};
-  a[key("stress")] = std::vector<double>{e.stress.xx, e.stress.yy, e.stress.xy,
-                                         e.contact_stress.xx, e.contact_stress.yy,
-                                         e.contact_stress.xy};
-  at[key("time")] = e.time;
-  at[key("dt")] = e.dt;
-  at[key("mu")] = e.mu;
-  at[key("steps")] = static_cast<std::int64_t>(e.steps);
-  at[key("rebuilds")] = static_cast<std::int64_t>(e.rebuilds);
-  at[key("flags")] = static_cast<std::int64_t>(e.flags);
-  at[key("force_rebuild")] = static_cast<std::int64_t>(e.force_rebuild ? 1 : 0);
-  at[key("format")] = std::string(kCheckpointFormat);
-  at[key("format_version")] = kCheckpointVersion;
+  at["engine_format"] = std::string(kCheckpointFormat);
+  at["engine_format_version"] = kCheckpointVersion;
   write_arrays_h5(path, a, at);
 }
 
 Checkpoint read_checkpoint(const std::filesystem::path& path) {
-  ArraysFile f = read_arrays_h5(path);
-  const auto format = f.attributes.find(key("format"));
-  if (format == f.attributes.end() || std::get_if<std::string>(&format->second) == nullptr ||
-      std::get<std::string>(format->second) != kCheckpointFormat) {
+  const ArraysFile f = read_arrays_h5(path);
+  const std::string* format = find_attribute<std::string>(f, "engine_format");
+  if (!format || *format != kCheckpointFormat) {
     throw IoError(fmt::format("{}: not a grains checkpoint", path.string()));
   }
-  if (scalar<std::int64_t>(f, path, "format_version") > kCheckpointVersion) {
+  const std::int64_t* version = find_attribute<std::int64_t>(f, "engine_format_version");
+  if (!version) bad(path, "attribute 'engine_format_version' is missing");
+  if (*version > kCheckpointVersion) {
     throw IoError(fmt::format("{}: checkpoint written by a newer grains", path.string()));
   }
   Checkpoint c;
-  EngineState& e = c.engine;
-  Grains& g = e.grains;
-  const auto doubles = double_entries(g, e.pairs);
-  for (const auto& [name, v] : doubles) *v = array<double>(f, path, name);
-  g.id = array<std::uint32_t>(f, path, "id");
+  for (const Entry& e : checkpoint_fields()) get(e, f, c, path);
+  Grains& g = c.engine.grains;
+  g.for_each_array([&](const GrainArrayInfo& info, auto& v) {
+    if (info.role == GrainArrayRole::state) read_array(f, std::string("engine_") + info.name, v, path);
+  });
   const std::size_t n = g.radius.size();
-  for (const auto& [name, v] : doubles) {
-    if (std::string_view(name) != "pair_ft" && v->size() != n) {
-      throw IoError(fmt::format("{}: checkpoint entry '{}' has {} values for {} grains",
-                                path.string(), key(name), v->size(), n));
+  g.for_each_array([&](const GrainArrayInfo& info, const auto& v) {
+    if (info.role == GrainArrayRole::state && v.size() != n) {
+      bad(path, fmt::format("entry 'engine_{}' has {} values for {} grains", info.name, v.size(), n));
     }
+  });
+  PairList& pairs = c.engine.pairs;
+  pair_arrays(pairs, [&](const char* name, auto& v) { read_array(f, name, v, path); });
+  const std::size_t np = pairs.j.size();
+  if (pairs.start.size() != n + 1 || pairs.i.size() != np || pairs.shift_x.size() != np ||
+      pairs.shift_y.size() != np || pairs.ft.size() != np || pairs.sliding.size() != np ||
+      (np > 0 && pairs.start.back() != np)) {
+    bad(path, fmt::format("Verlet list entries do not match ({} grains, {} pairs)", n, np));
   }
-  if (g.id.size() != n) throw IoError(fmt::format("{}: checkpoint ids do not match the grains", path.string()));
-  e.pairs.start = array<std::uint32_t>(f, path, "pair_start");
-  e.pairs.i = array<std::uint32_t>(f, path, "pair_i");
-  e.pairs.j = array<std::uint32_t>(f, path, "pair_j");
-  e.pairs.shift_x = array<std::int8_t>(f, path, "pair_shift_x");
-  e.pairs.shift_y = array<std::int8_t>(f, path, "pair_shift_y");
-  e.pairs.sliding = array<std::uint8_t>(f, path, "pair_sliding");
-  const auto& cl = array<double>(f, path, "cell");
-  const auto& ctl = array<std::int64_t>(f, path, "cell_control");
-  const auto& b = array<double>(f, path, "bounds");
-  const auto& st = array<double>(f, path, "stress");
-  if (cl.size() != 9 || ctl.size() != 2 || b.size() != 10 || st.size() != 6) {
-    throw IoError(fmt::format("{}: checkpoint cell or bounds entries have the wrong size", path.string()));
-  }
-  Cell& c0 = e.cell;
-  for (int a = 0; a < 2; ++a) {
-    c0.length[a] = cl[a];
-    c0.velocity[a] = cl[2 + a];
-    c0.acceleration[a] = cl[4 + a];
-    c0.target_stress[a] = cl[6 + a];
-    c0.control[a] = ctl[a] ? AxisControl::stress : AxisControl::strain;
-  }
-  c0.mass = cl[8];
-  c0.walls = scalar<std::int64_t>(f, path, "walls_on") != 0;
-  const auto& walls = array<double>(f, path, "walls");
-  const auto& wctl = array<std::int64_t>(f, path, "walls_control");
-  if (walls.size() != 28 || wctl.size() != 4) {
-    throw IoError(fmt::format("{}: checkpoint wall entries have the wrong size", path.string()));
-  }
-  for (int w = 0; w < 4; ++w) {
-    Wall& wl = c0.wall[w];
-    const double* v = walls.data() + 7 * w;
-    wl.position = v[0];
-    wl.velocity = v[1];
-    wl.acceleration = v[2];
-    wl.vpred = v[3];
-    wl.target_stress = v[4];
-    wl.mass = v[5];
-    wl.force = v[6];
-    wl.control = wctl[w] ? AxisControl::stress : AxisControl::strain;
-    g.wall_ft[w] = array<double>(f, path, ("wall_ft" + std::to_string(w)).c_str());
-    if (g.wall_ft[w].size() != n) {
-      throw IoError(fmt::format("{}: checkpoint wall histories do not match the grains", path.string()));
-    }
-  }
-  e.max_disp = b[0];
-  for (int a = 0; a < 2; ++a) {
-    e.drift_bound[a] = b[2 + a];
-    e.build_length[a] = b[4 + a];
-    e.vpred_cell[a] = b[6 + a];
-    e.mid_length[a] = b[8 + a];
-  }
-  e.stress = {st[0], st[1], st[2]};
-  e.contact_stress = {st[3], st[4], st[5]};
-  e.time = scalar<double>(f, path, "time");
-  e.dt = scalar<double>(f, path, "dt");
-  e.mu = scalar<double>(f, path, "mu");
-  e.steps = static_cast<std::uint64_t>(scalar<std::int64_t>(f, path, "steps"));
-  e.rebuilds = static_cast<std::uint64_t>(scalar<std::int64_t>(f, path, "rebuilds"));
-  e.flags = static_cast<unsigned>(scalar<std::int64_t>(f, path, "flags"));
-  e.force_rebuild = scalar<std::int64_t>(f, path, "force_rebuild") != 0;
-  for (auto& [name, v] : f.arrays) {
-    if (!name.starts_with(kPrefix)) c.arrays.emplace(name, std::move(v));
-  }
-  for (auto& [name, v] : f.attributes) {
-    if (!name.starts_with(kPrefix)) c.attributes.emplace(name, std::move(v));
+  for (const auto& [name, value] : f.attributes) {
+    if (!name.starts_with(kTableBytes)) continue;
+    const std::int64_t* bytes = std::get_if<std::int64_t>(&value);
+    if (!bytes || *bytes < 0) bad(path, fmt::format("attribute '{}' is not a byte count", name));
+    c.run.table_bytes[name.substr(std::string_view(kTableBytes).size())] = static_cast<std::uint64_t>(*bytes);
   }
   return c;
 }

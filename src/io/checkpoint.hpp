@@ -1,10 +1,21 @@
 // Checkpoints: the complete engine state (EngineState, internal grain order,
-// Verlet list, running bounds) plus the driver's own run state, in one HDF5
-// file written atomically. A System rebuilt from it continues bit for bit.
-// Engine entries are prefixed "engine_"; the driver's names must not be.
+// Verlet list, running bounds) and where a study run stands (RunProgress),
+// in one HDF5 file written atomically. A System rebuilt from it continues bit
+// for bit, and the run goes on as if never stopped.
+//
+// Everything is written and read through one field table (checkpoint.cpp):
+// a new progress field is one line there (an optional entry, so that older
+// checkpoints, which lack it, still load with its default).
 #pragma once
+#include <cstdint>
 #include <filesystem>
+#include <limits>
+#include <map>
+#include <string>
+#include <vector>
 
+#include "grains/protocols/biaxial.hpp"
+#include "grains/protocols/preparation.hpp"
 #include "grains/system.hpp"
 #include "io/hdf5_sample.hpp"
 
@@ -13,10 +24,27 @@ namespace grains::io {
 inline constexpr const char* kCheckpointFormat = "grains-checkpoint";
 inline constexpr std::int64_t kCheckpointVersion = 1;
 
+// Where a study run (apps/run.cpp) stands: its stage, the preparation's and
+// the current stage's progress, what it has written.
+struct RunProgress {
+  std::uint64_t stage = 0;       // index of the current stage (from 0)
+  bool have_ref = false;         // the strain reference is set (first stage started)
+  Reference ref;
+  double q_prev = std::numeric_limits<double>::quiet_NaN();  // last SIC target of earlier stages
+  std::uint64_t states_written = 0;
+  double wall_seconds = 0.0;     // wall time of the earlier sessions of this run
+  bool preparing = false;        // stopped inside the preparation
+  PreparationProgress prep;
+  StageProgress progress;        // of the current stage
+  std::vector<std::int64_t> stage_steps;  // steps of each finished stage
+  std::vector<double> stage_final;        // the final row of each finished stage, concatenated
+  std::map<std::string, std::uint64_t> table_bytes;  // bytes written of each table, by file name
+  bool operator==(const RunProgress&) const = default;
+};
+
 struct Checkpoint {
   EngineState engine;
-  Attributes attributes;  // the driver's scalars
-  Arrays arrays;          // the driver's arrays
+  RunProgress run;
 };
 
 void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c);

@@ -22,55 +22,83 @@
 namespace grains::io {
 namespace {
 
-constexpr std::int64_t int64_max = std::numeric_limits<std::int64_t>::max();
-
-// Storage of one key inside its owner. Owner is Study for the sections; a later
-// [[stage]] table would get its own Owner type and key table, same machinery.
+// Storage of one key inside its owner (Study for the sections, StageSpec for
+// the [[stage]] keys): a reference to the field, any depth of members down.
 template <class T, class Owner>
 struct Field {
   T& (*ref)(Owner&);
   const T& (*get)(const Owner&);
 };
 
-// Field for member Member of section Section of Study. The lambdas capture
-// nothing (the pointers are template arguments), so they decay to pointers.
-template <auto Section, auto Member>
-constexpr auto study_field() {
-  using T = std::remove_cvref_t<decltype((std::declval<Study&>().*Section).*Member)>;
-  return Field<T, Study>{[](Study& s) -> T& { return (s.*Section).*Member; },
-                         [](const Study& s) -> const T& { return (s.*Section).*Member; }};
+// An integer field of any integer type, read and written as int64 (the type
+// of TOML integers); the range is checked before a value is stored.
+template <class Owner>
+struct IntField {
+  std::int64_t (*get)(const Owner&);
+  void (*set)(Owner&, std::int64_t);
+};
+
+// An enumerated field: its name (EnumNames<E>) read and written.
+template <class Owner>
+struct EnumField {
+  std::string_view (*get)(const Owner&);
+  bool (*set)(Owner&, std::string_view);  // false: not one of the names
+  std::string (*choices)();               // "one of \"a\", \"b\""
+};
+
+template <class E>
+bool set_enum(E& e, std::string_view text) {
+  for (const auto& [value, name] : EnumNames<E>::values) {
+    if (name == text) {
+      e = value;
+      return true;
+    }
+  }
+  return false;
 }
+
+// The lambdas capture nothing, so they decay to the function pointers above.
+#define GRAINS_FIELD(Owner, path)                                            \
+  Field<std::remove_cvref_t<decltype(std::declval<Owner&>().path)>, Owner> { \
+    [](Owner& o) -> auto& { return o.path; },                                \
+        [](const Owner& o) -> const auto& { return o.path; }                 \
+  }
+#define GRAINS_INT_FIELD(Owner, path)                                                 \
+  IntField<Owner> {                                                                   \
+    [](const Owner& o) { return static_cast<std::int64_t>(o.path); },                 \
+        [](Owner& o, std::int64_t v) {                                                \
+          o.path = static_cast<std::remove_cvref_t<decltype(o.path)>>(v);             \
+        }                                                                             \
+  }
+#define GRAINS_ENUM_FIELD(Owner, path)                                                  \
+  EnumField<Owner> {                                                                    \
+    [](const Owner& o) { return to_name(o.path); },                                     \
+        [](Owner& o, std::string_view t) { return set_enum(o.path, t); },               \
+        [] { return choices_text<std::remove_cvref_t<decltype(std::declval<Owner&>().path)>>(); } \
+  }
 
 template <class Owner>
 struct IntRule {
-  Field<std::int64_t, Owner> field;
-  std::int64_t lo, hi;  // closed interval
+  IntField<Owner> field;
+  IntRange range;
 };
-
-struct Bound {
-  double value;
-  bool open;
-};
-constexpr Bound closed(double v) {
-  return {v, false};
-}
-constexpr Bound open(double v) {
-  return {v, true};
-}
 
 template <class Owner>
 struct RealRule {
   Field<double, Owner> field;
-  Bound lo, hi;
+  RealRange range;
 };
 
-// A string key is either one of `choices`, or (when `suffixes` is set) empty
-// or a path ending in one of the suffixes.
+// A path: empty, or ending in one of the suffixes.
 template <class Owner>
-struct TextRule {
+struct PathRule {
   Field<std::string, Owner> field;
-  std::vector<std::string_view> choices;
   std::vector<std::string_view> suffixes;
+};
+
+template <class Owner>
+struct EnumRule {
+  EnumField<Owner> field;
 };
 
 template <class Owner>
@@ -78,16 +106,22 @@ struct BoolRule {
   Field<bool, Owner> field;
 };
 
-// A list of numbers, each in [lo, hi], in increasing order (eps_2 values).
+// A list of numbers, each in the range, in increasing order (eps_2 values).
 template <class Owner>
 struct ListRule {
   Field<std::vector<double>, Owner> field;
-  Bound lo, hi;
+  RealRange range;
 };
 
 template <class Owner>
-using Rule = std::variant<IntRule<Owner>, RealRule<Owner>, TextRule<Owner>, BoolRule<Owner>,
-                          ListRule<Owner>>;
+using Rule = std::variant<IntRule<Owner>, RealRule<Owner>, PathRule<Owner>, EnumRule<Owner>,
+                          BoolRule<Owner>, ListRule<Owner>>;
+
+// String-valued keys (paths and names): an override's raw text is a string.
+template <class Owner>
+bool wants_string(const Rule<Owner>& rule) {
+  return std::holds_alternative<PathRule<Owner>>(rule) || std::holds_alternative<EnumRule<Owner>>(rule);
+}
 
 template <class Owner>
 struct Key {
@@ -103,7 +137,7 @@ struct Section {
   std::string_view doc;
 };
 
-// Sections in file order. Arrays of tables ([[stage]]) would get their own list.
+// Sections in file order. Arrays of tables ([[stage]]) have their own list.
 const std::vector<Section>& study_sections() {
   static const std::vector<Section> sections = {
       {"sample", "the grains: generated from a seed, or read from a file"},
@@ -115,112 +149,83 @@ const std::vector<Section>& study_sections() {
   return sections;
 }
 
-template <auto S, auto M>
-Key<Study> int_key(std::string_view section, std::string_view name, std::int64_t lo,
-                   std::int64_t hi, std::string_view unit, std::string_view doc) {
-  return {section, name, IntRule<Study>{study_field<S, M>(), lo, hi}, unit, doc};
-}
-
-template <auto S, auto M>
-Key<Study> real_key(std::string_view section, std::string_view name, Bound lo, Bound hi,
-                    std::string_view unit, std::string_view doc) {
-  return {section, name, RealRule<Study>{study_field<S, M>(), lo, hi}, unit, doc};
-}
-
-template <auto S, auto M>
-Key<Study> text_key(std::string_view section, std::string_view name,
-                    std::vector<std::string_view> choices, std::vector<std::string_view> suffixes,
-                    std::string_view doc) {
-  return {section, name,
-          TextRule<Study>{study_field<S, M>(), std::move(choices), std::move(suffixes)}, "", doc};
-}
-
-// The one list of keys. Keep it in the order of docs/config.md.
+// The one list of keys, in the order of docs/config.md. Each names its field
+// and the library's range constant; the defaults are the fields' own.
 const std::vector<Key<Study>>& study_key_table() {
   using S = Study;
+  using CP = ContactParams;
+  using IP = IntegrationParams;
+  using PP = PreparationParams;
+  constexpr RealRange kTol = EquilibriumTolerances::kTolerance;
   static const std::vector<Key<Study>> keys = {
-      int_key<&S::sample, &SampleConfig::n>("sample", "n", 2, 100000000, "", "number of disks"),
-      int_key<&S::sample, &SampleConfig::seed>("sample", "seed", 0, int64_max, "",
-                                               "seed of the random generator"),
-      text_key<&S::sample, &SampleConfig::from>(
-          "sample", "from", {}, {".h5", ".txt"},
-          "sample file to start from (empty: generate a granular gas)"),
-      text_key<&S::sample, &SampleConfig::boundary>(
-          "sample", "boundary", {"periodic", "walls"}, {},
-          "periodic deformable cell, or four rigid walls (generated gas only)"),
+      {"sample", "n", IntRule<S>{GRAINS_INT_FIELD(S, sample.n), kGasGrains}, "", "number of disks"},
+      {"sample", "seed", IntRule<S>{GRAINS_INT_FIELD(S, sample.seed), at_least(0)}, "",
+       "seed of the random generator"},
+      {"sample", "from", PathRule<S>{GRAINS_FIELD(S, sample.from), {".h5", ".txt"}}, "",
+       "sample file to start from (empty: generate a granular gas)"},
+      {"sample", "boundary", EnumRule<S>{GRAINS_ENUM_FIELD(S, sample.boundary)}, "",
+       "periodic deformable cell, or four rigid walls (generated gas only)"},
+      {"sample", "check_memory", BoolRule<S>{GRAINS_FIELD(S, sample.check_memory)}, "",
+       "refuse a run whose estimated memory exceeds the memory available (false: run anyway)"},
 
-      real_key<&S::contact, &ContactConfig::kappa>("contact", "kappa", closed(1), closed(1e9), "",
-                                                   "stiffness level K_N / P"),
-      real_key<&S::contact, &ContactConfig::kt_ratio>("contact", "kt_ratio", closed(0), closed(10),
-                                                      "",
-                                                      "tangential to normal stiffness K_T / K_N"),
-      real_key<&S::contact, &ContactConfig::mu>("contact", "mu", closed(0), closed(100), "",
-                                                "Coulomb friction coefficient during the tests"),
-      real_key<&S::contact, &ContactConfig::zeta>("contact", "zeta", closed(0), closed(1), "",
-                                                  "normal damping, fraction of critical"),
-      text_key<&S::contact, &ContactConfig::lever_arm>(
-          "contact", "lever_arm", {"radius", "contact_point"}, {},
-          "lever arm of the tangential force: radius l = R, contact_point l = R - h/2"),
-      real_key<&S::contact, &ContactConfig::wall_mu>("contact", "wall_mu", closed(0), closed(100),
-                                                     "", "grain-wall friction coefficient (walls)"),
+      {"contact", "kappa", RealRule<S>{GRAINS_FIELD(S, contact.kappa), ContactConfig::kKappa}, "",
+       "stiffness level K_N / P"},
+      {"contact", "kt_ratio", RealRule<S>{GRAINS_FIELD(S, contact.kt_ratio), ContactConfig::kKtRatio},
+       "", "tangential to normal stiffness K_T / K_N"},
+      {"contact", "mu", RealRule<S>{GRAINS_FIELD(S, contact.mu), CP::kMu}, "",
+       "Coulomb friction coefficient during the tests"},
+      {"contact", "zeta", RealRule<S>{GRAINS_FIELD(S, contact.zeta), CP::kZeta}, "",
+       "normal damping, fraction of critical"},
+      {"contact", "lever_arm", EnumRule<S>{GRAINS_ENUM_FIELD(S, contact.lever_arm)}, "",
+       "lever arm of the tangential force: radius l = R, contact_point l = R - h/2"},
+      {"contact", "wall_mu", RealRule<S>{GRAINS_FIELD(S, contact.wall_mu), CP::kWallMu}, "",
+       "grain-wall friction coefficient (walls)"},
 
-      real_key<&S::integration, &IntegrationConfig::dt_factor>(
-          "integration", "dt_factor", open(0), closed(1), "",
-          "dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N))"),
-      int_key<&S::integration, &IntegrationConfig::threads>("integration", "threads", 0, 1024, "",
-                                                            "OpenMP threads, 0: all cores"),
-      real_key<&S::integration, &IntegrationConfig::skin>("integration", "skin", open(0), closed(1),
-                                                          "a", "Verlet list skin"),
-      int_key<&S::integration, &IntegrationConfig::domain_grains>(
-          "integration", "domain_grains", grains::IntegrationParams::kMinDomainGrains, 1000000, "",
-          "grains per force domain, about (their summation order; results depend on it)"),
+      {"integration", "dt_factor", RealRule<S>{GRAINS_FIELD(S, integration.dt_factor), IP::kDtFactor},
+       "", "dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N))"},
+      {"integration", "threads", IntRule<S>{GRAINS_INT_FIELD(S, integration.threads), IP::kThreads},
+       "", "OpenMP threads, 0: all cores"},
+      {"integration", "skin", RealRule<S>{GRAINS_FIELD(S, integration.skin), IP::kSkin}, "a",
+       "Verlet list skin"},
+      {"integration", "domain_grains",
+       IntRule<S>{GRAINS_INT_FIELD(S, integration.domain_grains), IP::kDomainGrains}, "",
+       "grains per force domain, about (their summation order; results depend on it)"},
 
-      real_key<&S::cell, &CellConfig::mass_factor>(
-          "cell", "mass_factor", open(0), closed(1e6), "",
-          "mass of each stress-controlled side, as a multiple of the total grain mass"),
-      real_key<&S::cell, &CellConfig::wall_mass_factor>(
-          "cell", "wall_mass_factor", open(0), closed(1e6), "",
-          "mass of each wall (boundary = walls), as a multiple of the total grain mass"),
+      {"cell", "mass_factor",
+       RealRule<S>{GRAINS_FIELD(S, integration.cell_mass_factor), IP::kCellMassFactor}, "",
+       "mass of each stress-controlled side, as a multiple of the total grain mass"},
+      {"cell", "wall_mass_factor",
+       RealRule<S>{GRAINS_FIELD(S, integration.wall_mass_factor), IP::kWallMassFactor}, "",
+       "mass of each wall (boundary = walls), as a multiple of the total grain mass"},
 
-      real_key<&S::preparation, &PreparationConfig::mu>("preparation", "mu", closed(0), closed(100),
-                                                        "", "friction during the compression"),
-      real_key<&S::preparation, &PreparationConfig::phi_gas>(
-          "preparation", "phi_gas", open(0), closed(0.5), "", "solid fraction of the initial gas"),
-      real_key<&S::preparation, &PreparationConfig::pressure>(
-          "preparation", "pressure", open(0), closed(1e6), "",
-          "confining pressure P (1 in reduced units; K_N = kappa * P)"),
-      real_key<&S::preparation, &PreparationConfig::tol_force>(
-          "preparation", "tol_force", open(0), closed(1), "aP",
-          "equilibrium: largest net force on a grain"),
-      real_key<&S::preparation, &PreparationConfig::tol_torque>(
-          "preparation", "tol_torque", open(0), closed(1), "a^2 P",
-          "equilibrium: largest net torque on a grain"),
-      real_key<&S::preparation, &PreparationConfig::tol_stress>(
-          "preparation", "tol_stress", open(0), closed(1), "",
-          "equilibrium: relative error of each controlled stress"),
-      int_key<&S::preparation, &PreparationConfig::max_steps>(
-          "preparation", "max_steps", 1, 1000000000000, "",
-          "the preparation fails with a diagnosis if not in equilibrium by then"),
-      int_key<&S::preparation, &PreparationConfig::check_every>(
-          "preparation", "check_every", 1, 1000000000, "", "steps between equilibrium checks"),
-      int_key<&S::preparation, &PreparationConfig::record_every>(
-          "preparation", "record_every", 1, 1000000000, "", "steps between rows of series.csv"),
+      {"preparation", "mu", RealRule<S>{GRAINS_FIELD(S, preparation.mu_prep), PP::kMu}, "",
+       "friction during the compression"},
+      {"preparation", "phi_gas", RealRule<S>{GRAINS_FIELD(S, sample.phi_gas), kGasSolidFraction}, "",
+       "solid fraction of the initial gas"},
+      {"preparation", "pressure", RealRule<S>{GRAINS_FIELD(S, preparation.pressure), PP::kPressure},
+       "", "confining pressure P (1 in reduced units; K_N = kappa * P)"},
+      {"preparation", "tol_force", RealRule<S>{GRAINS_FIELD(S, preparation.tol.force), kTol}, "aP",
+       "equilibrium: largest net force on a grain"},
+      {"preparation", "tol_torque", RealRule<S>{GRAINS_FIELD(S, preparation.tol.torque), kTol},
+       "a^2 P", "equilibrium: largest net torque on a grain"},
+      {"preparation", "tol_stress", RealRule<S>{GRAINS_FIELD(S, preparation.tol.stress), kTol}, "",
+       "equilibrium: relative error of each controlled stress"},
+      {"preparation", "max_steps", IntRule<S>{GRAINS_INT_FIELD(S, preparation.max_steps), PP::kMaxSteps},
+       "", "the preparation fails with a diagnosis if not in equilibrium by then"},
+      {"preparation", "check_every",
+       IntRule<S>{GRAINS_INT_FIELD(S, preparation.check_every), PP::kEvery}, "",
+       "steps between equilibrium checks"},
+      {"preparation", "record_every",
+       IntRule<S>{GRAINS_INT_FIELD(S, preparation.record_every), PP::kEvery}, "",
+       "steps between rows of series.csv"},
   };
   return keys;
 }
 
 [[noreturn]] void fail(std::string message);
 
-// [[stage]] keys: Owner StageConfig, with the kinds each key applies to.
-template <auto M>
-constexpr auto stage_field() {
-  using T = std::remove_cvref_t<decltype(std::declval<StageConfig&>().*M)>;
-  return Field<T, StageConfig>{[](StageConfig& s) -> T& { return s.*M; },
-                               [](const StageConfig& s) -> const T& { return s.*M; }};
-}
-
 struct StageKey {
-  Key<StageConfig> key;
+  Key<StageSpec> key;
   std::string_view kinds;  // space separated, or "all"
 };
 
@@ -236,102 +241,89 @@ bool applies(const StageKey& k, std::string_view kind) {
   return false;
 }
 
-template <auto M>
-StageKey stage_int(std::string_view name, std::int64_t lo, std::int64_t hi, std::string_view kinds,
-                   std::string_view doc) {
-  return {{"stage", name, IntRule<StageConfig>{stage_field<M>(), lo, hi}, "", doc}, kinds};
-}
-template <auto M>
-StageKey stage_real(std::string_view name, Bound lo, Bound hi, std::string_view kinds,
-                    std::string_view unit, std::string_view doc) {
-  return {{"stage", name, RealRule<StageConfig>{stage_field<M>(), lo, hi}, unit, doc}, kinds};
-}
-template <auto M>
-StageKey stage_list(std::string_view name, Bound lo, Bound hi, std::string_view kinds,
-                    std::string_view doc) {
-  return {{"stage", name, ListRule<StageConfig>{stage_field<M>(), lo, hi}, "", doc}, kinds};
-}
-template <auto M>
-StageKey stage_bool(std::string_view name, std::string_view kinds, std::string_view doc) {
-  return {{"stage", name, BoolRule<StageConfig>{stage_field<M>()}, "", doc}, kinds};
-}
-template <auto M>
-StageKey stage_text(std::string_view name, std::vector<std::string_view> choices,
-                    std::string_view kinds, std::string_view doc) {
-  return {{"stage", name, TextRule<StageConfig>{stage_field<M>(), std::move(choices), {}}, "", doc},
-          kinds};
+bool applies(const StageKey& k, StageKind kind) { return applies(k, to_name(kind)); }
+
+StageKey stage_key(std::string_view name, Rule<StageSpec> rule, std::string_view kinds,
+                   std::string_view unit, std::string_view doc) {
+  return {{"stage", name, std::move(rule), unit, doc}, kinds};
 }
 
 // The one list of [[stage]] keys, in the order of docs/config.md.
 const std::vector<StageKey>& stage_key_table() {
-  using C = StageConfig;
+  using C = StageSpec;
+  constexpr RealRange kTol = EquilibriumTolerances::kTolerance;
   static const std::vector<StageKey> keys = {
-      stage_text<&C::kind>("kind", {"src", "sic", "creep", "perturb", "static"}, "all",
-                           "the test: src, sic, creep, perturb or static"),
-      stage_int<&C::record_every>("record_every", 1, 1000000000, "src sic creep perturb",
-                                  "steps between rows of series.csv"),
-      stage_int<&C::check_every>("check_every", 1, 1000000000, "src sic creep perturb static",
-                                 "steps between equilibrium checks"),
-      stage_int<&C::max_steps_per_state>(
-          "max_steps_per_state", 1, 1000000000000, "src sic creep perturb static",
-          "a state (SIC step, creep episode, perturbation) not in equilibrium after that many steps "
-          "stops the run with a report"),
-      stage_real<&C::tol_force>("tol_force", open(0), closed(1), "all", "aP",
-                                "equilibrium: largest net force on a grain"),
-      stage_real<&C::tol_torque>("tol_torque", open(0), closed(1), "all", "a^2 P",
-                                 "equilibrium: largest net torque on a grain"),
-      stage_real<&C::tol_stress>("tol_stress", open(0), closed(1), "all", "",
-                                 "equilibrium: relative error of each controlled stress"),
-      stage_real<&C::gamma>("gamma", open(0), closed(1), "src", "",
-                            "inertia parameter: strain rate d eps_2/dt times sqrt(m/P)"),
-      stage_real<&C::eps2_max>("eps2_max", open(-1), open(1), "src", "",
-                               "the stage ends when eps_2 reaches this value"),
-      stage_list<&C::creep_at>("creep_at", open(-1), open(1), "src",
-                               "eps_2 values where a creep episode starts"),
-      stage_bool<&C::resume_after_creep>(
-          "resume_after_creep", "src",
-          "after a creep episode, go on with SRC (false: the stage ends there)"),
-      stage_list<&C::snapshot_at>("snapshot_at", open(-1), open(1), "src",
-                                  "eps_2 values where a snapshot is written"),
-      stage_real<&C::dq>("dq", closed(-1), closed(1), "sic static", "",
-                         "step of q = (sigma_2 - sigma_1)/sigma_1; negative: unloading; nonzero"),
-      stage_real<&C::q_max>("q_max", open(-1), closed(100), "sic static", "",
-                            "last target q of a loading stage (dq > 0)"),
-      stage_real<&C::q_min>("q_min", open(-1), closed(100), "sic static", "",
-                            "last target q of an unloading stage (dq < 0)"),
-      stage_text<&C::stress_measure>("stress_measure", {"cauchy", "nominal"}, "sic",
-                                     "stresses controlled as force / current face length (cauchy) "
-                                     "or / initial face length (nominal)"),
-      stage_real<&C::max_strain_per_state>(
-          "max_strain_per_state", open(0), closed(1), "src sic creep", "",
-          "a SIC state or creep episode whose eps_1 or eps_2 changes by more is flowing: the "
-          "sample fails, the stage and the study end there"),
-      stage_int<&C::snapshot_every>("snapshot_every", 0, 1000000000000, "sic perturb static",
-                                    "a snapshot every that many states or repeats; 0: none"),
-      stage_int<&C::max_status_iterations>(
-          "max_status_iterations", 1, 10000, "static",
-          "solves allowed per part of an increment until the contact statuses are consistent"),
-      stage_int<&C::max_events>(
-          "max_events", 1, 1000000, "static",
-          "status changes (parts) allowed within one increment; more: the network is rearranging, "
-          "the stability range ends"),
-      stage_text<&C::status_changes>(
-          "status_changes", {"events", "iterate"}, "static",
-          "iterate: the statuses are iterated over the whole increment, halved where they do not "
-          "settle; events: each increment is cut where a contact reaches its cone, opens or "
-          "closes, and followed part by part"),
-      stage_bool<&C::require_positive>(
-          "require_positive", "static",
-          "also end the stability range where the symmetric part of the stiffness is not positive "
-          "definite (a sufficient condition of stability, lost early once contacts slide)"),
-      stage_real<&C::f0>("f0", closed(0), closed(1), "perturb", "aP",
-                         "random force components uniform in [-f0, f0]"),
-      stage_int<&C::repeats>("repeats", 1, 1000000000, "perturb",
-                             "number of random force sets, each to equilibrium"),
-      stage_int<&C::seed>("seed", 0, int64_max, "perturb", "seed of the random forces"),
+      stage_key("kind", EnumRule<C>{GRAINS_ENUM_FIELD(C, kind)}, "all", "",
+                "the test: src, sic, creep, perturb or static"),
+      stage_key("record_every", IntRule<C>{GRAINS_INT_FIELD(C, record_every), C::kEvery},
+                "src sic creep perturb", "", "steps between rows of series.csv"),
+      stage_key("check_every", IntRule<C>{GRAINS_INT_FIELD(C, check_every), C::kEvery},
+                "src sic creep perturb static", "", "steps between equilibrium checks"),
+      stage_key("max_steps_per_state",
+                IntRule<C>{GRAINS_INT_FIELD(C, max_steps_per_state), C::kMaxStepsPerState},
+                "src sic creep perturb static", "",
+                "a state (SIC step, creep episode, perturbation) not in equilibrium after that many "
+                "steps stops the run with a report"),
+      stage_key("tol_force", RealRule<C>{GRAINS_FIELD(C, tol.force), kTol}, "all", "aP",
+                "equilibrium: largest net force on a grain"),
+      stage_key("tol_torque", RealRule<C>{GRAINS_FIELD(C, tol.torque), kTol}, "all", "a^2 P",
+                "equilibrium: largest net torque on a grain"),
+      stage_key("tol_stress", RealRule<C>{GRAINS_FIELD(C, tol.stress), kTol}, "all", "",
+                "equilibrium: relative error of each controlled stress"),
+      stage_key("gamma", RealRule<C>{GRAINS_FIELD(C, gamma), C::kGamma}, "src", "",
+                "inertia parameter: strain rate d eps_2/dt times sqrt(m/P)"),
+      stage_key("eps2_max", RealRule<C>{GRAINS_FIELD(C, eps2_max), C::kStrain}, "src", "",
+                "the stage ends when eps_2 reaches this value"),
+      stage_key("creep_at", ListRule<C>{GRAINS_FIELD(C, creep_at), C::kStrain}, "src", "",
+                "eps_2 values where a creep episode starts"),
+      stage_key("resume_after_creep", BoolRule<C>{GRAINS_FIELD(C, resume_after_creep)}, "src", "",
+                "after a creep episode, go on with SRC (false: the stage ends there)"),
+      stage_key("snapshot_at", ListRule<C>{GRAINS_FIELD(C, snapshot_at), C::kStrain}, "src", "",
+                "eps_2 values where a snapshot is written"),
+      stage_key("dq", RealRule<C>{GRAINS_FIELD(C, dq), C::kDq}, "sic static", "",
+                "step of q = (sigma_2 - sigma_1)/sigma_1; negative: unloading; nonzero"),
+      stage_key("q_max", RealRule<C>{GRAINS_FIELD(C, q_max), C::kQ}, "sic static", "",
+                "last target q of a loading stage (dq > 0)"),
+      stage_key("q_min", RealRule<C>{GRAINS_FIELD(C, q_min), C::kQ}, "sic static", "",
+                "last target q of an unloading stage (dq < 0)"),
+      stage_key("stress_measure", EnumRule<C>{GRAINS_ENUM_FIELD(C, stress_measure)}, "sic", "",
+                "stresses controlled as force / current face length (cauchy) or / initial face "
+                "length (nominal)"),
+      stage_key("max_strain_per_state",
+                RealRule<C>{GRAINS_FIELD(C, max_strain_per_state), C::kMaxStrainPerState},
+                "src sic creep", "",
+                "a SIC state or creep episode whose eps_1 or eps_2 changes by more is flowing: the "
+                "sample fails, the stage and the study end there"),
+      stage_key("snapshot_every", IntRule<C>{GRAINS_INT_FIELD(C, snapshot_every), C::kSnapshotEvery},
+                "sic perturb static", "", "a snapshot every that many states or repeats; 0: none"),
+      stage_key("max_status_iterations",
+                IntRule<C>{GRAINS_INT_FIELD(C, max_status_iterations), C::kMaxStatusIterations},
+                "static", "",
+                "solves allowed per part of an increment until the contact statuses are consistent"),
+      stage_key("max_events", IntRule<C>{GRAINS_INT_FIELD(C, max_events), C::kMaxEvents}, "static", "",
+                "status changes (parts) allowed within one increment; more: the network is "
+                "rearranging, the stability range ends"),
+      stage_key("status_changes", EnumRule<C>{GRAINS_ENUM_FIELD(C, status_changes)}, "static", "",
+                "iterate: the statuses are iterated over the whole increment, halved where they do "
+                "not settle; events: each increment is cut where a contact reaches its cone, opens "
+                "or closes, and followed part by part"),
+      stage_key("require_positive", BoolRule<C>{GRAINS_FIELD(C, require_positive)}, "static", "",
+                "also end the stability range where the symmetric part of the stiffness is not "
+                "positive definite (a sufficient condition of stability, lost early once contacts "
+                "slide)"),
+      stage_key("f0", RealRule<C>{GRAINS_FIELD(C, f0), C::kF0}, "perturb", "aP",
+                "random force components uniform in [-f0, f0]"),
+      stage_key("repeats", IntRule<C>{GRAINS_INT_FIELD(C, repeats), C::kRepeats}, "perturb", "",
+                "number of random force sets, each to equilibrium"),
+      stage_key("seed", IntRule<C>{GRAINS_INT_FIELD(C, seed), C::kSeed}, "perturb", "",
+                "seed of the random forces"),
   };
   return keys;
 }
+
+#undef GRAINS_FIELD
+#undef GRAINS_INT_FIELD
+#undef GRAINS_ENUM_FIELD
 
 const StageKey* find_stage_key(std::string_view name) {
   for (const auto& k : stage_key_table()) {
@@ -340,7 +332,7 @@ const StageKey* find_stage_key(std::string_view name) {
   return nullptr;
 }
 
-std::string stage_keys_for(std::string_view kind) {
+std::string stage_keys_for(StageKind kind) {
   std::string out;
   for (const auto& k : stage_key_table()) {
     if (applies(k, kind)) out += fmt::format("{}{}", out.empty() ? "" : ", ", k.key.name);
@@ -348,13 +340,14 @@ std::string stage_keys_for(std::string_view kind) {
   return out;
 }
 
-// Checks that need more than one key.
-void check_stage(const StageConfig& st, std::size_t index) {
-  if ((st.kind == "sic" || st.kind == "static") && st.dq == 0.0) {
-    fail(fmt::format("stage.{}.dq = 0: must be nonzero, in [-1, 1]", index));
+// Checks that need more than one key (dq nonzero, ...): the library's own.
+void check_stage(const StageSpec& st, std::size_t index) {
+  try {
+    st.validate(fmt::format("stage.{}", index));
+  } catch (const ParameterError& e) {
+    fail(e.what());
   }
 }
-
 
 [[noreturn]] void fail(std::string message) {
   throw ConfigError(message);
@@ -420,32 +413,17 @@ std::string node_text(const toml::node& node) {
 
 template <class Owner>
 std::string allowed_text(const Rule<Owner>& rule) {
-  if (const auto* r = std::get_if<IntRule<Owner>>(&rule)) {
-    if (r->hi == int64_max) return fmt::format(">= {}", r->lo);
-    return fmt::format("[{}, {}]", r->lo, r->hi);
-  }
-  if (const auto* r = std::get_if<RealRule<Owner>>(&rule)) {
-    // %g keeps bounds short and readable (1e+09 rather than 1000000000).
-    return fmt::format("{}{:g}, {:g}{}", r->lo.open ? '(' : '[', r->lo.value, r->hi.value,
-                       r->hi.open ? ')' : ']');
-  }
+  if (const auto* r = std::get_if<IntRule<Owner>>(&rule)) return r->range.text();
+  if (const auto* r = std::get_if<RealRule<Owner>>(&rule)) return r->range.text();
   if (std::holds_alternative<BoolRule<Owner>>(rule)) return "true or false";
   if (const auto* r = std::get_if<ListRule<Owner>>(&rule)) {
-    return fmt::format("a list of increasing numbers, each in {}{:g}, {:g}{}", r->lo.open ? '(' : '[',
-                       r->lo.value, r->hi.value, r->hi.open ? ')' : ']');
+    return "a list of increasing numbers, each in " + r->range.text();
   }
-  const auto& t = std::get<TextRule<Owner>>(rule);
-  std::string out;
-  if (!t.suffixes.empty()) {
-    out = "empty or a path ending in ";
-    for (std::size_t i = 0; i < t.suffixes.size(); ++i) {
-      out += fmt::format("{}{}", i == 0 ? "" : " or ", t.suffixes[i]);
-    }
-    return out;
-  }
-  out = "one of ";
-  for (std::size_t i = 0; i < t.choices.size(); ++i) {
-    out += fmt::format("{}\"{}\"", i == 0 ? "" : ", ", t.choices[i]);
+  if (const auto* r = std::get_if<EnumRule<Owner>>(&rule)) return r->field.choices();
+  const auto& t = std::get<PathRule<Owner>>(rule);
+  std::string out = "empty or a path ending in ";
+  for (std::size_t i = 0; i < t.suffixes.size(); ++i) {
+    out += fmt::format("{}{}", i == 0 ? "" : " or ", t.suffixes[i]);
   }
   return out;
 }
@@ -464,43 +442,31 @@ bool ends_with_any(std::string_view s, const std::vector<std::string_view>& suff
   return false;
 }
 
-bool in_bounds(double v, Bound lo, Bound hi) {
-  const bool lo_ok = lo.open ? v > lo.value : v >= lo.value;
-  const bool hi_ok = hi.open ? v < hi.value : v <= hi.value;
-  return lo_ok && hi_ok;
-}
-
-// Range check of one key on an owner; written so that NaN fails every bound.
+// Range check of one key on an owner (RealRange fails NaN at every bound).
 // where: the dotted name in messages ("contact.kappa", "stage.2.gamma").
 template <class Owner>
 void check_key(const Key<Owner>& key, const Owner& owner, std::string_view where) {
   const std::string range = requirement(key.rule);
   if (const auto* r = std::get_if<IntRule<Owner>>(&key.rule)) {
     const std::int64_t v = r->field.get(owner);
-    if (v < r->lo || v > r->hi) fail(fmt::format("{} = {}: must be {}", where, v, range));
+    if (!r->range.contains(v)) fail(fmt::format("{} = {}: must be {}", where, v, range));
   } else if (const auto* f = std::get_if<RealRule<Owner>>(&key.rule)) {
     const double v = f->field.get(owner);
-    if (!in_bounds(v, f->lo, f->hi)) fail(fmt::format("{} = {}: must be {}", where, v, range));
+    if (!f->range.contains(v)) fail(fmt::format("{} = {}: must be {}", where, v, range));
   } else if (const auto* l = std::get_if<ListRule<Owner>>(&key.rule)) {
     const std::vector<double>& v = l->field.get(owner);
     for (std::size_t i = 0; i < v.size(); ++i) {
-      if (!in_bounds(v[i], l->lo, l->hi) || (i > 0 && !(v[i] > v[i - 1]))) {
+      if (!l->range.contains(v[i]) || (i > 0 && !(v[i] > v[i - 1]))) {
         fail(fmt::format("{} = {}: must be {}", where, list_text(v), range));
       }
     }
-  } else if (std::holds_alternative<BoolRule<Owner>>(key.rule)) {
-    // any bool is allowed
-  } else {
-    const auto& t = std::get<TextRule<Owner>>(key.rule);
-    const std::string& v = t.field.get(owner);
-    bool ok = false;
-    if (!t.suffixes.empty()) {
-      ok = v.empty() || ends_with_any(v, t.suffixes);
-    } else {
-      for (auto choice : t.choices) ok = ok || v == choice;
+  } else if (const auto* t = std::get_if<PathRule<Owner>>(&key.rule)) {
+    const std::string& v = t->field.get(owner);
+    if (!v.empty() && !ends_with_any(v, t->suffixes)) {
+      fail(fmt::format("{} = {}: must be {}", where, toml_string(v), range));
     }
-    if (!ok) fail(fmt::format("{} = {}: must be {}", where, toml_string(v), range));
   }
+  // Booleans and enumerations hold only allowed values.
 }
 
 template <class Owner>
@@ -515,7 +481,9 @@ void read_key(const Key<Owner>& key, const toml::node& node, Owner& owner, std::
   if (const auto* r = std::get_if<IntRule<Owner>>(&key.rule)) {
     const auto* v = node.as_integer();
     if (!v) fail(fmt::format("{} = {}: must be an integer {}", where, node_text(node), range));
-    r->field.ref(owner) = v->get();
+    // Checked before it is stored: the field may be narrower than int64.
+    if (!r->range.contains(v->get())) fail(fmt::format("{} = {}: must be {}", where, v->get(), range));
+    r->field.set(owner, v->get());
   } else if (const auto* f = std::get_if<RealRule<Owner>>(&key.rule)) {
     if (const auto* i = node.as_integer()) {
       f->field.ref(owner) = static_cast<double>(i->get());
@@ -545,8 +513,14 @@ void read_key(const Key<Owner>& key, const toml::node& node, Owner& owner, std::
     }
     if (!ok) fail(fmt::format("{} = {}: must be {}", where, node_text(node), range));
     l->field.ref(owner) = std::move(values);
+  } else if (const auto* e = std::get_if<EnumRule<Owner>>(&key.rule)) {
+    const auto* s = node.as_string();
+    if (!s) fail(fmt::format("{} = {}: must be a string, {}", where, node_text(node), range));
+    if (!e->field.set(owner, s->get())) {
+      fail(fmt::format("{} = {}: must be {}", where, toml_string(s->get()), range));
+    }
   } else {
-    const auto& t = std::get<TextRule<Owner>>(key.rule);
+    const auto& t = std::get<PathRule<Owner>>(key.rule);
     const auto* s = node.as_string();
     if (!s) fail(fmt::format("{} = {}: must be a string, {}", where, node_text(node), range));
     t.field.ref(owner) = s->get();
@@ -651,7 +625,7 @@ void apply_stage_override(toml::table& doc, const std::string& text, std::string
   toml::table* table = (*arr)[index - 1].as_table();
   if (!table) fail(fmt::format("override '{}': stage {} is not a table", text, index));
   set_override_value(*table, name, value,
-                     std::holds_alternative<TextRule<StageConfig>>(key->key.rule));
+                     wants_string(key->key.rule));
 }
 
 // Applies "section.key=value" to the parsed document, before conversion, so
@@ -684,7 +658,7 @@ void apply_override(toml::table& doc, const std::string& text) {
   if (!target) target = doc.insert(std::string(section), toml::table{}).first->second.as_table();
   toml::table* table = target->as_table();
   if (!table) fail(fmt::format("override '{}': [{}] in the study is not a table", text, section));
-  set_override_value(*table, name, value, std::holds_alternative<TextRule<Study>>(key->rule));
+  set_override_value(*table, name, value, wants_string(key->rule));
 }
 
 // Unknown sections and keys first, then every present key in table order.
@@ -696,7 +670,7 @@ void read_stages(const toml::node& node, Study& s) {
   for (std::size_t k = 0; k < arr->size(); ++k) {
     const toml::table& t = *(*arr)[k].as_table();
     const std::size_t index = k + 1;
-    StageConfig st;
+    StageSpec st;
     const StageKey& kind_key = stage_key_table().front();
     const toml::node* kind = t.get("kind");
     if (!kind) {
@@ -709,7 +683,7 @@ void read_stages(const toml::node& node, Study& s) {
       if (!key || !applies(*key, st.kind)) {
         fail(fmt::format("{} 'stage.{}.{}' (allowed in a [[stage]] of kind \"{}\": {})",
                          key ? "key not used by this kind:" : "unknown key", index, name.str(),
-                         st.kind, stage_keys_for(st.kind)));
+                         to_name(st.kind), stage_keys_for(st.kind)));
       }
       read_key(key->key, value, st, fmt::format("stage.{}.{}", index, name.str()));
     }
@@ -746,6 +720,7 @@ template <class Owner>
 std::string_view type_name(const Rule<Owner>& rule) {
   if (std::holds_alternative<IntRule<Owner>>(rule)) return "integer";
   if (std::holds_alternative<RealRule<Owner>>(rule)) return "float";
+  if (std::holds_alternative<EnumRule<Owner>>(rule)) return "string";
   if (std::holds_alternative<BoolRule<Owner>>(rule)) return "boolean";
   if (std::holds_alternative<ListRule<Owner>>(rule)) return "list of floats";
   return "string";
@@ -755,10 +730,11 @@ template <class Owner>
 std::string value_text(const Rule<Owner>& rule, const Owner& owner) {
   if (const auto* r = std::get_if<IntRule<Owner>>(&rule))
     return fmt::format("{}", r->field.get(owner));
+  if (const auto* r = std::get_if<EnumRule<Owner>>(&rule)) return toml_string(r->field.get(owner));
   if (const auto* r = std::get_if<RealRule<Owner>>(&rule)) return toml_float(r->field.get(owner));
   if (const auto* r = std::get_if<BoolRule<Owner>>(&rule)) return r->field.get(owner) ? "true" : "false";
   if (const auto* r = std::get_if<ListRule<Owner>>(&rule)) return list_text(r->field.get(owner));
-  return toml_string(std::get<TextRule<Owner>>(rule).field.get(owner));
+  return toml_string(std::get<PathRule<Owner>>(rule).field.get(owner));
 }
 
 }  // namespace
@@ -816,11 +792,11 @@ std::string to_toml(const Study& s, std::string_view program_version) {
     }
   }
   for (std::size_t k = 0; k < s.stages.size(); ++k) {
-    const StageConfig& st = s.stages[k];
+    const StageSpec& st = s.stages[k];
     out += fmt::format("\n# stage {}\n[[stage]]\n", k + 1);
     for (const auto& sk : stage_key_table()) {
       if (!applies(sk, st.kind)) continue;
-      const Key<StageConfig>& key = sk.key;
+      const Key<StageSpec>& key = sk.key;
       const std::string line = fmt::format("{} = {}", key.name, value_text(key.rule, st));
       const std::string unit = key.unit.empty() ? "" : fmt::format(", unit {}", key.unit);
       out += fmt::format("{:<31} # {}{}; {}\n", line, key.doc, unit, allowed_text(key.rule));
@@ -852,12 +828,16 @@ std::vector<KeyInfo> study_keys() {
                    std::string(type_name(key.rule)), value_text(key.rule, defaults),
                    allowed_text(key.rule), std::string(key.unit), std::string(key.doc), ""});
   }
-  const StageConfig stage_defaults;
+  const StageSpec stage_defaults;
   for (const auto& sk : stage_key_table()) {
-    const Key<StageConfig>& key = sk.key;
+    const Key<StageSpec>& key = sk.key;
     std::string kinds;
-    for (char c : sk.kinds == "all" ? std::string_view("src sic creep perturb static") : sk.kinds) {
-      kinds += c == ' ' ? std::string(", ") : std::string(1, c);
+    if (sk.kinds == "all") {
+      for (const auto& [kind, name] : EnumNames<StageKind>::values) {
+        kinds += (kinds.empty() ? "" : ", ") + std::string(name);
+      }
+    } else {
+      for (char c : sk.kinds) kinds += c == ' ' ? std::string(", ") : std::string(1, c);
     }
     out.push_back({"stage", std::string(key.name), std::string(type_name(key.rule)),
                    value_text(key.rule, stage_defaults), allowed_text(key.rule),

@@ -11,10 +11,15 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <iterator>
 #include <limits>
+#include <memory>
+#include <new>
 #include <optional>
+#include <stdexcept>
 #include <span>
 #include <system_error>
 #include <utility>
@@ -205,8 +210,18 @@ void write_atomically(const Context& ctx, const fs::path& path, Fill&& fill) {
   init_hdf5();
   const fs::path tmp = temporary_path(path);
   try {
-    Hid file = ctx.own(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
-                       fmt::format("cannot create temporary file {}", tmp.filename().string()));
+    const std::string what = fmt::format("cannot create temporary file {}", tmp.filename().string());
+    // The HDF5 1.8 file format (readable by HDF5 1.8 and later, h5py
+    // included): every piece of metadata carries a checksum, so that a damaged
+    // file is refused on reading instead of being parsed as it is (which can
+    // crash the HDF5 library or make it loop).
+    Hid fapl = ctx.own(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, what);
+    ctx.check(H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_V18), what);
+    // In this format the root group's header would hold its times: none, as
+    // for the datasets (the same data, the same bytes).
+    Hid fcpl = ctx.own(H5Pcreate(H5P_FILE_CREATE), H5Pclose, what);
+    ctx.check(H5Pset_obj_track_times(fcpl.get(), false), what);
+    Hid file = ctx.own(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose, what);
     fill(file.get());
     if (file.close() < 0)
       ctx.fail_hdf5(fmt::format("cannot close temporary file {}", tmp.filename().string()));
@@ -261,6 +276,17 @@ bool is_reserved(const std::string& name) {
 
 bool has_link(hid_t file, const char* name) { return H5Lexists(file, name, H5P_DEFAULT) > 0; }
 
+// Conversion exception handler of a read: values beyond the range of the
+// memory type (a negative contact index, one above 2^32) fail the read
+// instead of being clipped into it.
+H5T_conv_ret_t refuse_out_of_range(H5T_conv_except_t except, hid_t, hid_t, void*, void*, void* flag) {
+  if (except == H5T_CONV_EXCEPT_RANGE_HI || except == H5T_CONV_EXCEPT_RANGE_LOW) {
+    *static_cast<bool*>(flag) = true;
+    return H5T_CONV_ABORT;
+  }
+  return H5T_CONV_UNHANDLED;
+}
+
 // Reads a whole numeric dataset converted to mem_type, after checking its shape.
 // expected: one entry per dimension, nullopt where any extent is accepted.
 template <class T>
@@ -294,13 +320,57 @@ std::vector<T> read_dataset(const Context& ctx, hid_t file, const char* name, hi
                            return d ? std::to_string(*d) : std::string("any");
                          })));
   }
+  // The extent of a damaged or hand-made file may be anything: the data must
+  // fit in memory, and a contiguous (or compact) dataset must hold them in the
+  // file, else its whole extent would be allocated and filled with fill values.
   hsize_t count = 1;
-  for (hsize_t d : dims) count *= d;
-  std::vector<T> data(count);
-  if (count > 0)
-    ctx.check(H5Dread(dset.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()), what);
+  for (hsize_t d : dims) {
+    if (d != 0 && count > std::numeric_limits<std::size_t>::max() / sizeof(T) / d)
+      ctx.fail(fmt::format("dataset '{}' is too large ({} dimensions of up to {} entries)", name,
+                           dims.size(), *std::max_element(dims.begin(), dims.end())));
+    count *= d;
+  }
+  if (count > 0) {
+    Hid dcpl = ctx.own(H5Dget_create_plist(dset.get()), H5Pclose, what);
+    const H5D_layout_t layout = H5Pget_layout(dcpl.get());
+    const std::size_t element = H5Tget_size(type.get());
+    if (layout < 0 || element == 0) ctx.fail_hdf5(what);
+    const hsize_t stored = H5Dget_storage_size(dset.get());
+    if ((layout == H5D_CONTIGUOUS || layout == H5D_COMPACT) &&
+        (count > std::numeric_limits<hsize_t>::max() / element || stored < count * element))
+      ctx.fail(fmt::format("dataset '{}' holds {} bytes of data, its {} entries need {}", name, stored,
+                           count, count > std::numeric_limits<hsize_t>::max() / element
+                                      ? std::string("more")
+                                      : std::to_string(count * element)));
+  }
+  std::vector<T> data;
+  try {
+    data.resize(count);
+  } catch (const std::bad_alloc&) {
+    ctx.fail(fmt::format("dataset '{}' ({} entries) does not fit in memory", name, count));
+  }
+  if (count > 0) {
+    Hid xfer = ctx.own(H5Pcreate(H5P_DATASET_XFER), H5Pclose, what);
+    bool out_of_range = false;
+    ctx.check(H5Pset_type_conv_cb(xfer.get(), refuse_out_of_range, &out_of_range), what);
+    if (H5Dread(dset.get(), mem_type, H5S_ALL, H5S_ALL, xfer.get(), data.data()) < 0) {
+      if (!out_of_range) ctx.fail_hdf5(what);
+      H5Eclear2(H5E_DEFAULT);
+      ctx.fail(fmt::format("dataset '{}' holds values out of the range of {}", name,
+                           want_float ? "a double" : "its integer type"));
+    }
+  }
   if (dims_out != nullptr) *dims_out = dims;
   return data;
+}
+
+// Values a sample must not carry: NaN and infinities (positions, radii and the
+// cell are checked by SampleState::validate with their own messages).
+void require_finite(const Context& ctx, const char* name, const std::vector<double>& v) {
+  for (std::size_t k = 0; k < v.size(); ++k) {
+    if (!std::isfinite(v[k]))
+      ctx.fail(fmt::format("dataset '{}' holds a non-finite value ({}) at entry {}", name, v[k], k));
+  }
 }
 
 void split_pairs(const std::vector<double>& xy, std::vector<double>& a, std::vector<double>& b) {
@@ -369,6 +439,98 @@ double as_double(const AttributeValue& v) {
 }
 
 
+std::uint64_t little_endian(const unsigned char* p, std::size_t bytes) {
+  std::uint64_t v = 0;
+  for (std::size_t k = bytes; k-- > 0;) v = (v << 8) | p[k];
+  return v;
+}
+
+// The global heap collections of a file, where HDF5 keeps the variable-length
+// strings of attributes, carry no checksum even in the 1.8 format, and HDF5
+// 1.10 parses them without bounds checks: an object of size 0 makes it loop
+// for ever, one larger than its collection makes it read outside it (a
+// crash). Every collection ("GCOL", version 1; HDF5 file format specification
+// III.E) is checked here before the library may read one: its objects
+// (headers with zero reserved bytes, distinct indices, data padded to 8 bytes)
+// tile it exactly, the free space (index 0) last. This reads the whole file
+// once more (at disk or cache speed, small beside the parsing).
+void check_global_heaps(const Context& ctx, const fs::path& path) {
+  std::FILE* file = std::fopen(path.c_str(), "rb");
+  if (file == nullptr) ctx.fail(fmt::format("cannot open: {}", std::strerror(errno)));
+  const std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(file, std::fclose);
+  std::error_code ec;
+  const std::uint64_t file_size = fs::file_size(path, ec);
+  if (ec) ctx.fail(fmt::format("cannot read: {}", ec.message()));
+  // The size of lengths, from a superblock at the start (versions 0-1: byte
+  // 14, versions 2-3: byte 10); 8 (the default) otherwise.
+  unsigned char super[16] = {};
+  std::size_t lengths = 8;
+  if (std::fread(super, 1, sizeof super, file) == sizeof super &&
+      std::memcmp(super, "\x89HDF\r\n\x1a\n", 8) == 0)
+    lengths = super[8] < 2 ? super[14] : super[10];
+  if (lengths != 2 && lengths != 4 && lengths != 8) return;  // HDF5 refuses such a superblock itself
+  const std::size_t header = 8 + lengths, object_header = 8 + lengths;
+
+  auto damaged = [&](std::uint64_t at, const char* why) {
+    ctx.fail(fmt::format("damaged file: the global heap at byte {} {}", at, why));
+  };
+  auto check_collection = [&](std::uint64_t at) {
+    unsigned char head[16];
+    if (std::fseek(file, static_cast<long>(at), SEEK_SET) != 0 ||
+        std::fread(head, 1, header, file) != header)
+      return;  // cut short: HDF5 fails on it with an error
+    if (head[4] != 1 || head[5] != 0 || head[6] != 0 || head[7] != 0) return;  // not one (or HDF5 refuses it)
+    const std::uint64_t size = little_endian(head + 8, lengths);
+    if (size < header || size > file_size - at) damaged(at, "has an impossible size");
+    std::vector<unsigned char> c(size);
+    if (std::fseek(file, static_cast<long>(at), SEEK_SET) != 0 ||
+        std::fread(c.data(), 1, c.size(), file) != c.size())
+      damaged(at, "cannot be read");
+    std::vector<bool> seen(65536, false);
+    std::uint64_t p = header;
+    while (p + object_header <= size) {
+      const unsigned index = static_cast<unsigned>(little_endian(&c[p], 2));
+      const std::uint64_t bytes = little_endian(&c[p + 8], lengths);
+      if (little_endian(&c[p + 4], 4) != 0) damaged(at, "has an object with nonzero reserved bytes");
+      if (index == 0) {  // the free space, its header included: the rest of the collection
+        if (bytes != size - p) damaged(at, "has free space that does not end the collection");
+        p = size;
+        break;
+      }
+      if (seen[index]) damaged(at, "has two objects of the same index");
+      seen[index] = true;
+      if (bytes > size - p - object_header) damaged(at, "has an object larger than the collection");
+      const std::uint64_t padded = (bytes + 7) / 8 * 8;
+      if (padded > size - p - object_header) damaged(at, "has an object larger than the collection");
+      p += object_header + padded;
+    }
+  };
+
+  // Every "GCOL" signature, read in blocks that overlap by 3 bytes.
+  std::vector<std::uint64_t> found;
+  constexpr std::size_t kBlock = std::size_t{1} << 20;
+  std::vector<char> buf(kBlock + 3);
+  std::uint64_t base = 0;  // file offset of buf[0]
+  std::size_t have = 0;
+  if (std::fseek(file, 0, SEEK_SET) != 0) ctx.fail("cannot read");
+  while (true) {
+    const std::size_t keep = std::min<std::size_t>(have, 3);
+    std::memmove(buf.data(), buf.data() + have - keep, keep);
+    base += have - keep;
+    const std::size_t n = std::fread(buf.data() + keep, 1, kBlock, file);
+    have = keep + n;
+    for (std::size_t i = 0; i + 4 <= have;) {
+      const void* hit = ::memmem(buf.data() + i, have - i, "GCOL", 4);
+      if (hit == nullptr) break;
+      const std::size_t at = static_cast<std::size_t>(static_cast<const char*>(hit) - buf.data());
+      found.push_back(base + at);
+      i = at + 1;
+    }
+    if (n == 0) break;
+  }
+  for (std::uint64_t at : found) check_collection(at);
+}
+
 // Opens an existing HDF5 file read-only; plain messages for a missing or
 // unreadable file and for a file that is not HDF5 (HDF5's own are obscure).
 Hid open_for_reading(const Context& ctx, const fs::path& path) {
@@ -379,6 +541,7 @@ Hid open_for_reading(const Context& ctx, const fs::path& path) {
     H5Eclear2(H5E_DEFAULT);
     ctx.fail("not an HDF5 file");
   }
+  check_global_heaps(ctx, path);
   return ctx.own(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
 }
 
@@ -423,7 +586,22 @@ void write_arrays_h5(const fs::path& path, const Arrays& arrays, const Attribute
   });
 }
 
-ArraysFile read_arrays_h5(const fs::path& path) {
+namespace {
+// A damaged file may declare sizes (of a string, a dataset) that cannot be
+// allocated: an IoError naming the file, as for any other damage.
+template <class Read>
+auto guard_memory(const fs::path& path, Read&& read) {
+  try {
+    return read();
+  } catch (const std::bad_alloc&) {
+    throw IoError(fmt::format("{}: does not fit in memory (a damaged file?)", path.string()));
+  } catch (const std::length_error&) {
+    throw IoError(fmt::format("{}: does not fit in memory (a damaged file?)", path.string()));
+  }
+}
+}  // namespace
+
+static ArraysFile read_arrays_unguarded(const fs::path& path) {
   const Context ctx(path);
   Hid file = open_for_reading(ctx, path);
   const hid_t f = file.get();
@@ -461,6 +639,10 @@ ArraysFile read_arrays_h5(const fs::path& path) {
   return out;
 }
 
+ArraysFile read_arrays_h5(const fs::path& path) {
+  return guard_memory(path, [&] { return read_arrays_unguarded(path); });
+}
+
 void write_sample_h5(const fs::path& path, const SampleState& s, const Attributes& attrs) {
   const Context ctx(path);
   check_sample_sizes(ctx, s);
@@ -470,7 +652,7 @@ void write_sample_h5(const fs::path& path, const SampleState& s, const Attribute
   write_atomically(ctx, path, [&](hid_t f) { write_contents(ctx, f, s, attrs); });
 }
 
-SampleFile read_sample_h5(const fs::path& path) {
+static SampleFile read_sample_unguarded(const fs::path& path) {
   const Context ctx(path);
   Hid file = open_for_reading(ctx, path);
   const hid_t f = file.get();
@@ -516,26 +698,31 @@ SampleFile read_sample_h5(const fs::path& path) {
   const auto cell = read_dataset<double>(ctx, f, "cell_lengths", H5T_NATIVE_DOUBLE, {2});
   s.lx = cell[0];
   s.ly = cell[1];
-  if (has_link(f, "velocity"))
-    split_pairs(read_dataset<double>(ctx, f, "velocity", H5T_NATIVE_DOUBLE, {n, 2}), s.vx, s.vy);
-  if (has_link(f, "omega")) s.omega = read_dataset<double>(ctx, f, "omega", H5T_NATIVE_DOUBLE, {n});
-  if (has_link(f, "theta")) s.theta = read_dataset<double>(ctx, f, "theta", H5T_NATIVE_DOUBLE, {n});
+  // The other numbers, which validate() does not look at, must be finite.
+  const auto finite = [&](const char* name, std::vector<std::optional<hsize_t>> shape) {
+    std::vector<double> v = read_dataset<double>(ctx, f, name, H5T_NATIVE_DOUBLE, std::move(shape));
+    require_finite(ctx, name, v);
+    return v;
+  };
+  if (has_link(f, "velocity")) split_pairs(finite("velocity", {n, 2}), s.vx, s.vy);
+  if (has_link(f, "omega")) s.omega = finite("omega", {n});
+  if (has_link(f, "theta")) s.theta = finite("theta", {n});
   if (has_link(f, "cell_velocity")) {
-    const auto v = read_dataset<double>(ctx, f, "cell_velocity", H5T_NATIVE_DOUBLE, {2});
+    const auto v = finite("cell_velocity", {2});
     s.vlx = v[0];
     s.vly = v[1];
   }
-  // Walls (SPEC 5b): their presence makes the sample a walled one.
+  // Walls (docs/model.md §5b): their presence makes the sample a walled one.
   if (has_link(f, "wall_position")) {
     const auto p = read_dataset<double>(ctx, f, "wall_position", H5T_NATIVE_DOUBLE, {4});
     s.walls = true;
     for (int w = 0; w < 4; ++w) s.wall_position[w] = p[w];
     if (has_link(f, "wall_velocity")) {
-      const auto v = read_dataset<double>(ctx, f, "wall_velocity", H5T_NATIVE_DOUBLE, {4});
+      const auto v = finite("wall_velocity", {4});
       for (int w = 0; w < 4; ++w) s.wall_velocity[w] = v[w];
     }
     if (has_link(f, "wall_ft")) {
-      s.wall_ft = read_dataset<double>(ctx, f, "wall_ft", H5T_NATIVE_DOUBLE, {n, 4});
+      s.wall_ft = finite("wall_ft", {n, 4});
     }
   } else if (has_link(f, "wall_ft")) {
     ctx.fail("dataset wall_ft without wall_position (walls)");
@@ -547,7 +734,7 @@ SampleFile read_sample_h5(const fs::path& path) {
         read_dataset<std::uint32_t>(ctx, f, "contact_i", H5T_NATIVE_UINT32, {std::nullopt});
     const hsize_t m = s.contact_i.size();
     s.contact_j = read_dataset<std::uint32_t>(ctx, f, "contact_j", H5T_NATIVE_UINT32, {m});
-    s.contact_ft = read_dataset<double>(ctx, f, "contact_ft", H5T_NATIVE_DOUBLE, {m});
+    s.contact_ft = finite("contact_ft", {m});
   } else if (contact_sets != 0) {
     ctx.fail("datasets contact_i, contact_j, contact_ft must be present together");
   }
@@ -573,6 +760,10 @@ SampleFile read_sample_h5(const fs::path& path) {
     ctx.fail(fmt::format("invalid sample: {}", e.what()));
   }
   return out;
+}
+
+SampleFile read_sample_h5(const fs::path& path) {
+  return guard_memory(path, [&] { return read_sample_unguarded(path); });
 }
 
 bool is_hdf5_file(const fs::path& path) {

@@ -32,9 +32,10 @@ inline constexpr const char* kReservedAttributes[] = {"time", "steps", "n", "for
 inline constexpr const char* kSampleFormat = "grains-sample";
 inline constexpr std::int64_t kSampleFormatVersion = 1;
 
-// Writes s and attrs to path atomically (temporary file beside it, then rename).
-// Throws IoError if the sample's arrays have inconsistent sizes, an attribute
-// name is reserved, or HDF5 fails.
+// Writes s and attrs to path atomically (temporary file beside it, then rename),
+// in the file format of HDF5 1.8 (readable by 1.8 and later), whose metadata
+// carry checksums. Throws IoError if the sample's arrays have inconsistent
+// sizes, an attribute name is reserved, or HDF5 fails.
 void write_sample_h5(const std::filesystem::path& path, const SampleState& s,
                      const Attributes& attrs);
 
@@ -42,8 +43,13 @@ void write_sample_h5(const std::filesystem::path& path, const SampleState& s,
 // cell_velocity, the contact table, wall_ft) read as zeros or empty; values are returned
 // bit-exact, positions not wrapped. Throws IoError naming the path (and the
 // dataset) if the file is missing or not HDF5, a required dataset is missing, a
-// shape is wrong, the format is another one or newer, or the sample fails
-// SampleState::validate().
+// shape is wrong, the format is another one or newer, a velocity, angle,
+// tangential history or wall value is not finite, a value lies beyond the
+// range of its type (a negative contact index), a dataset's data are not in
+// the file, the file is damaged (a checksum, a global heap collection) or does
+// not fit in memory, or the sample fails SampleState::validate(). Damage that
+// HDF5 cannot detect in files of the older format (no checksums, e.g. h5py's
+// default) may still crash the HDF5 library.
 SampleFile read_sample_h5(const std::filesystem::path& path);
 
 // A flat bag of named one-dimensional arrays and root attributes (checkpoints).
@@ -58,8 +64,8 @@ struct ArraysFile {
 };
 void write_arrays_h5(const std::filesystem::path& path, const Arrays& arrays,
                      const Attributes& attrs);
-// Throws IoError naming the path if it is missing, not HDF5, or holds a dataset
-// of another type.
+// Throws IoError naming the path if it is missing, not HDF5, damaged, or holds
+// a dataset of another type.
 ArraysFile read_arrays_h5(const std::filesystem::path& path);
 
 // True if path exists and is an HDF5 file (H5Fis_hdf5); false otherwise.

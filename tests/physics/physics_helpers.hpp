@@ -85,7 +85,7 @@ inline double elastic_energy(const System& sys) {
 }
 
 // The contact kernel on a touching pair (|rij| < ri + rj), in the argument order of
-// SPEC §3; the one place the tests depend on the kernel's signature.
+// docs/model.md §3; the one place the tests depend on the kernel's signature.
 template <LeverArm Lever>
 PairForce touching_contact(Vec2 rij, double ri, double rj, Vec2 dv_half, Vec2 dv_pred, double wi,
                            double wj, double kn, double kt, double mu, double c, double dt,

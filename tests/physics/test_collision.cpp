@@ -1,4 +1,4 @@
-// Binary collisions of frictionless disks (SPEC §3, §4): the linear
+// Binary collisions of frictionless disks (docs/model.md §3, §4): the linear
 // spring-dashpot with an unclipped viscous force has the restitution coefficient
 //   e = exp(-pi zeta / sqrt(1 - zeta^2))  (zeta < 1),  e = 0  (zeta = 1),
 // with zeta the fraction of the critical damping 2 sqrt(kn m*) of the reduced

@@ -1,4 +1,4 @@
-// Coulomb friction of the incremental tangential spring (SPEC §3):
+// Coulomb friction of the incremental tangential spring (docs/model.md §3):
 //   F_T <- F_T - kt v_t dt,   |F_T| <= mu F_N^el = mu kn h  (else F_T = +-mu kn h, sliding)
 // checked on the pure kernel and on a System whose two disks are driven
 // kinematically (inverse mass and inertia set to 0, so the prescribed velocities

@@ -1,4 +1,4 @@
-// Energy conservation of velocity Verlet (SPEC §4) for zeta = 0, mu = 0 in a
+// Energy conservation of velocity Verlet (docs/model.md §4) for zeta = 0, mu = 0 in a
 // dense periodic packing in a fixed cell:
 //   E = sum_i (m_i u_i^2 / 2 + I_i omega_i^2 / 2) + sum_c kn h_c^2 / 2.
 // The scheme is symplectic: E shows no secular drift, and its bounded

@@ -1,4 +1,4 @@
-// Conservation laws of the pairwise contact forces (SPEC §3, §4).
+// Conservation laws of the pairwise contact forces (docs/model.md §3, §4).
 // Linear momentum sum m u: every pair force acts with opposite signs on i and j,
 // so velocity Verlet conserves it to round-off in a fixed periodic cell.
 // Angular momentum L = sum (m r x u + I omega) about a fixed point, where it is

@@ -1,4 +1,4 @@
-// Objectivity of the tangential spring (SPEC §3) under a rigid rotation of a
+// Objectivity of the tangential spring (docs/model.md §3) under a rigid rotation of a
 // loaded pair at angular velocity omega: v_j - v_i = omega x r_ij and both disks
 // spin at omega, so the slip velocity is
 //   v_t = omega |r_ij| - omega (l_i + l_j)

@@ -1,11 +1,11 @@
-// Periodic boundary (SPEC §5a): a contact through the boundary is the same
+// Periodic boundary (docs/model.md §5a): a contact through the boundary is the same
 // contact as one inside the cell. Three copies of one colliding pair in one cell:
 // A across x = 0, C across the corner (x = 0 and y = 0), B in the interior, all
 // with the same branch vector (the same fractional offset), the same
 // fluctuating velocities and spins. The pairs translate fast enough that the
 // Verlet list is rebuilt (positions wrapped, image shifts changed, tangential
 // history carried) while they touch, and grains of A and C cross the boundary.
-// With a deforming cell (SPEC §5a: v = u + D r) the absolute velocities of the
+// With a deforming cell (docs/model.md §5a: v = u + D r) the absolute velocities of the
 // copies differ, but the relative affine velocity D r_ij is the same for all.
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-// The static method's tangent (SPEC §8): the closed-form Jacobian of the net
+// The static method's tangent (docs/model.md §8): the closed-form Jacobian of the net
 // contact forces and torques equals the finite-difference Jacobian of the
 // dynamic code's own contact kernel (network_forces) to 1e-6 relative, on a
 // prepared packing, with elastic and with sliding contacts, for both lever

@@ -1,4 +1,4 @@
-// Love-Weber stress (SPEC §5a), compression positive:
+// Love-Weber stress (docs/model.md §5a), compression positive:
 //   sigma_ab = (1/A) [ sum_c F_a r_b + sum_i m_i u_ia u_ib ],
 // F the force of i on j, r = r_j - r_i. Closed forms for lattices of equal disks
 // (R = 0.5, so a bond of length l has h = 1 - l and F = kn h along the bond):

@@ -1,5 +1,5 @@
-// Rigid walls (SPEC §5b): a disk hitting a wall head on rebounds with the
-// restitution of SPEC §3 computed with its own mass; energy is conserved in a
+// Rigid walls (docs/model.md §5b): a disk hitting a wall head on rebounds with the
+// restitution of docs/model.md §3 computed with its own mass; energy is conserved in a
 // box of fixed walls with zeta = 0 and mu = 0; a wall-controlled isotropic
 // compression ends with each wall's force equal to its applied force, and
 // there the wall stresses equal the Love-Weber stress of the grains.

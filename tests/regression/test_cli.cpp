@@ -2,30 +2,26 @@
 // input (commands.hpp: 2 bad input, 3 simulation failed), the files of a
 // successful `prepare` (docs/file-formats.md) and the `bench` output line.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "common/test_helpers.hpp"
 #include "io/config.hpp"
 #include "io/hdf5_sample.hpp"
-#include "file_helpers.hpp"
 
 namespace grains {
 namespace {
 namespace fs = std::filesystem;
 
+using test::kBenchSample;
 using test::slurp;
-
-void spit(const fs::path& p, const std::string& text) { std::ofstream(p, std::ios::binary) << text; }
+using test::write_file;
 
 std::vector<std::string> lines(const std::string& text) {
   std::vector<std::string> out;
@@ -55,19 +51,6 @@ using Result = test::CommandResult;
 // Each test in its own temporary directory, the working directory of the program.
 class Cli : public ::testing::Test {
  protected:
-  void SetUp() override {
-    static std::atomic<int> counter{0};
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() / ("grains_test_cli_" + std::to_string(::getpid()) + "_" +
-                                        std::to_string(counter++) + "_" + info->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-
   Result grains(const std::string& args) { return test::run_grains(dir_, args); }
 
   // Expects exit code 2, every part in stderr, and no output directory.
@@ -80,10 +63,9 @@ class Cli : public ::testing::Test {
     EXPECT_FALSE(fs::exists(dir_ / "out")) << args << ": output written despite the error";
   }
 
-  fs::path dir_;
+  const test::TempDir tmp_{"cli"};
+  const fs::path dir_ = tmp_.path();
 };
-
-const char* const kBenchSample = GRAINS_SOURCE_DIR "/../shared/bench/dense_5600.txt";
 
 TEST_F(Cli, OutOfRangeOverridesNameKeyAndRange) {
   expect_bad_input("prepare --out out --set contact.kappa=-1",
@@ -99,20 +81,20 @@ TEST_F(Cli, OutOfRangeOverridesNameKeyAndRange) {
 }
 
 TEST_F(Cli, UnknownKeyInAStudyFile) {
-  spit(dir_ / "study.toml", "[sample]\nn = 100\n\n[contact]\nkapa = 3.0\n");
+  write_file(dir_ / "study.toml", "[sample]\nn = 100\n\n[contact]\nkapa = 3.0\n");
   expect_bad_input("prepare study.toml --out out",
                    {"unknown key 'contact.kapa'", "allowed in [contact]", "kappa"});
-  spit(dir_ / "study.toml", "[contacts]\nkappa = 3.0\n");
+  write_file(dir_ / "study.toml", "[contacts]\nkappa = 3.0\n");
   expect_bad_input("prepare study.toml --out out", {"unknown section [contacts]"});
 }
 
 TEST_F(Cli, MalformedTomlGivesTheLine) {
-  spit(dir_ / "study.toml", "[sample]\nn = 100\nseed = = 3\n");
+  write_file(dir_ / "study.toml", "[sample]\nn = 100\nseed = = 3\n");
   expect_bad_input("prepare study.toml --out out", {"study.toml:3:"});
 }
 
 TEST_F(Cli, WrongTypeAndMissingStudyFile) {
-  spit(dir_ / "study.toml", "[sample]\nn = 1.5\n");
+  write_file(dir_ / "study.toml", "[sample]\nn = 1.5\n");
   expect_bad_input("prepare study.toml --out out", {"sample.n = 1.5", "integer"});
   expect_bad_input("prepare nosuch.toml --out out", {"nosuch.toml", "no such file"});
 }
@@ -128,7 +110,7 @@ TEST_F(Cli, BenchWithAMissingOrBadSample) {
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_NE(r.err.find("missing.txt"), std::string::npos) << r.err;
   EXPECT_EQ(r.out.find("particle_steps_per_second"), std::string::npos);
-  spit(dir_ / "bad.txt", "10 10\n1 2\n");
+  write_file(dir_ / "bad.txt", "10 10\n1 2\n");
   r = grains("bench --sample bad.txt --steps 5");
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_NE(r.err.find("bad.txt"), std::string::npos) << r.err;
@@ -140,15 +122,15 @@ TEST_F(Cli, BenchWithAMissingOrBadSample) {
   r = grains("bench --sample " + std::string(kBenchSample) + " --steps 5 --domain-grains 32");
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_NE(r.err.find("--domain-grains = 32"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find(">= 64"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("in [64, 1000000]"), std::string::npos) << r.err;
   r = grains("frobnicate");
   EXPECT_EQ(r.code, 2) << r.err;
 }
 
 TEST_F(Cli, ExistingOutputDirectoryIsNotTouchedWithoutForce) {
   fs::create_directories(dir_ / "out" / "sub");
-  spit(dir_ / "out" / "keep.txt", "precious\n");
-  spit(dir_ / "out" / "sub" / "deep.txt", "also\n");
+  write_file(dir_ / "out" / "keep.txt", "precious\n");
+  write_file(dir_ / "out" / "sub" / "deep.txt", "also\n");
   const auto t0 = fs::last_write_time(dir_ / "out" / "keep.txt");
   const Result r = grains("prepare --out out --set sample.n=50 --set integration.threads=1");
   EXPECT_EQ(r.code, 2) << r.err;
@@ -162,7 +144,7 @@ TEST_F(Cli, ExistingOutputDirectoryIsNotTouchedWithoutForce) {
   EXPECT_EQ(slurp(dir_ / "out" / "sub" / "deep.txt"), "also\n");
   EXPECT_EQ(fs::last_write_time(dir_ / "out" / "keep.txt"), t0);
   // A file in the way is refused too.
-  spit(dir_ / "file", "x");
+  write_file(dir_ / "file", "x");
   const Result f = grains("prepare --out file --set sample.n=50");
   EXPECT_EQ(f.code, 2) << f.err;
   EXPECT_EQ(slurp(dir_ / "file"), "x");
@@ -170,7 +152,7 @@ TEST_F(Cli, ExistingOutputDirectoryIsNotTouchedWithoutForce) {
 
 TEST_F(Cli, ForceDoesNotReplaceADirectoryThatIsNotAGrainsOutput) {
   fs::create_directories(dir_ / "out");
-  spit(dir_ / "out" / "keep.txt", "precious\n");
+  write_file(dir_ / "out" / "keep.txt", "precious\n");
   const Result r = grains("prepare --out out --force --set sample.n=50 --set integration.threads=1");
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_NE(r.err.find("not a grains output directory"), std::string::npos) << r.err;
@@ -186,7 +168,7 @@ constexpr const char* kSmallStudy =
     "[preparation]\nmu = 0.15\nrecord_every = 1000\n";
 
 TEST_F(Cli, PrepareWritesTheFourFiles) {
-  spit(dir_ / "study.toml", kSmallStudy);
+  write_file(dir_ / "study.toml", kSmallStudy);
   const Result r = grains("prepare study.toml --out out --quiet");
   ASSERT_EQ(r.code, 0) << r.err;
   const fs::path out = dir_ / "out";
@@ -264,7 +246,7 @@ TEST_F(Cli, PrepareWritesTheFourFiles) {
   const std::string before = slurp(out / "summary.json");
   EXPECT_EQ(grains("prepare study.toml --out out --quiet").code, 2);
   EXPECT_EQ(slurp(out / "summary.json"), before);
-  spit(out / "stale.txt", "old");
+  write_file(out / "stale.txt", "old");
   const Result again = grains("prepare study.toml --out out --quiet --force --set sample.n=60");
   EXPECT_EQ(again.code, 0) << again.err;
   EXPECT_FALSE(fs::exists(out / "stale.txt"));
@@ -281,7 +263,14 @@ TEST_F(Cli, NoEquilibriumWithinMaxStepsExitsWithThree) {
   const std::string summary = slurp(dir_ / "out" / "summary.json");
   EXPECT_NE(summary.find("\"equilibrium\": false"), std::string::npos) << summary;
   EXPECT_EQ(json_number(summary, "steps"), 300.0);
-  EXPECT_TRUE(fs::exists(dir_ / "out" / "sample.h5"));
+  // The last state is kept, under a name that says it failed, and refused as
+  // a starting sample.
+  EXPECT_FALSE(fs::exists(dir_ / "out" / "sample.h5"));
+  ASSERT_TRUE(fs::exists(dir_ / "out" / "sample.failed.h5"));
+  const Result again = grains("run --out again --quiet --set sample.from=out/sample.failed.h5");
+  EXPECT_EQ(again.code, 2) << again.err;
+  EXPECT_NE(again.err.find("did not reach equilibrium"), std::string::npos) << again.err;
+  EXPECT_FALSE(fs::exists(dir_ / "again"));  // refused before any output
 }
 
 TEST_F(Cli, BenchPrintsTheThroughput) {

@@ -79,7 +79,7 @@ struct Prepared {
   std::uint64_t rebuilds = 0;
 };
 
-// The preparation of SPEC §7a from a gas; max_steps = 0: until equilibrium.
+// The preparation of docs/model.md §7a from a gas; max_steps = 0: until equilibrium.
 Prepared compress(std::size_t n, std::uint64_t seed, int threads, std::uint64_t max_steps = 0) {
   System sys(make_gas(n, 0.2, seed), contact(), integration(threads, 5));
   PreparationParams pp;

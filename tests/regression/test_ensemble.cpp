@@ -16,19 +16,21 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
-#include "file_helpers.hpp"
+#include "common/test_helpers.hpp"
 
 namespace grains {
 namespace {
 namespace fs = std::filesystem;
 
 using test::slurp;
+using test::write_file;
 
 const char* const kStudy = R"([sample]
 n = 80
@@ -42,10 +44,9 @@ q_max = 0.3
 class Ensemble : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    root_ = fs::temp_directory_path() / ("grains_test_ensemble_" + std::to_string(::getpid()));
-    fs::remove_all(root_);
-    fs::create_directories(root_);
-    std::ofstream(root_ / "study.toml") << kStudy;
+    tmp_.emplace("ensemble");
+    root_ = tmp_->path();
+    write_file(root_ / "study.toml", kStudy);
     code_ = grains("ensemble study.toml --samples 3 --jobs 2 --out ens -q");
     // The same samples one by one (one thread each, as two jobs on two cores
     // get; the engine gives the same bits for any thread count anyway).
@@ -54,15 +55,12 @@ class Ensemble : public ::testing::Test {
              " --set sample.seed=" + std::to_string(11 + k));
     }
   }
-  static void TearDownTestSuite() {
-    std::error_code ec;
-    fs::remove_all(root_, ec);
-  }
+  static void TearDownTestSuite() { tmp_.reset(); }
+  // The exit code; its stderr in err_.
   static int grains(const std::string& args) {
-    const std::string cmd = "cd '" + root_.string() + "' && '" + GRAINS_BINARY + "' " + args +
-                            " > /dev/null 2> stderr.txt";
-    const int status = std::system(cmd.c_str());
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    const test::CommandResult r = test::run_grains(root_, args);
+    err_ = r.err;
+    return r.code;
   }
   // Every file of a, byte for byte in b, except the log and the wall-clock
   // time and output path in summary.json.
@@ -88,14 +86,18 @@ class Ensemble : public ::testing::Test {
       EXPECT_TRUE(x == y) << n << " differs between " << a << " and " << b;
     }
   }
+  static std::optional<test::TempDir> tmp_;
   static fs::path root_;
   static int code_;
+  static std::string err_;  // stderr of the last grains()
 };
+std::optional<test::TempDir> Ensemble::tmp_;
 fs::path Ensemble::root_;
 int Ensemble::code_ = -1;
+std::string Ensemble::err_;
 
 TEST_F(Ensemble, SamplesAreTheRunsOfTheirSeeds) {
-  ASSERT_EQ(code_, 0) << slurp(root_ / "stderr.txt");
+  ASSERT_EQ(code_, 0) << err_;
   const std::string state = slurp(root_ / "ens" / "ensemble.json");
   for (const char* id : {"\"id\": \"000\"", "\"id\": \"001\"", "\"id\": \"002\"", "\"seed\": 13"}) {
     EXPECT_NE(state.find(id), std::string::npos) << state;
@@ -112,7 +114,7 @@ TEST_F(Ensemble, NoPicturesReachesTheSamples) {
   const fs::path drawn = root_ / "ens" / "samples" / "000" / "snapshots";
   ASSERT_TRUE(fs::exists(drawn / "stage1_end.png"));
   ASSERT_EQ(grains("ensemble study.toml --samples 1 --out nopic -q --no-pictures"), 0)
-      << slurp(root_ / "stderr.txt");
+      << err_;
   const fs::path snaps = root_ / "nopic" / "samples" / "000" / "snapshots";
   EXPECT_TRUE(fs::exists(snaps / "stage1_end.h5"));
   EXPECT_FALSE(fs::exists(snaps / "stage1_end.png"));
@@ -135,7 +137,7 @@ TEST_F(Ensemble, RunningItAgainFinishesOnlyWhatIsMissing) {
   ASSERT_TRUE(fs::exists(s / "001" / "checkpoint.h5"));
   const auto untouched = fs::last_write_time(s / "002" / "summary.json");
   ASSERT_EQ(grains("ensemble study.toml --samples 3 --jobs 2 --out ens -q"), 0)
-      << slurp(root_ / "stderr.txt");
+      << err_;
   EXPECT_EQ(fs::last_write_time(s / "002" / "summary.json"), untouched);
   EXPECT_FALSE(fs::exists(s / "001" / "checkpoint.h5"));
   for (int k = 0; k < 3; ++k) {
@@ -150,8 +152,9 @@ TEST_F(Ensemble, RunningItAgainFinishesOnlyWhatIsMissing) {
 // samples, which checkpoint, and the ensemble exits 130 at once instead of
 // waiting for them to finish (each would take about a minute).
 TEST_F(Ensemble, SignalToTheEnsembleAloneStopsItsSamples) {
-  std::ofstream(root_ / "slow.toml") << "[sample]\nn = 100\nseed = 3\n[[stage]]\nkind = \"src\"\n"
-                                        "gamma = 1e-5\neps2_max = 0.05\nrecord_every = 100000\n";
+  write_file(root_ / "slow.toml",
+             "[sample]\nn = 100\nseed = 3\n[[stage]]\nkind = \"src\"\n"
+             "gamma = 1e-5\neps2_max = 0.05\nrecord_every = 100000\n");
   const pid_t pid = ::fork();
   ASSERT_GE(pid, 0);
   if (pid == 0) {
@@ -192,32 +195,32 @@ TEST_F(Ensemble, EditedCommentsAndMoreSamplesKeepTheEnsemble) {
   ASSERT_EQ(code_, 0);
   fs::remove_all(root_ / "grow");
   fs::copy(root_ / "ens", root_ / "grow", fs::copy_options::recursive);
-  std::ofstream(root_ / "commented.toml") << "# the same study, commented and spaced\n\n"
-                                          << kStudy << "\n# end\n";
+  write_file(root_ / "commented.toml",
+             std::string("# the same study, commented and spaced\n\n") + kStudy + "\n# end\n");
   const fs::path s = root_ / "grow" / "samples";
   const auto untouched = fs::last_write_time(s / "002" / "summary.json");
   ASSERT_EQ(grains("ensemble commented.toml --samples 4 --jobs 2 --out grow -q"), 0)
-      << slurp(root_ / "stderr.txt");
+      << err_;
   EXPECT_EQ(fs::last_write_time(s / "002" / "summary.json"), untouched);
   EXPECT_TRUE(fs::exists(s / "003" / "summary.json"));
   EXPECT_NE(slurp(root_ / "grow" / "ensemble.json").find("\"seed\": 14"), std::string::npos);
   // Another value is another ensemble, however it is written.
   EXPECT_EQ(grains("ensemble commented.toml --samples 4 --out grow -q --set contact.mu=0.3"), 2);
   EXPECT_EQ(grains("ensemble commented.toml --samples 4 --out grow -q --set contact.mu=0.50"), 0)
-      << slurp(root_ / "stderr.txt");
+      << err_;
   fs::remove_all(root_ / "grow");
 }
 
 TEST_F(Ensemble, InvalidKeyFailsBeforeAnySampleStarts) {
   EXPECT_EQ(grains("ensemble study.toml --samples 2 --out bad -q --set contact.kappa=-1"), 2);
-  EXPECT_NE(slurp(root_ / "stderr.txt").find("contact.kappa = -1"), std::string::npos);
+  EXPECT_NE(err_.find("contact.kappa = -1"), std::string::npos);
   EXPECT_FALSE(fs::exists(root_ / "bad"));
 }
 
 TEST_F(Ensemble, AnotherStudysDirectoryIsRefused) {
   ASSERT_EQ(code_, 0);
   EXPECT_EQ(grains("ensemble study.toml --samples 3 --out ens -q --set contact.mu=0.3"), 2);
-  EXPECT_NE(slurp(root_ / "stderr.txt").find("holds an ensemble of another study"), std::string::npos);
+  EXPECT_NE(err_.find("holds an ensemble of another study"), std::string::npos);
   EXPECT_TRUE(fs::exists(root_ / "ens" / "samples" / "002" / "summary.json"));
 }
 
@@ -231,9 +234,9 @@ TEST_F(Ensemble, AggregateGivesTheMeanAndDeviationOfSyntheticCurves) {
   for (int k = 0; k < 5; ++k) {
     const fs::path s = d / "samples" / ("00" + std::to_string(k));
     fs::create_directories(s);
-    std::ofstream(s / "summary.json")
-        << (k == 4 ? "{\n  \"error\": \"unstable\",\n" : "{\n")
-        << "  \"stages\": [\n    {\n      \"index\": 1,\n      \"kind\": \"src\"\n    }\n  ]\n}\n";
+    write_file(s / "summary.json",
+               std::string(k == 4 ? "{\n  \"error\": \"unstable\",\n" : "{\n") +
+                   "  \"stages\": [\n    {\n      \"index\": 1,\n      \"kind\": \"src\"\n    }\n  ]\n}\n");
     std::ofstream csv(s / "series.csv");
     csv.precision(17);
     csv << "stage,eps2,q,epsv\n";
@@ -243,7 +246,7 @@ TEST_F(Ensemble, AggregateGivesTheMeanAndDeviationOfSyntheticCurves) {
       csv << 1 << "," << e << "," << 1.0 + c * e << "," << (k == 4 ? 100.0 : static_cast<double>(k)) << "\n";
     }
   }
-  ASSERT_EQ(grains("aggregate synthetic --points 11 -q"), 0) << slurp(root_ / "stderr.txt");
+  ASSERT_EQ(grains("aggregate synthetic --points 11 -q"), 0) << err_;
   std::ifstream in(d / "aggregate" / "stage1_src.csv");
   std::string line;
   std::getline(in, line);
@@ -273,11 +276,11 @@ TEST_F(Ensemble, AggregateGivesTheMeanAndDeviationOfSyntheticCurves) {
 // `grains run` with those values; every point aggregated, with the band width
 // per point and its fit against N.
 TEST_F(Ensemble, SweepRunsTheProductOfItsListsTimesTheSamples) {
-  std::ofstream(root_ / "sweep.toml") << kStudy << R"([sweep]
+  write_file(root_ / "sweep.toml", std::string(kStudy) + R"([sweep]
 "sample.n" = [40, 60]
 "contact.mu" = [0.3, 0.5]
-)";
-  ASSERT_EQ(grains("ensemble sweep.toml --samples 2 --jobs 2 --out sw -q"), 0) << slurp(root_ / "stderr.txt");
+)");
+  ASSERT_EQ(grains("ensemble sweep.toml --samples 2 --jobs 2 --out sw -q"), 0) << err_;
   const fs::path d = root_ / "sw";
   for (int p = 0; p < 4; ++p) {
     for (int k = 0; k < 2; ++k) {
@@ -301,16 +304,16 @@ TEST_F(Ensemble, SweepRunsTheProductOfItsListsTimesTheSamples) {
 }
 
 TEST_F(Ensemble, SweepWithAnInvalidKeyOrValueFailsBeforeAnySampleStarts) {
-  std::ofstream(root_ / "badsweep.toml") << kStudy << "[sweep]\n\"contact.kapa\" = [1e4, 1e5]\n";
+  write_file(root_ / "badsweep.toml", std::string(kStudy) + "[sweep]\n\"contact.kapa\" = [1e4, 1e5]\n");
   EXPECT_EQ(grains("ensemble badsweep.toml --samples 2 --out bs -q"), 2);
-  EXPECT_NE(slurp(root_ / "stderr.txt").find("unknown key 'contact.kapa'"), std::string::npos)
-      << slurp(root_ / "stderr.txt");
+  EXPECT_NE(err_.find("unknown key 'contact.kapa'"), std::string::npos)
+      << err_;
   EXPECT_FALSE(fs::exists(root_ / "bs"));
-  std::ofstream(root_ / "badvalue.toml") << kStudy << "[sweep]\n\"contact.kappa\" = [1e4, -5]\n";
+  write_file(root_ / "badvalue.toml", std::string(kStudy) + "[sweep]\n\"contact.kappa\" = [1e4, -5]\n");
   EXPECT_EQ(grains("ensemble badvalue.toml --samples 2 --out bv -q"), 2);
-  EXPECT_NE(slurp(root_ / "stderr.txt").find("sweep point 1 (contact.kappa=-5): contact.kappa = -5"),
+  EXPECT_NE(err_.find("sweep point 1 (contact.kappa=-5): contact.kappa = -5"),
             std::string::npos)
-      << slurp(root_ / "stderr.txt");
+      << err_;
   EXPECT_FALSE(fs::exists(root_ / "bv"));
 }
 

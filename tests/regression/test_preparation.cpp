@@ -1,23 +1,20 @@
-// Regression tests of the preparation (SPEC §7a): isotropic compression of a
-// granular gas under a constant pressure reaches mechanical equilibrium (SPEC
+// Regression tests of the preparation (docs/model.md §7a): isotropic compression of a
+// granular gas under a constant pressure reaches mechanical equilibrium (docs/model.md
 // §7e) at the prescribed pressure, in the library and through the `grains
 // prepare` program, whose written sample is checked again after reloading.
 //
 // Declared tolerances: the equilibrium tolerances of the run (1e-4 by default);
 // phi of a 2D polydisperse packing prepared with mu = 0.15 in [0.80, 0.86]; z in (3, 4).
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <memory>
-#include <sstream>
 #include <string>
 #include <vector>
 
+#include "common/test_helpers.hpp"
 #include "grains/analysis.hpp"
 #include "grains/core/error.hpp"
 #include "grains/protocols/preparation.hpp"
@@ -28,6 +25,8 @@
 namespace grains {
 namespace {
 namespace fs = std::filesystem;
+
+using test::slurp;
 
 struct PrepRun {
   PreparationResult result;
@@ -239,13 +238,6 @@ TEST(Preparation, InvalidParametersNameTheKey) {
 
 // --- the prepared sample written by `grains prepare` ---
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 // The number after "key": in a flat JSON object (NaN if absent).
 double json_number(const std::string& json, const std::string& key) {
   const std::string pat = "\"" + key + "\":";
@@ -277,24 +269,12 @@ std::string attr_string(const io::Attributes& a, const std::string& key) {
 
 class PreparedFile : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("grains_test_prep_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+  test::CommandResult run_prepare(const std::string& study_text, const std::string& out) {
+    test::write_file(dir_ / "study.toml", study_text);
+    return test::run_grains(dir_, "prepare study.toml --out " + test::shell_quote(out) + " --quiet");
   }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-  int run_prepare(const std::string& study_text, const std::string& out) {
-    std::ofstream(dir_ / "study.toml") << study_text;
-    const std::string cmd = std::string("'") + GRAINS_BINARY + "' prepare '" + (dir_ / "study.toml").string() +
-                            "' --out '" + (dir_ / out).string() + "' --quiet 2> '" +
-                            (dir_ / "stderr.txt").string() + "'";
-    const int status = std::system(cmd.c_str());
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  }
-  fs::path dir_;
+  const test::TempDir tmp_{"prep"};
+  const fs::path dir_ = tmp_.path();
 };
 
 TEST_F(PreparedFile, ReloadedSampleIsInEquilibriumAtThePressureOfItsAttributes) {
@@ -304,7 +284,8 @@ TEST_F(PreparedFile, ReloadedSampleIsInEquilibriumAtThePressureOfItsAttributes) 
       "[contact]\nkappa = 5000\nkt_ratio = 0.5\nmu = 0.4\nzeta = 0.7\nlever_arm = \"contact_point\"\n"
       "[integration]\nthreads = 1\n"
       "[preparation]\npressure = 2.0\nmu = 0.15\n";
-  ASSERT_EQ(run_prepare(study, "out"), 0) << slurp(dir_ / "stderr.txt");
+  const test::CommandResult prepared = run_prepare(study, "out");
+  ASSERT_EQ(prepared.code, 0) << prepared.err;
   const io::SampleFile f = io::read_sample_h5(dir_ / "out" / "sample.h5");
   const double pressure = attr_double(f.attributes, "pressure");
   EXPECT_EQ(pressure, 2.0);
@@ -315,7 +296,7 @@ TEST_F(PreparedFile, ReloadedSampleIsInEquilibriumAtThePressureOfItsAttributes) 
   c.kt = attr_double(f.attributes, "kt_ratio") * c.kn;
   c.mu = attr_double(f.attributes, "mu");
   c.zeta = attr_double(f.attributes, "zeta");
-  c.lever_arm = lever_arm_from_string(attr_string(f.attributes, "lever_arm"));
+  c.lever_arm = parse_name<LeverArm>(attr_string(f.attributes, "lever_arm"), "lever_arm");
   EXPECT_EQ(c.lever_arm, LeverArm::contact_point);
   IntegrationParams ip;
   ip.threads = 1;

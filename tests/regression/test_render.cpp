@@ -5,17 +5,14 @@
 // missing, unreadable or existing files and bad options are errors (exit 2)
 // that leave no picture.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <regex>
 #include <string>
 
-#include "file_helpers.hpp"
+#include "common/test_helpers.hpp"
 #include "io/hdf5_sample.hpp"
 
 namespace grains {
@@ -23,15 +20,13 @@ namespace {
 namespace fs = std::filesystem;
 
 using test::slurp;
+using test::write_file;
 
 using Result = test::CommandResult;
 
 class Render : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("grains_test_render_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
     // 6 x 6 periodic cell. 0-1: inside; 2-3: across the x edge (0.45 and
     // 5.6: 0.85 apart through the edge); 5-6: across the corner (branch
     // (-0.55, -0.5): it crosses x = 0 at t = 0.545 and y = 0 at t = 0.6, so
@@ -49,14 +44,10 @@ class Render : public ::testing::Test {
     io::write_sample_h5(dir_ / "sample.h5", s,
                         {{"kappa", 1e4}, {"mu", 0.5}, {"pressure", 1.0}, {"label", std::string("hand")}});
   }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-
   Result grains(const std::string& args) const { return test::run_grains(dir_, args); }
 
-  fs::path dir_;
+  const test::TempDir tmp_{"render"};
+  const fs::path dir_ = tmp_.path();
 };
 
 std::pair<std::uint32_t, std::uint32_t> png_size(const std::string& bytes) {
@@ -114,7 +105,7 @@ TEST_F(Render, BadInputIsAnErrorAndLeavesNoPicture) {
   EXPECT_NE(r.err.find("missing.h5: file does not exist"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir_ / "a.png"));
 
-  std::ofstream(dir_ / "garbage.h5") << "not an HDF5 file\n";
+  write_file(dir_ / "garbage.h5", "not an HDF5 file\n");
   r = grains("render garbage.h5 --out a.png");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("garbage.h5"), std::string::npos) << r.err;
@@ -133,7 +124,7 @@ TEST_F(Render, BadInputIsAnErrorAndLeavesNoPicture) {
   EXPECT_NE(r.err.find("--size 12x"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir_ / "a.png"));
 
-  std::ofstream(dir_ / "taken.png") << "mine";
+  write_file(dir_ / "taken.png", "mine");
   r = grains("render sample.h5 --out taken.png");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("exists (use --force to replace it)"), std::string::npos) << r.err;

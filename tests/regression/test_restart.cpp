@@ -3,12 +3,11 @@
 // across neighbour-list rebuilds, re-sorts and a stress-controlled cell.
 #include <gtest/gtest.h>
 
-#include <unistd.h>
-
 #include <cstring>
 #include <filesystem>
 #include <memory>
 
+#include "common/test_helpers.hpp"
 #include "grains/protocols/preparation.hpp"
 #include "grains/system.hpp"
 #include "io/checkpoint.hpp"
@@ -91,18 +90,18 @@ TEST(Restart, CheckpointFileContinuesBitForBit) {
   auto b = compressing(s);
   a->run(2500);
   b->run(900);
-  const auto dir = std::filesystem::temp_directory_path() / ("grains_restart_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  io::Checkpoint cp;
-  cp.engine = b->save();
-  cp.attributes["run_stage"] = std::int64_t{3};
-  cp.arrays["run_values"] = std::vector<double>{0.5, -1.0};
-  io::write_checkpoint(dir / "checkpoint.h5", cp);
-  const io::Checkpoint back = io::read_checkpoint(dir / "checkpoint.h5");
-  std::filesystem::remove_all(dir);
-  EXPECT_EQ(std::get<std::int64_t>(back.attributes.at("run_stage")), 3);
-  EXPECT_EQ(std::get<std::vector<double>>(back.arrays.at("run_values")),
-            (std::vector<double>{0.5, -1.0}));
+  io::Checkpoint back;
+  {
+    const test::TempDir dir("restart");
+    io::Checkpoint cp;
+    cp.engine = b->save();
+    cp.run.stage = 3;
+    cp.run.stage_final = {0.5, -1.0};
+    io::write_checkpoint(dir / "checkpoint.h5", cp);
+    back = io::read_checkpoint(dir / "checkpoint.h5");
+  }
+  EXPECT_EQ(back.run.stage, 3u);
+  EXPECT_EQ(back.run.stage_final, (std::vector<double>{0.5, -1.0}));
   System c(back.engine, s.c, s.ip);
   c.run(1600);
   expect_same(*a, c);
@@ -126,13 +125,14 @@ TEST(Restart, WallsContinueBitForBitThroughACheckpointFile) {
   auto b = make();
   a->run(4000);
   b->run(1500);
-  const auto dir = std::filesystem::temp_directory_path() / ("grains_restart_w_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  io::Checkpoint cp;
-  cp.engine = b->save();
-  io::write_checkpoint(dir / "checkpoint.h5", cp);
-  const io::Checkpoint back = io::read_checkpoint(dir / "checkpoint.h5");
-  std::filesystem::remove_all(dir);
+  io::Checkpoint back;
+  {
+    const test::TempDir dir("restart_walls");
+    io::Checkpoint cp;
+    cp.engine = b->save();
+    io::write_checkpoint(dir / "checkpoint.h5", cp);
+    back = io::read_checkpoint(dir / "checkpoint.h5");
+  }
   System c(back.engine, s.c, s.ip);
   c.run(2500);
   expect_same(*a, c);
@@ -168,11 +168,12 @@ TEST(Restart, WallHistoriesGoThroughTheSampleFile) {
   std::size_t loaded = 0;
   for (double v : out.wall_ft) loaded += v != 0.0;
   EXPECT_GT(loaded, 5u);  // grains touch the walls with friction
-  const auto file = std::filesystem::temp_directory_path() /
-                    ("grains_wall_ft_" + std::to_string(::getpid()) + ".h5");
-  io::write_sample_h5(file, out, {});
-  const SampleState back = io::read_sample_h5(file).state;
-  std::filesystem::remove(file);
+  SampleState back;
+  {
+    const test::TempDir dir("wall_ft");
+    io::write_sample_h5(dir / "sample.h5", out, {});
+    back = io::read_sample_h5(dir / "sample.h5").state;
+  }
   EXPECT_TRUE(same_bits(out.wall_ft, back.wall_ft));
   // The system built from the file holds them (by grain id, whatever its
   // internal order); its first evaluation (dt = 0) clips only sliding ones.

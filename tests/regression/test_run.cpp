@@ -11,22 +11,24 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
-#include "file_helpers.hpp"
+#include "common/test_helpers.hpp"
 
 namespace grains {
 namespace {
 namespace fs = std::filesystem;
 
 using test::slurp;
+using test::write_file;
 
 // Three stages of different kinds, each with events (states, a creep episode,
 // snapshots, perturbation repeats): about 540 000 steps of 120 disks.
@@ -60,16 +62,12 @@ using Result = test::CommandResult;
 class Run : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    root_ = fs::temp_directory_path() / ("grains_test_run_" + std::to_string(::getpid()));
-    fs::remove_all(root_);
-    fs::create_directories(root_);
-    std::ofstream(root_ / "study.toml") << kStudy;
+    tmp_.emplace("run");
+    root_ = tmp_->path();
+    write_file(root_ / "study.toml", kStudy);
     reference_ = grains("run study.toml --out ref -q");
   }
-  static void TearDownTestSuite() {
-    std::error_code ec;
-    fs::remove_all(root_, ec);
-  }
+  static void TearDownTestSuite() { tmp_.reset(); }
 
   static Result grains(const std::string& args) { return test::run_grains(root_, args); }
 
@@ -105,9 +103,11 @@ class Run : public ::testing::Test {
     }
   }
 
+  static std::optional<test::TempDir> tmp_;
   static fs::path root_;
   static Result reference_;
 };
+std::optional<test::TempDir> Run::tmp_;
 fs::path Run::root_;
 Result Run::reference_;
 
@@ -229,17 +229,16 @@ TEST_F(Run, InterruptedAndResumedRunsWriteTheSameBytes) {
 class RunInput : public Run {
  protected:
   static void SetUpTestSuite() {
-    root_ = fs::temp_directory_path() / ("grains_test_run_input_" + std::to_string(::getpid()));
-    fs::remove_all(root_);
-    fs::create_directories(root_);
-    std::ofstream(root_ / "study.toml") << kStudy;
+    tmp_.emplace("run_input");
+    root_ = tmp_->path();
+    write_file(root_ / "study.toml", kStudy);
   }
 };
 
-// The same with walls (SPEC 5b): an interrupted and resumed run writes the
+// The same with walls (docs/model.md §5b): an interrupted and resumed run writes the
 // bytes of an uninterrupted one, wall columns and wall snapshots included.
 TEST_F(RunInput, WalledRunInterruptedAndResumedWritesTheSameBytes) {
-  std::ofstream(root_ / "walls.toml") << R"([sample]
+  write_file(root_ / "walls.toml", R"([sample]
 n = 100
 seed = 2
 boundary = "walls"
@@ -258,7 +257,7 @@ kind = "src"
 gamma = 2e-3
 eps2_max = 0.002
 record_every = 400
-)";
+)");
   Result r = grains("run walls.toml --out wref -q");
   ASSERT_EQ(r.code, 0) << r.err;
   const std::string summary = slurp(root_ / "wref" / "summary.json");
@@ -286,7 +285,7 @@ record_every = 400
 // state per target), and in summary.json the load where the stability range
 // ended (q1) with the reason.
 TEST_F(RunInput, StaticStageWritesItsStatesAndTheEndOfTheRange) {
-  std::ofstream(root_ / "static.toml") << R"([sample]
+  write_file(root_ / "static.toml", R"([sample]
 n = 100
 seed = 2
 [integration]
@@ -295,7 +294,7 @@ threads = 1
 kind = "static"
 dq = 0.05
 q_max = 20
-)";
+)");
   const Result r = grains("run static.toml --out st -q");
   ASSERT_EQ(r.code, 0) << r.err;
   const std::string states = slurp(root_ / "st" / "states.csv");
@@ -320,8 +319,9 @@ q_max = 20
 TEST_F(RunInput, StagesStartFromASampleFile) {
   Result r = grains("prepare --out prep -q --set sample.n=100");
   ASSERT_EQ(r.code, 0) << r.err;
-  std::ofstream(root_ / "from.toml") << "[sample]\nfrom = \"prep/sample.h5\"\n"
-                                     << "[[stage]]\nkind = \"sic\"\ndq = 0.05\nq_max = 0.1\n";
+  write_file(root_ / "from.toml",
+             "[sample]\nfrom = \"prep/sample.h5\"\n"
+             "[[stage]]\nkind = \"sic\"\ndq = 0.05\nq_max = 0.1\n");
   r = grains("run from.toml --out fromrun -q");
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_FALSE(fs::exists(root_ / "fromrun" / "preparation.csv"));
@@ -332,7 +332,7 @@ TEST_F(RunInput, StagesStartFromASampleFile) {
 
 TEST_F(RunInput, ExistingDirectoryIsRefusedWithoutForce) {
   fs::create_directories(root_ / "taken");
-  std::ofstream(root_ / "taken" / "notes.txt") << "mine\n";
+  write_file(root_ / "taken" / "notes.txt", "mine\n");
   Result r = grains("run study.toml --out taken -q");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find("--force"), std::string::npos) << r.err;

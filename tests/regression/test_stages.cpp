@@ -1,4 +1,4 @@
-// The biaxial stages of SPEC §7b-7d on a small prepared sample: SRC holds
+// The biaxial stages of docs/model.md §7b-7d on a small prepared sample: SRC holds
 // sigma_1 at P and drives eps_2 at exactly the prescribed rate; every SIC state
 // is an equilibrium state at its target q, and unloading lowers q; creep ends
 // in equilibrium at the held stresses; a perturbation with f0 = 0 does nothing
@@ -138,14 +138,14 @@ TEST_F(Stages, SicStatesAreEquilibriaAtTheirTargetsAndUnloadingLowersQ) {
   StageSpec load;
   load.kind = StageKind::sic;
   load.dq = 0.05;
-  load.q_end = 0.15;
+  load.q_max = 0.15;
   Recorder rec;
   StageProgress pr;
   ASSERT_EQ(run(*sys, load, ref, rec, pr), StageStatus::done);
   ASSERT_EQ(rec.states.size(), 3u);
   StageSpec unload = load;
   unload.dq = -0.05;
-  unload.q_end = 0.05;
+  unload.q_min = 0.05;
   StageProgress pr2;
   ASSERT_EQ(run(*sys, unload, ref, rec, pr2, pr.q_target), StageStatus::done);
   ASSERT_EQ(rec.states.size(), 5u);
@@ -170,7 +170,7 @@ TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {
   StageSpec spec;
   spec.kind = StageKind::sic;
   spec.dq = 0.4;
-  spec.q_end = 4.0;  // far beyond the strength of the sample (mu = 0.5)
+  spec.q_max = 4.0;  // far beyond the strength of the sample (mu = 0.5)
   spec.max_steps_per_state = 100000;
   Recorder rec;
   StageProgress pr;
@@ -183,7 +183,7 @@ TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {
   EXPECT_EQ(rec.snapshots.back(), "end");
 }
 
-// SPEC §8: inside the stable range the static increment of a small load step
+// docs/model.md §8: inside the stable range the static increment of a small load step
 // matches the dynamic SIC increment from the same state.
 TEST_F(Stages, StaticIncrementMatchesTheDynamicSicIncrement) {
   ASSERT_TRUE(ok_);
@@ -200,7 +200,7 @@ TEST_F(Stages, StaticIncrementMatchesTheDynamicSicIncrement) {
   StageSpec spec;
   spec.kind = StageKind::sic;
   spec.dq = dq;
-  spec.q_end = dq;
+  spec.q_max = dq;
   spec.tol.force = spec.tol.torque = 1e-6;  // a tight equilibrium for the comparison
   spec.tol.stress = 1e-6;
   Recorder rec;
@@ -237,7 +237,7 @@ TEST_F(Stages, StaticStageIncrementIsAnEquilibriumState) {
   StageSpec spec;
   spec.kind = StageKind::static_method;
   spec.dq = 0.02;
-  spec.q_end = 0.02;
+  spec.q_max = 0.02;
   Recorder rec;
   StageProgress pr;
   ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
@@ -259,7 +259,7 @@ TEST_F(Stages, StaticStageReportsTheEndOfTheStabilityRange) {
   StageSpec spec;
   spec.kind = StageKind::static_method;
   spec.dq = 0.01;
-  spec.q_end = 5.0;
+  spec.q_max = 5.0;
   Recorder rec;
   StageProgress pr;
   ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
@@ -280,7 +280,7 @@ TEST_F(Stages, StaticUnloadingIsSteeperThanLoading) {
   StageSpec load;
   load.kind = StageKind::static_method;
   load.dq = 0.02;
-  load.q_end = 0.2;
+  load.q_max = 0.2;
   Recorder rl;
   StageProgress pl;
   ASSERT_EQ(run(*sys, load, ref, rl, pl), StageStatus::done);
@@ -289,7 +289,7 @@ TEST_F(Stages, StaticUnloadingIsSteeperThanLoading) {
   EXPECT_GT(rl.statics.back().step.sliding, 0u);  // the loading made contacts slide
   StageSpec unload = load;
   unload.dq = -0.02;
-  unload.q_end = 0.1;
+  unload.q_min = 0.1;
   Recorder ru;
   StageProgress pu;
   ASSERT_EQ(run(*sys, unload, ref, ru, pu, pl.q_target), StageStatus::done);
@@ -323,7 +323,7 @@ TEST_F(Stages, StaticStageReportsANetworkMadeUnstableOnPurpose) {
   StageSpec spec;
   spec.kind = StageKind::static_method;
   spec.dq = 0.01;
-  spec.q_end = 0.1;
+  spec.q_max = 0.1;
   Recorder rec;
   StageProgress pr;
   ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
@@ -341,7 +341,7 @@ TEST_F(Stages, NominalControlHoldsNominalStresses) {
   StageSpec spec;
   spec.kind = StageKind::sic;
   spec.dq = 0.1;
-  spec.q_end = 0.1;
+  spec.q_max = 0.1;
   spec.stress_measure = StressMeasure::nominal;
   Recorder rec;
   StageProgress pr;
@@ -485,7 +485,7 @@ TEST_F(Stages, InterruptedStageContinuesWithTheSameSteps) {
     StageSpec spec;
     spec.kind = StageKind::sic;
     spec.dq = 0.05;
-    spec.q_end = 0.1;
+    spec.q_max = 0.1;
     spec.stress_measure = measure;
     auto a = prepared();
     const Reference ref = reference(*a);
@@ -514,7 +514,7 @@ TEST_F(Stages, InterruptedStageContinuesWithTheSameSteps) {
   }
 }
 
-// Between walls (SPEC §5b): SRC drives the top wall at exactly the prescribed
+// Between walls (docs/model.md §5b): SRC drives the top wall at exactly the prescribed
 // rate with the bottom one at rest, and the lateral walls keep sigma_1 = P.
 class WallStages : public ::testing::Test {
  protected:
@@ -569,7 +569,7 @@ TEST_F(WallStages, SrcDrivesTheTopWallAndHoldsTheLateralStress) {
   EXPECT_GT(rec.rows.back().wall_contacts, 10u);
 }
 
-// SPEC §5a: results do not depend on the cell mass within reason. The first
+// docs/model.md §5a: results do not depend on the cell mass within reason. The first
 // SIC state (small load: a nearly elastic response) reached with a light and a
 // heavy cell has the same strains.
 // The static stage between walls (frictionless, as prepared): the stress
@@ -585,7 +585,7 @@ TEST_F(WallStages, StaticStageBetweenWallsMatchesSic) {
   StageSpec spec;
   spec.kind = StageKind::static_method;
   spec.dq = 0.02;
-  spec.q_end = 0.1;
+  spec.q_max = 0.1;
   Recorder rs;
   StageProgress ps;
   ASSERT_EQ(run_stage(st, spec, "stage.1", ref, NAN, ps, rs), StageStatus::done);
@@ -599,7 +599,7 @@ TEST_F(WallStages, StaticStageBetweenWallsMatchesSic) {
   System dyn(*engine_, c, integration());
   StageSpec sic = spec;
   sic.kind = StageKind::sic;
-  sic.q_end = 0.02;
+  sic.q_max = 0.02;
   sic.tol.force = sic.tol.torque = sic.tol.stress = 1e-6;
   Recorder rd;
   StageProgress pd;
@@ -623,7 +623,7 @@ TEST_F(Stages, EquilibriumStatesDoNotDependOnTheCellMass) {
     StageSpec spec;
     spec.kind = StageKind::sic;
     spec.dq = 0.05;
-    spec.q_end = 0.05;
+    spec.q_max = 0.05;
     Recorder rec;
     StageProgress pr;
     ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);

@@ -1,5 +1,5 @@
-// Unit tests of the measurements of SPEC §6 and the equilibrium criterion of
-// SPEC §7e on hand-built networks and configurations with known answers.
+// Unit tests of the measurements of docs/model.md §6 and the equilibrium criterion of
+// docs/model.md §7e on hand-built networks and configurations with known answers.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -354,7 +354,7 @@ TEST(Measure, LeverArmsOfBothGrainsOfAPair) {
       EXPECT_NEAR(m.torque_max, l_large * 0.25, 1e-15) << large_left << " " << cp;
       EXPECT_NEAR(m.fmax, std::sqrt(1.0 + 1.0 / 16.0), 1e-14);
       EXPECT_NEAR(m.f2, std::sqrt(1.0 + 1.0 / 16.0), 1e-14);
-      // The force stage of the System agrees, with the sign of SPEC §3.
+      // The force stage of the System agrees, with the sign of docs/model.md §3.
       const std::vector<std::uint32_t> idx = sys.index_of_id();
       EXPECT_NEAR(sys.grains().torque[idx[0]], -l_large * 0.25, 1e-15) << large_left << " " << cp;
       EXPECT_NEAR(sys.grains().torque[idx[1]], -l_small * 0.25, 1e-15) << large_left << " " << cp;

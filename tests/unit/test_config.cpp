@@ -7,13 +7,13 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <sstream>
 #include <set>
 #include <string>
 #include <vector>
 
+#include "common/test_helpers.hpp"
 #include "io/config.hpp"
 
 namespace grains::io {
@@ -54,13 +54,13 @@ void expect_same(const Study& a, const Study& b) {
   EXPECT_EQ(a.integration.dt_factor, b.integration.dt_factor);
   EXPECT_EQ(a.integration.threads, b.integration.threads);
   EXPECT_EQ(a.integration.skin, b.integration.skin);
-  EXPECT_EQ(a.cell.mass_factor, b.cell.mass_factor);
-  EXPECT_EQ(a.preparation.mu, b.preparation.mu);
-  EXPECT_EQ(a.preparation.phi_gas, b.preparation.phi_gas);
+  EXPECT_EQ(a.integration.cell_mass_factor, b.integration.cell_mass_factor);
+  EXPECT_EQ(a.preparation.mu_prep, b.preparation.mu_prep);
+  EXPECT_EQ(a.sample.phi_gas, b.sample.phi_gas);
   EXPECT_EQ(a.preparation.pressure, b.preparation.pressure);
-  EXPECT_EQ(a.preparation.tol_force, b.preparation.tol_force);
-  EXPECT_EQ(a.preparation.tol_torque, b.preparation.tol_torque);
-  EXPECT_EQ(a.preparation.tol_stress, b.preparation.tol_stress);
+  EXPECT_EQ(a.preparation.tol.force, b.preparation.tol.force);
+  EXPECT_EQ(a.preparation.tol.torque, b.preparation.tol.torque);
+  EXPECT_EQ(a.preparation.tol.stress, b.preparation.tol.stress);
   EXPECT_EQ(a.preparation.max_steps, b.preparation.max_steps);
   EXPECT_EQ(a.preparation.check_every, b.preparation.check_every);
   EXPECT_EQ(a.preparation.record_every, b.preparation.record_every);
@@ -76,18 +76,18 @@ TEST(ConfigDefaults, EqualDocumentedValues) {
   EXPECT_EQ(s.contact.kt_ratio, 1.0);
   EXPECT_EQ(s.contact.mu, 0.5);
   EXPECT_EQ(s.contact.zeta, 1.0);
-  EXPECT_EQ(s.contact.lever_arm, "radius");
+  EXPECT_EQ(s.contact.lever_arm, LeverArm::radius);
   EXPECT_EQ(s.integration.dt_factor, 0.02);
   EXPECT_EQ(s.integration.threads, 0);
   EXPECT_EQ(s.integration.skin, 0.1);
   EXPECT_EQ(s.integration.domain_grains, 256);
-  EXPECT_EQ(s.cell.mass_factor, 0.01);
-  EXPECT_EQ(s.preparation.mu, 0.15);
-  EXPECT_EQ(s.preparation.phi_gas, 0.2);
+  EXPECT_EQ(s.integration.cell_mass_factor, 0.01);
+  EXPECT_EQ(s.preparation.mu_prep, 0.15);
+  EXPECT_EQ(s.sample.phi_gas, 0.2);
   EXPECT_EQ(s.preparation.pressure, 1.0);
-  EXPECT_EQ(s.preparation.tol_force, 1e-4);
-  EXPECT_EQ(s.preparation.tol_torque, 1e-4);
-  EXPECT_EQ(s.preparation.tol_stress, 1e-4);
+  EXPECT_EQ(s.preparation.tol.force, 1e-4);
+  EXPECT_EQ(s.preparation.tol.torque, 1e-4);
+  EXPECT_EQ(s.preparation.tol.stress, 1e-4);
   EXPECT_EQ(s.preparation.max_steps, 20000000);
   EXPECT_EQ(s.preparation.check_every, 200);
   EXPECT_EQ(s.preparation.record_every, 2000);
@@ -139,17 +139,17 @@ record_every = 500
   EXPECT_EQ(s.contact.kt_ratio, 0.5);
   EXPECT_EQ(s.contact.mu, 0.25);
   EXPECT_EQ(s.contact.zeta, 0.0);
-  EXPECT_EQ(s.contact.lever_arm, "contact_point");
+  EXPECT_EQ(s.contact.lever_arm, LeverArm::contact_point);
   EXPECT_EQ(s.integration.dt_factor, 0.01);
   EXPECT_EQ(s.integration.threads, 8);
   EXPECT_EQ(s.integration.skin, 0.2);
-  EXPECT_EQ(s.cell.mass_factor, 0.5);
-  EXPECT_EQ(s.preparation.mu, 0.0);
-  EXPECT_EQ(s.preparation.phi_gas, 0.3);
+  EXPECT_EQ(s.integration.cell_mass_factor, 0.5);
+  EXPECT_EQ(s.preparation.mu_prep, 0.0);
+  EXPECT_EQ(s.sample.phi_gas, 0.3);
   EXPECT_EQ(s.preparation.pressure, 2.5);
-  EXPECT_EQ(s.preparation.tol_force, 1e-5);
-  EXPECT_EQ(s.preparation.tol_torque, 2e-5);
-  EXPECT_EQ(s.preparation.tol_stress, 3e-5);
+  EXPECT_EQ(s.preparation.tol.force, 1e-5);
+  EXPECT_EQ(s.preparation.tol.torque, 2e-5);
+  EXPECT_EQ(s.preparation.tol.stress, 3e-5);
   EXPECT_EQ(s.preparation.max_steps, 1000000);
   EXPECT_EQ(s.preparation.check_every, 100);
   EXPECT_EQ(s.preparation.record_every, 500);
@@ -181,18 +181,18 @@ TEST(ConfigRoundTrip, EveryFieldChanged) {
   s.contact.kt_ratio = 1.0 / 3.0;
   s.contact.mu = 0.1 + 0.2;  // 0.30000000000000004
   s.contact.zeta = 0.7071067811865476;
-  s.contact.lever_arm = "contact_point";
+  s.contact.lever_arm = LeverArm::contact_point;
   s.integration.dt_factor = 1e-7;
   s.integration.threads = 1024;
   s.integration.skin = std::nextafter(0.25, 1.0);
   s.integration.domain_grains = 1000000;
-  s.cell.mass_factor = 1e6;
-  s.preparation.mu = 100.0;
-  s.preparation.phi_gas = 0.5;
+  s.integration.cell_mass_factor = 1e6;
+  s.preparation.mu_prep = 100.0;
+  s.sample.phi_gas = 0.5;
   s.preparation.pressure = 5e-324;  // smallest subnormal
-  s.preparation.tol_force = 2.2250738585072014e-308;
-  s.preparation.tol_torque = 0.123456789012345678;
-  s.preparation.tol_stress = 1.0;
+  s.preparation.tol.force = 2.2250738585072014e-308;
+  s.preparation.tol.torque = 0.123456789012345678;
+  s.preparation.tol.stress = 1.0;
   s.preparation.max_steps = 1000000000000;
   s.preparation.check_every = 7;
   s.preparation.record_every = 1000000000;
@@ -337,7 +337,7 @@ TEST(ConfigOverrides, Apply) {
   const Study s =
       parse_study("", {"contact.kappa=1e5", "contact.lever_arm=contact_point", "sample.n=100"});
   EXPECT_EQ(s.contact.kappa, 1e5);
-  EXPECT_EQ(s.contact.lever_arm, "contact_point");
+  EXPECT_EQ(s.contact.lever_arm, LeverArm::contact_point);
   EXPECT_EQ(s.sample.n, 100);
   EXPECT_EQ(s.contact.mu, 0.5);  // untouched keys keep their defaults
 }
@@ -346,7 +346,7 @@ TEST(ConfigOverrides, BeatFileValues) {
   const std::string file = "[sample]\nn = 5600\n[contact]\nkappa = 1e3\nlever_arm = \"radius\"\n";
   const Study s = parse_study(file, {"sample.n=100", "contact.lever_arm=\"contact_point\""});
   EXPECT_EQ(s.sample.n, 100);
-  EXPECT_EQ(s.contact.lever_arm, "contact_point");
+  EXPECT_EQ(s.contact.lever_arm, LeverArm::contact_point);
   EXPECT_EQ(s.contact.kappa, 1e3);
 }
 
@@ -366,11 +366,11 @@ TEST(ConfigOverrides, CreateMissingSection) {
 TEST(ConfigValidate, NamesTheFirstBadField) {
   Study s;
   s.integration.skin = 0.0;
-  s.preparation.tol_force = 2.0;
+  s.preparation.tol.force = 2.0;
   EXPECT_EQ(error_of([&] { validate(s); }), "integration.skin = 0: must be in (0, 1]");
   s.integration.skin = 0.1;
   EXPECT_EQ(error_of([&] { validate(s); }), "preparation.tol_force = 2: must be in (0, 1]");
-  s.preparation.tol_force = 1e-4;
+  s.preparation.tol.force = 1e-4;
   s.integration.threads = 2000;
   EXPECT_EQ(error_of([&] { validate(s); }), "integration.threads = 2000: must be in [0, 1024]");
   s.integration.threads = 0;
@@ -386,35 +386,36 @@ TEST(ConfigLoad, MissingFileNamesThePath) {
 }
 
 TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
-  const auto dir = std::filesystem::temp_directory_path() / "grains_test_config";
-  std::filesystem::create_directories(dir);
+  const grains::test::TempDir dir("config");
   const auto good = dir / "good.toml";
   const auto bad = dir / "bad.toml";
-  std::ofstream(good) << "[sample]\nn = 300\nseed = 7\n";
-  std::ofstream(bad) << "[sample]\nn = \n";
+  grains::test::write_file(good, "[sample]\nn = 300\nseed = 7\n");
+  grains::test::write_file(bad, "[sample]\nn = \n");
   const Study s = load_study(good, {"sample.seed=8"});
   EXPECT_EQ(s.sample.n, 300);
   EXPECT_EQ(s.sample.seed, 8);
   EXPECT_THAT(error_of([&] { load_study(bad); }), StartsWith(bad.string() + ":2:"));
-  EXPECT_THAT(error_of([&] { load_study(dir); }), HasSubstr("not a regular file"));
-  std::filesystem::remove_all(dir);
+  EXPECT_THAT(error_of([&] { load_study(dir.path()); }), HasSubstr("not a regular file"));
 }
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 25u + 25u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 26u + 25u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
   EXPECT_EQ(keys[0].default_value, "1400");
   EXPECT_EQ(keys[0].allowed, "[2, 100000000]");
-  EXPECT_EQ(keys[4].name, "kappa");
-  EXPECT_EQ(keys[4].type, "float");
-  EXPECT_EQ(keys[4].default_value, "10000.0");
-  EXPECT_EQ(keys[4].allowed, "[1, 1e+09]");
-  EXPECT_EQ(keys[8].name, "lever_arm");
-  EXPECT_EQ(keys[8].type, "string");
-  EXPECT_EQ(keys[8].default_value, "\"radius\"");
+  EXPECT_EQ(keys[4].name, "check_memory");
+  EXPECT_EQ(keys[4].type, "boolean");
+  EXPECT_EQ(keys[4].default_value, "true");
+  EXPECT_EQ(keys[5].name, "kappa");
+  EXPECT_EQ(keys[5].type, "float");
+  EXPECT_EQ(keys[5].default_value, "10000.0");
+  EXPECT_EQ(keys[5].allowed, "[1, 1e+09]");
+  EXPECT_EQ(keys[9].name, "lever_arm");
+  EXPECT_EQ(keys[9].type, "string");
+  EXPECT_EQ(keys[9].default_value, "\"radius\"");
   const auto dg = std::find_if(keys.begin(), keys.end(),
                                [](const KeyInfo& k) { return k.name == "domain_grains"; });
   ASSERT_NE(dg, keys.end());
@@ -441,13 +442,13 @@ f0 = 1e-3
 repeats = 3
 )");
   ASSERT_EQ(s.stages.size(), 3u);
-  EXPECT_EQ(s.stages[0].kind, "src");
+  EXPECT_EQ(s.stages[0].kind, StageKind::src);
   EXPECT_EQ(s.stages[0].gamma, 1e-4);
   EXPECT_EQ(s.stages[0].creep_at, (std::vector<double>{0.01, 0.02}));
   EXPECT_FALSE(s.stages[0].resume_after_creep);
   EXPECT_EQ(s.stages[1].dq, -0.01);
   EXPECT_EQ(s.stages[1].q_min, 0.1);
-  EXPECT_EQ(s.stages[1].stress_measure, "nominal");
+  EXPECT_EQ(s.stages[1].stress_measure, StressMeasure::nominal);
   EXPECT_EQ(s.stages[2].repeats, 3);
   // Written back and read again: the same study, stage keys included.
   EXPECT_EQ(parse_study(to_toml(s, "1")), s);
@@ -523,11 +524,8 @@ TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
 #ifdef GRAINS_SOURCE_DIR
 // docs/config.md must keep a row for every key with its type, default and range.
 TEST(ConfigKeys, DocumentedInConfigMd) {
-  std::ifstream in(std::filesystem::path(GRAINS_SOURCE_DIR) / "docs" / "config.md");
-  ASSERT_TRUE(in) << "docs/config.md not found";
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  const std::string doc = buffer.str();
+  const std::string doc = grains::test::slurp(std::filesystem::path(GRAINS_SOURCE_DIR) / "docs" / "config.md");
+  ASSERT_FALSE(doc.empty()) << "docs/config.md not found";
   for (const KeyInfo& key : study_keys()) {
     const auto begin = doc.find("## [" + key.section + "]");
     ASSERT_NE(begin, std::string::npos) << "no section " << key.section;

@@ -4,60 +4,35 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
 #include <bit>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
-#include <fstream>
 #include <limits>
-#include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
+#include "common/test_helpers.hpp"
 #include "io/hdf5_sample.hpp"
 #include "io/output.hpp"
 #include "io/text_sample.hpp"
-
-#ifndef GRAINS_SOURCE_DIR
-#define GRAINS_SOURCE_DIR "/work/main"
-#endif
 
 namespace grains::io {
 namespace {
 namespace fs = std::filesystem;
 
-const char* const kBenchSample = GRAINS_SOURCE_DIR "/../shared/bench/dense_5600.txt";
+using grains::test::kBenchSample;
+using grains::test::slurp;
+using grains::test::write_file;
 
 // A fresh directory per test, removed at the end.
 class IoTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    static std::atomic<int> counter{0};
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() / ("grains_test_io_" + std::to_string(::getpid()) + "_" +
-                                        std::to_string(counter++) + "_" + info->name());
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-
-  fs::path dir_;
+  const grains::test::TempDir tmp_{"io"};
+  const fs::path dir_ = tmp_.path();
 };
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-void spit(const fs::path& p, const std::string& content) {
-  std::ofstream out(p, std::ios::binary);
-  out << content;
-}
 
 std::vector<std::string> entries(const fs::path& dir) {
   std::vector<std::string> names;
@@ -220,7 +195,7 @@ TEST_F(IoTest, Hdf5MissingFileNamesPath) {
 
 TEST_F(IoTest, Hdf5NonHdf5FileNamesPath) {
   const fs::path p = dir_ / "text.h5";
-  spit(p, "10 10\n1 1 1\n2 2 1\n");
+  write_file(p, "10 10\n1 1 1\n2 2 1\n");
   EXPECT_FALSE(is_hdf5_file(p));
   EXPECT_TRUE(throws_io_error([&] { read_sample_h5(p); }, {p.string(), "not an HDF5 file"}));
 }
@@ -298,6 +273,120 @@ TEST_F(IoTest, Hdf5OptionalDatasetsDefaultToZero) {
   EXPECT_EQ(s.steps, 123456789012ULL);
 }
 
+// The file format of HDF5 1.8 (superblock version 2): checksums on all the
+// metadata, so that damage is refused on reading (test_fuzz.cpp).
+TEST_F(IoTest, Hdf5WritesTheChecksummedFormat) {
+  const fs::path p = dir_ / "sample.h5";
+  write_sample_h5(p, small_sample(), {});
+  const std::string bytes = slurp(p);
+  ASSERT_GT(bytes.size(), 16u);
+  EXPECT_EQ(bytes.substr(0, 8), "\x89HDF\r\n\x1a\n");
+  EXPECT_EQ(static_cast<int>(bytes[8]), 2);  // superblock version
+  // No times in the object headers: written again a second later, the same bytes.
+  std::this_thread::sleep_for(std::chrono::milliseconds(1100));
+  write_sample_h5(p, small_sample(), {});
+  EXPECT_TRUE(slurp(p) == bytes) << "the file depends on when it was written";
+  // Damage in the object headers is caught by their checksums.
+  const auto header = bytes.find("OHDR", 100);
+  ASSERT_NE(header, std::string::npos);
+  std::string damaged = bytes;
+  damaged[header + 12] = static_cast<char>(damaged[header + 12] ^ 0x10);
+  write_file(p, damaged);
+  EXPECT_TRUE(throws_io_error([&] { read_sample_h5(p); }, {p.string()}));
+  EXPECT_EQ(open_hdf5_objects(), 0);
+}
+
+// NaN and infinities, which SampleState::validate leaves to the reader.
+TEST_F(IoTest, Hdf5NonFiniteValuesRejected) {
+  const fs::path p = dir_ / "sample.h5";
+  const double inf = std::numeric_limits<double>::infinity();
+  const struct {
+    const char* name;
+    int at;  // entry of the flattened dataset
+    double value;
+    const char* message;
+  } cases[] = {{"velocity", 5, std::nan(""), "dataset 'velocity' holds a non-finite value (nan) at entry 5"},
+               {"omega", 2, inf, "dataset 'omega' holds a non-finite value (inf) at entry 2"},
+               {"theta", 2, -inf, "dataset 'theta' holds a non-finite value (-inf) at entry 2"},
+               {"contact_ft", 1, std::nan(""), "dataset 'contact_ft' holds a non-finite value (nan) at entry 1"},
+               {"cell_velocity", 1, inf, "dataset 'cell_velocity' holds a non-finite value (inf) at entry 1"}};
+  for (const auto& c : cases) {
+    write_sample_h5(p, small_sample(), {});
+    edit_h5(p, [&](hid_t f) {
+      const hid_t d = H5Dopen2(f, c.name, H5P_DEFAULT);
+      ASSERT_GE(d, 0);
+      std::vector<double> v(16, 0.0);
+      ASSERT_GE(H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+      v[static_cast<std::size_t>(c.at)] = c.value;
+      ASSERT_GE(H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+      H5Dclose(d);
+    });
+    EXPECT_TRUE(throws_io_error([&] { read_sample_h5(p); }, {p.string(), c.message})) << c.name;
+    EXPECT_EQ(open_hdf5_objects(), 0);
+  }
+}
+
+// A contact index stored as a signed integer is not clipped into uint32.
+TEST_F(IoTest, Hdf5ContactIndexOutOfItsRangeRejected) {
+  const fs::path p = dir_ / "sample.h5";
+  write_sample_h5(p, small_sample(), {});
+  edit_h5(p, [](hid_t f) {
+    ASSERT_GE(H5Ldelete(f, "contact_i", H5P_DEFAULT), 0);
+    const hsize_t dims[] = {2};
+    const hid_t sp = H5Screate_simple(1, dims, nullptr);
+    const hid_t d = H5Dcreate2(f, "contact_i", H5T_STD_I64LE, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    const std::int64_t v[] = {0, -1};
+    H5Dwrite(d, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, v);
+    H5Dclose(d);
+    H5Sclose(sp);
+  });
+  EXPECT_TRUE(throws_io_error([&] { read_sample_h5(p); },
+                              {p.string(), "dataset 'contact_i' holds values out of the range of its integer type"}));
+  EXPECT_EQ(open_hdf5_objects(), 0);
+}
+
+// A dataset whose data are not in the file (a huge extent never written) is
+// refused before its extent is allocated.
+TEST_F(IoTest, Hdf5DatasetWithoutItsDataRejected) {
+  const fs::path p = dir_ / "sample.h5";
+  write_sample_h5(p, small_sample(), {});
+  edit_h5(p, [](hid_t f) {
+    ASSERT_GE(H5Ldelete(f, "radius", H5P_DEFAULT), 0);
+    const hsize_t dims[] = {hsize_t{1} << 32};
+    const hid_t sp = H5Screate_simple(1, dims, nullptr);
+    const hid_t d = H5Dcreate2(f, "radius", H5T_IEEE_F64LE, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    H5Dclose(d);
+    H5Sclose(sp);
+  });
+  EXPECT_TRUE(throws_io_error([&] { read_sample_h5(p); },
+                              {p.string(), "dataset 'radius' holds 0 bytes of data, its 4294967296 entries need 34359738368"}));
+  EXPECT_EQ(open_hdf5_objects(), 0);
+}
+
+// The global heap (the strings of the attributes) has no checksum: a
+// collection whose objects do not tile it is refused before HDF5 parses it
+// (HDF5 1.10 loops for ever on a free-space object of size 0).
+TEST_F(IoTest, Hdf5DamagedGlobalHeapRejected) {
+  const fs::path p = dir_ / "sample.h5";
+  write_sample_h5(p, small_sample(), {{"label", std::string("end")}});
+  std::string bytes = slurp(p);
+  const auto heap = bytes.find("GCOL");
+  ASSERT_NE(heap, std::string::npos);
+  // Walk to the free space (index 0) and make its size 0.
+  auto u64 = [&](std::size_t at) {
+    std::uint64_t v = 0;
+    for (int k = 7; k >= 0; --k) v = (v << 8) | static_cast<unsigned char>(bytes[at + k]);
+    return v;
+  };
+  std::size_t obj = heap + 16;
+  while (bytes[obj] != 0 || bytes[obj + 1] != 0) obj += 16 + (u64(obj + 8) + 7) / 8 * 8;
+  for (int k = 0; k < 8; ++k) bytes[obj + 8 + k] = 0;
+  write_file(p, bytes);
+  EXPECT_TRUE(throws_io_error([&] { read_sample_h5(p); },
+                              {p.string(), "damaged file: the global heap at byte " + std::to_string(heap)}));
+  EXPECT_EQ(open_hdf5_objects(), 0);
+}
+
 TEST_F(IoTest, Hdf5ReadsFixedLengthStringAttributes) {
   const fs::path p = dir_ / "sample.h5";
   write_sample_h5(p, small_sample(), {});
@@ -358,7 +447,7 @@ TEST_F(IoTest, TextRoundTripIsExact) {
 
 TEST_F(IoTest, TextSkipsCommentsAndBlankLines) {
   const fs::path p = dir_ / "s.txt";
-  spit(p, "# cell\n\n  10 8\r\n# disks\n1 2 1   # first\n\t3 4 0.5\n\n");
+  write_file(p, "# cell\n\n  10 8\r\n# disks\n1 2 1   # first\n\t3 4 0.5\n\n");
   const SampleState s = read_text_sample(p);
   ASSERT_EQ(s.size(), 2u);
   EXPECT_EQ(s.lx, 10.0);
@@ -370,7 +459,7 @@ TEST_F(IoTest, TextSkipsCommentsAndBlankLines) {
 
 TEST_F(IoTest, TextWrapsPositionsIntoTheCell) {
   const fs::path p = dir_ / "s.txt";
-  spit(p, "10 8\n-1 9 1\n12.5 3 0.5\n10 -8 0.5\n");
+  write_file(p, "10 8\n-1 9 1\n12.5 3 0.5\n10 -8 0.5\n");
   const SampleState s = read_text_sample(p);
   EXPECT_EQ(s.x, (std::vector<double>{9.0, 2.5, 0.0}));
   EXPECT_EQ(s.y, (std::vector<double>{1.0, 3.0, 0.0}));
@@ -380,7 +469,7 @@ TEST_F(IoTest, TextErrorsNameFileAndLine) {
   const fs::path p = dir_ / "bad.txt";
   const std::string ps = p.string();
   auto check = [&](const std::string& content, const std::vector<std::string>& parts) {
-    spit(p, content);
+    write_file(p, content);
     return throws_io_error([&] { read_text_sample(p); }, parts);
   };
   EXPECT_TRUE(

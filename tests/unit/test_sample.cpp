@@ -1,4 +1,4 @@
-// Unit tests of sample generation (SPEC §2, §7a): random diameters, the
+// Unit tests of sample generation (docs/model.md §2, §7a): random diameters, the
 // granular gas, and SampleState::validate.
 #include <gtest/gtest.h>
 
@@ -152,7 +152,7 @@ TEST(MakeGas, SameSeedSameBitsOtherSeedDiffers) {
 }
 
 TEST(MakeGas, ErrorsNameTheKey) {
-  EXPECT_TRUE(throws_parameter_error([] { make_gas(1, 0.2, 1); }, {"sample.n", "1", ">= 2"}));
+  EXPECT_TRUE(throws_parameter_error([] { make_gas(1, 0.2, 1); }, {"sample.n", "1", "in [2, 100000000]"}));
   EXPECT_TRUE(throws_parameter_error([] { make_gas(0, 0.2, 1); }, {"sample.n"}));
   EXPECT_TRUE(throws_parameter_error([] { make_gas(10, 0.75, 1); },
                                      {"preparation.phi_gas", "0.75", "(0, 0.5]"}));

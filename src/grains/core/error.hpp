@@ -1,7 +1,7 @@
 // Errors of the physics library.
 // ParameterError: a user-facing input is out of range (thrown at setup only).
 // GRAINS_ASSERT: internal invariant, compiled out unless GRAINS_HEAVY_CHECKS or
-// a debug build; hot loops never throw, they raise StepStatus flags instead.
+// a debug build; hot loops never throw, they raise StepFlag flags (system.hpp) instead.
 #pragma once
 #include <charconv>
 #include <sstream>

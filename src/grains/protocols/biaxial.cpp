@@ -18,21 +18,6 @@
 
 namespace grains {
 
-const char* to_string(StageKind k) {
-  switch (k) {
-    case StageKind::src: return "src";
-    case StageKind::sic: return "sic";
-    case StageKind::creep: return "creep";
-    case StageKind::perturb: return "perturb";
-    case StageKind::static_method: return "static";
-  }
-  return "?";
-}
-
-const char* to_string(StressMeasure m) {
-  return m == StressMeasure::cauchy ? "cauchy" : "nominal";
-}
-
 Strains strains(double l1, double l2, const Reference& ref) {
   Strains s;
   s.eps1 = 1.0 - l1 / ref.l1;
@@ -43,34 +28,40 @@ Strains strains(double l1, double l2, const Reference& ref) {
 
 void StageSpec::validate(const std::string& name) const {
   const auto key = [&](const char* k) { return name + "." + k; };
-  require(std::isfinite(pressure) && pressure > 0.0, "preparation.pressure", pressure, "> 0");
-  require(record_every >= 1, key("record_every"), record_every, ">= 1");
-  require(check_every >= 1, key("check_every"), check_every, ">= 1");
-  require(max_steps_per_state >= 1, key("max_steps_per_state"), max_steps_per_state, ">= 1");
-  tol.validate();
+  check_range(PreparationParams::kPressure, pressure, "preparation.pressure");
+  check_range(kEvery, record_every, key("record_every"));
+  check_range(kEvery, check_every, key("check_every"));
+  check_range(kMaxStepsPerState, max_steps_per_state, key("max_steps_per_state"));
+  tol.validate(name);
+  const auto strictly_increasing_in = [&](const std::vector<double>& v, const char* k) {
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      check_range(kStrain, v[i], key(k));
+      require(i == 0 || v[i] > v[i - 1], key(k), v[i], "in increasing order");
+    }
+  };
   if (kind == StageKind::src) {
-    require(std::isfinite(gamma) && gamma > 0.0 && gamma <= 1.0, key("gamma"), gamma, "in (0, 1]");
-    require(std::isfinite(eps2_max) && eps2_max > -1.0 && eps2_max < 1.0, key("eps2_max"),
-            eps2_max, "in (-1, 1)");
+    check_range(kGamma, gamma, key("gamma"));
+    check_range(kStrain, eps2_max, key("eps2_max"));
+    strictly_increasing_in(creep_at, "creep_at");
+    strictly_increasing_in(snapshot_at, "snapshot_at");
   }
   if (kind == StageKind::sic || kind == StageKind::static_method) {
-    require(std::isfinite(dq) && dq != 0.0 && std::abs(dq) <= 1.0, key("dq"), dq,
-            "nonzero, in [-1, 1]");
-    require(std::isfinite(q_end) && q_end > -1.0 && q_end <= 100.0,
-            key(dq > 0 ? "q_max" : "q_min"), q_end, "in (-1, 100]");
+    require(kDq.contains(dq) && dq != 0.0, key("dq"), dq, "nonzero, " + kDq.requirement());
+    check_range(kQ, q_end(), key(dq > 0 ? "q_max" : "q_min"));
+    check_range(kSnapshotEvery, snapshot_every, key("snapshot_every"));
   }
-  if (kind == StageKind::sic) {
-    require(std::isfinite(max_strain_per_state) && max_strain_per_state > 0.0 &&
-                max_strain_per_state <= 1.0,
-            key("max_strain_per_state"), max_strain_per_state, "in (0, 1]");
+  if (kind == StageKind::src || kind == StageKind::sic || kind == StageKind::creep) {
+    check_range(kMaxStrainPerState, max_strain_per_state, key("max_strain_per_state"));
   }
   if (kind == StageKind::static_method) {
-    require(max_status_iterations >= 1, key("max_status_iterations"), max_status_iterations, ">= 1");
-    require(max_events >= 1, key("max_events"), max_events, ">= 1");
+    check_range(kMaxStatusIterations, max_status_iterations, key("max_status_iterations"));
+    check_range(kMaxEvents, max_events, key("max_events"));
   }
   if (kind == StageKind::perturb) {
-    require(std::isfinite(f0) && f0 >= 0.0 && f0 <= 1.0, key("f0"), f0, "in [0, 1]");
-    require(repeats >= 1, key("repeats"), repeats, ">= 1");
+    check_range(kF0, f0, key("f0"));
+    check_range(kRepeats, repeats, key("repeats"));
+    check_range(kSnapshotEvery, snapshot_every, key("snapshot_every"));
+    check_range(kSeed, seed, key("seed"));
   }
 }
 
@@ -252,7 +243,7 @@ class Runner {
       }
       case StageKind::sic:
       case StageKind::static_method: {
-        const double total = std::floor((s_.q_end - pr_.q_start) / s_.dq + 1e-9);
+        const double total = std::floor((s_.q_end() - pr_.q_start) / s_.dq + 1e-9);
         return total > 0.0 ? std::min(1.0, static_cast<double>(pr_.state) / total) : 1.0;
       }
       case StageKind::perturb:
@@ -386,7 +377,7 @@ StageStatus Runner::sic() {
     if (!pr_.in_state) {
       const double next = staircase_q(pr_.q_start, s_.dq, pr_.state + 1);
       const double slack = 1e-9 * std::abs(s_.dq);
-      if (s_.dq > 0.0 ? next > s_.q_end + slack : next < s_.q_end - slack) {
+      if (s_.dq > 0.0 ? next > s_.q_end() + slack : next < s_.q_end() - slack) {
         finish();
         return StageStatus::done;
       }
@@ -523,7 +514,7 @@ StageStatus Runner::static_method() {
   for (;;) {
     const double next = staircase_q(pr_.q_start, s_.dq, pr_.state + 1);
     const double slack = 1e-9 * std::abs(s_.dq);
-    if (s_.dq > 0.0 ? next > s_.q_end + slack : next < s_.q_end - slack) {
+    if (s_.dq > 0.0 ? next > s_.q_end() + slack : next < s_.q_end() - slack) {
       finish();
       return StageStatus::done;
     }
@@ -532,7 +523,7 @@ StageStatus Runner::static_method() {
     const double dsigma[2] = {0.0, s_.pressure * (next - pr_.q_target)};
     const double l2_before = sys_.cell().box(1);
     LoadStepOptions opt;
-    opt.events = s_.events;
+    opt.events = s_.status_changes == StatusChanges::events;
     opt.max_iterations = s_.max_status_iterations;
     opt.max_substeps = s_.max_events;
     const IncrementResult inc = static_load_step(sys_, dsigma, opt);

@@ -25,15 +25,39 @@ namespace grains {
 class System;
 
 enum class StageKind { src, sic, creep, perturb, static_method };
-const char* to_string(StageKind k);
+template <>
+struct EnumNames<StageKind> {
+  static constexpr std::array<std::pair<StageKind, std::string_view>, 5> values{
+      {{StageKind::src, "src"},
+       {StageKind::sic, "sic"},
+       {StageKind::creep, "creep"},
+       {StageKind::perturb, "perturb"},
+       {StageKind::static_method, "static"}}};
+};
+inline const char* to_string(StageKind k) { return to_name(k).data(); }
 
 // Control of the stresses in SIC (docs/model.md §7c): Cauchy (force / current face
 // length) or nominal (force / face length of the reference state).
 enum class StressMeasure { cauchy, nominal };
-const char* to_string(StressMeasure m);
+template <>
+struct EnumNames<StressMeasure> {
+  static constexpr std::array<std::pair<StressMeasure, std::string_view>, 2> values{
+      {{StressMeasure::cauchy, "cauchy"}, {StressMeasure::nominal, "nominal"}}};
+};
+inline const char* to_string(StressMeasure m) { return to_name(m).data(); }
+
+// Status changes of the static method within one increment: iterated over
+// the whole increment, or cut at each change and followed part by part.
+enum class StatusChanges { iterate, events };
+template <>
+struct EnumNames<StatusChanges> {
+  static constexpr std::array<std::pair<StatusChanges, std::string_view>, 2> values{
+      {{StatusChanges::events, "events"}, {StatusChanges::iterate, "iterate"}}};
+};
 
 struct Reference {
   double l1 = 1.0, l2 = 1.0;  // L_1^0, L_2^0
+  bool operator==(const Reference&) const = default;
 };
 
 struct Strains {
@@ -41,15 +65,20 @@ struct Strains {
 };
 Strains strains(double l1, double l2, const Reference& ref);
 
+// One [[stage]] of a study (io/config.cpp binds its keys here; tol_force,
+// tol_torque, tol_stress are tol). Which fields a kind reads is in the key
+// table's kinds column (docs/config.md).
 struct StageSpec {
   StageKind kind = StageKind::src;
-  double pressure = 1.0;              // P: sigma_1 held at P; force unit aP
+  // P: sigma_1 held at P; force unit aP. Not a stage key: the study's
+  // preparation.pressure (set by io::stage_spec).
+  double pressure = 1.0;
   std::uint64_t record_every = 1000;  // steps between series rows (all kinds)
   std::uint64_t check_every = 100;    // steps between equilibrium checks
-  EquilibriumTolerances tol;
   // States (SIC steps, creep episodes, perturbation repeats) that are not in
   // equilibrium after this many steps stop the stage with a diagnosis.
   std::uint64_t max_steps_per_state = 10'000'000;
+  EquilibriumTolerances tol;
   // src
   double gamma = 1e-3;                // d eps_2/dt in units of 1/tau, tau = sqrt(m/P)
   double eps2_max = 0.03;
@@ -58,25 +87,47 @@ struct StageSpec {
   std::vector<double> snapshot_at;    // eps_2 values of snapshots
   // sic
   double dq = 0.01;                   // negative: unloading
-  double q_end = 0.5;                 // q_max (dq > 0) or q_min (dq < 0)
+  double q_max = 0.5;                 // last target of a loading stage (dq > 0)
+  double q_min = 0.0;                 // last target of an unloading stage (dq < 0)
   StressMeasure stress_measure = StressMeasure::cauchy;
   // A SIC state or a creep episode whose strain increment exceeds this is
   // flowing: the sample fails under that load, and the stage ends with
   // progress.no_equilibrium set (for creep: the regime of creep that goes on).
   double max_strain_per_state = 0.05;
   std::uint64_t snapshot_every = 0;   // states (sic) or repeats (perturb); 0: none
-  // static (docs/model.md §8; uses dq, q_end, snapshot_every, tol): status iterations
-  // allowed per part, parts (status changes) per increment, and whether the
-  // loss of positive definiteness of the symmetric part ends the range
+  // static (docs/model.md §8; uses dq, q_max/q_min, snapshot_every, tol):
+  // status iterations allowed per part, parts (status changes) per
+  // increment, how status changes are followed, and whether the loss of
+  // positive definiteness of the symmetric part ends the range
   int max_status_iterations = 20;
   int max_events = 500;
+  StatusChanges status_changes = StatusChanges::iterate;
   bool require_positive = false;
-  bool events = false;  // cut each increment at its status changes (false: iterate them)
   // perturb
   double f0 = 2.5e-3;                 // force components uniform in [-f0, f0] aP
   std::uint64_t repeats = 10;
   std::uint64_t seed = 1;
-  void validate(const std::string& name) const;  // name: "stage.2" for messages
+
+  // The last target q of a SIC or static staircase.
+  double q_end() const { return dq > 0 ? q_max : q_min; }
+
+  static constexpr IntRange kEvery{1, 1'000'000'000};  // record_every, check_every
+  static constexpr IntRange kMaxStepsPerState{1, 1'000'000'000'000};
+  static constexpr RealRange kGamma = open_closed(0.0, 1.0);
+  static constexpr RealRange kStrain = open(-1.0, 1.0);  // eps2_max, creep_at, snapshot_at
+  static constexpr RealRange kDq = closed(-1.0, 1.0);    // and nonzero
+  static constexpr RealRange kQ = open_closed(-1.0, 100.0);  // q_max, q_min
+  static constexpr RealRange kMaxStrainPerState = open_closed(0.0, 1.0);
+  static constexpr IntRange kSnapshotEvery{0, 1'000'000'000'000};
+  static constexpr IntRange kMaxStatusIterations{1, 10000};
+  static constexpr IntRange kMaxEvents{1, 1000000};
+  static constexpr RealRange kF0 = closed(0.0, 1.0);
+  static constexpr IntRange kRepeats{1, 1'000'000'000};
+  static constexpr IntRange kSeed = at_least(0);
+
+  // Every field the kind reads, in range; name: "stage.2" for messages.
+  void validate(const std::string& name) const;
+  bool operator==(const StageSpec&) const = default;
 };
 
 // Everything a stage needs to continue after an interruption.
@@ -105,6 +156,7 @@ struct StageProgress {
   // static: the end of the stability range, its reason, the last increment's |Δeps_2|
   std::string range_end;
   double last_deps2 = 0.0;
+  bool operator==(const StageProgress&) const = default;
 };
 
 // Diagnostics of one static increment, reported with its state.

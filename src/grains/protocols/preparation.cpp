@@ -13,21 +13,29 @@
 namespace grains {
 
 void PreparationParams::validate() const {
-  require(std::isfinite(pressure) && pressure > 0.0, "preparation.pressure", pressure, "> 0");
-  require(std::isfinite(mu_prep) && mu_prep >= 0.0, "preparation.mu", mu_prep, ">= 0");
-  require(std::isfinite(mu_test) && mu_test >= 0.0, "contact.mu", mu_test, ">= 0");
-  tol.validate();
-  require(max_steps >= 1, "preparation.max_steps", max_steps, ">= 1");
-  require(check_every >= 1, "preparation.check_every", check_every, ">= 1");
-  require(record_every >= 1, "preparation.record_every", record_every, ">= 1");
+  check_range(kPressure, pressure, "preparation.pressure");
+  check_range(kMu, mu_prep, "preparation.mu");
+  check_range(kMu, mu_test, "contact.mu");
+  tol.validate("preparation");
+  check_range(kMaxSteps, max_steps, "preparation.max_steps");
+  check_range(kEvery, check_every, "preparation.check_every");
+  check_range(kEvery, record_every, "preparation.record_every");
 }
 
 std::string describe_flags(unsigned flags) {
   std::string s;
   auto add = [&s](const char* t) { s += s.empty() ? t : std::string("; ") + t; };
   if (flags & kFlagNonFinite) add("a force, velocity or cell length became NaN or infinite");
-  if (flags & kFlagOverlap) add("an overlap exceeded integration.max_overlap of the smaller radius (time step too large or stiffness too low for the load)");
+  if (flags & kFlagOverlap) {
+    add("an overlap exceeded max_overlap (IntegrationParams, 0.5 by default) of the smaller radius: "
+        "the time step is too large or the stiffness too low for the load (lower "
+        "integration.dt_factor, or raise contact.kappa)");
+  }
   if (flags & kFlagCellTooSmall) add("a cell side shrank below twice the neighbour cutoff 2 (2 R_max + skin)");
+  if (flags & kFlagWallOutside) {
+    add("a wall came within a neighbour cutoff of its container's edge (the sample expanded far "
+        "beyond its initial box: a wall was pushed out, check the stresses and cell.wall_mass_factor)");
+  }
   return s;
 }
 

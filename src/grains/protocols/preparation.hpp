@@ -15,15 +15,22 @@ namespace grains {
 
 class System;
 
+// The study file's [preparation] (io/config.cpp binds its keys here; mu is
+// mu_prep, the tolerances tol_force, tol_torque, tol_stress).
 struct PreparationParams {
   double pressure = 1.0;   // P
   double mu_prep = 0.15;   // friction during the compression
-  double mu_test = 0.5;    // friction set at the end
+  double mu_test = ContactParams{}.mu;  // friction set at the end: the study's contact.mu
   EquilibriumTolerances tol;
   std::uint64_t max_steps = 20'000'000;
   std::uint64_t check_every = 200;   // steps between equilibrium checks
   std::uint64_t record_every = 2000; // steps between recorded measurements
+  static constexpr RealRange kPressure = open_closed(0.0, 1e6);
+  static constexpr RealRange kMu = ContactParams::kMu;  // mu_prep and mu_test
+  static constexpr IntRange kMaxSteps{1, 1'000'000'000'000};
+  static constexpr IntRange kEvery{1, 1'000'000'000};  // check_every, record_every
   void validate() const;
+  bool operator==(const PreparationParams&) const = default;
 };
 
 struct PreparationResult {
@@ -39,6 +46,7 @@ struct PreparationProgress {
   bool started = false;     // controls and mu_prep set, first record made
   std::uint64_t steps = 0;  // steps made
   bool test_mu = false;     // mu_test in force (after the first equilibrium)
+  bool operator==(const PreparationProgress&) const = default;
 };
 
 // Called with every recorded measurement (and the final one); the flag says

@@ -6,7 +6,6 @@
 
 #include <cmath>
 #include <cstdlib>
-#include <functional>
 #include <sstream>
 #include <unordered_map>
 #include <unordered_set>
@@ -153,6 +152,339 @@ CoulombCheck coulomb_check(bool sliding, double ft0, double ft_ref, double slip,
   return r;
 }
 
+// Status changes this early in the increment count as at its start ...
+constexpr double kImmediate = 1e-9;
+// ... and so do those within rounding of the lengths (a gap or an overlap
+// below 1e-12 (R_i + R_j), a tangential force that close to the cone): the
+// fraction just past it could not move the geometry across it.
+constexpr double kNear = 1e-12;
+
+// A contact whose status has changed and changed back is left in the status
+// it has then: its two statuses contradict each other (the network's
+// stiffness against its slip or its opening is negative), typically at a
+// weak contact. The state reached keeps the difference (a tangential force
+// the System projects onto the cone, a small overlap or gap) as an
+// imbalance, which the caller measures against the equilibrium criterion.
+// Keys: a pair's index in the pair list, or wall_key.
+class StatusFlips {
+ public:
+  explicit StatusFlips(std::size_t& frozen) : frozen_(frozen) {}
+  bool frozen(std::uint32_t key) const {
+    const auto f = flips_.find(key);
+    return f != flips_.end() && f->second >= kMaxFlips;
+  }
+  void flip(std::uint32_t key) {
+    if (++flips_[key] == kMaxFlips) ++frozen_;
+  }
+
+ private:
+  static constexpr int kMaxFlips = 2;
+  std::unordered_map<std::uint32_t, int> flips_;
+  std::size_t& frozen_;  // contacts frozen so far
+};
+
+// A wall contact's key (above the pair indices).
+std::uint32_t wall_key(const StaticWallContact& c) {
+  return 0x80000000u + 4u * c.k + static_cast<std::uint32_t>(c.w);
+}
+
+// A grain whose every contact slides has no rotational stiffness (a zero
+// column), and its torque balance, a condition on the normal forces alone,
+// cannot hold in general: one contact must stick. Its contacts are tried in
+// turn, the most loaded first, as long as the checks send them back.
+struct Sticking {
+  std::unordered_set<std::uint32_t> stuck;  // pairs made to stick
+  std::size_t spinning;                     // a grain none of whose contacts can stick
+  explicit Sticking(std::size_t grains) : spinning(grains) {}
+  // Makes one more contact stick at each grain whose contacts all slide;
+  // counts them in to_elastic.
+  void apply(StaticNetwork& net, std::size_t& to_elastic);
+};
+
+void Sticking::apply(StaticNetwork& net, std::size_t& to_elastic) {
+  std::vector<std::uint32_t> contacts_of(net.grains, 0), sliding_of(net.grains, 0);
+  for (const StaticContact& c : net.contacts) {
+    ++contacts_of[c.i];
+    ++contacts_of[c.j];
+    sliding_of[c.i] += c.sliding;
+    sliding_of[c.j] += c.sliding;
+  }
+  for (const StaticWallContact& c : net.wall_contacts) {  // (wall contacts never stick here)
+    ++contacts_of[c.k];
+    sliding_of[c.k] += c.sliding;
+  }
+  const auto overlap = [](const StaticContact& c) { return c.ri + c.rj - std::sqrt(dot(c.r0, c.r0)); };
+  for (std::size_t k = 0; k < net.grains; ++k) {
+    if (contacts_of[k] == 0 || sliding_of[k] < contacts_of[k]) continue;
+    StaticContact* pick = nullptr;
+    for (StaticContact& c : net.contacts) {
+      if ((c.i != k && c.j != k) || stuck.count(c.pair)) continue;
+      if (!pick || overlap(c) > overlap(*pick)) pick = &c;
+    }
+    if (pick == nullptr) {
+      spinning = k;
+      continue;
+    }
+    stuck.insert(pick->pair);
+    pick->sliding = false;
+    pick->ft0 = pick->sliding_start ? std::copysign(net.mu * net.kn * overlap(*pick), pick->ft_start)
+                                    : pick->ft_start;
+    ++to_elastic;
+  }
+}
+
+// The right-hand side on the kept rows, from R(0) + J dq − A dσ = 0: −R(0),
+// less the external force increments (not on a rattler: it cannot carry a
+// force, its rows stay decoupled), plus the prescribed stress increments.
+Eigen::VectorXd load_vector(const StaticNetwork& net, const Reduced& red, const double delta_sigma[2],
+                            const std::vector<double>* dforce) {
+  const std::vector<Eigen::Index>& keep_index = red.keep;
+  const std::size_t dim = net.dofs();
+  const std::vector<double> r0 = network_forces(net, std::vector<double>(dim, 0.0));
+  Eigen::VectorXd rhs(red.m);
+  for (std::size_t d = 0; d < dim; ++d) {
+    if (keep_index[d] >= 0) rhs(keep_index[d]) = -r0[d];
+  }
+  for (std::size_t k = 0; dforce && k < net.grains; ++k) {
+    if (net.rattler[k]) continue;
+    for (int a = 0; a < 2; ++a) {
+      if (keep_index[3 * k + a] >= 0) rhs(keep_index[3 * k + a]) -= (*dforce)[2 * k + a];
+    }
+  }
+  for (int a = 0; a < 2; ++a) {
+    if (net.cell_dof[a]) rhs(keep_index[net.cell_index(a)]) += net.area * delta_sigma[a];
+  }
+  for (int w = 0; w < 4; ++w) {  // R_w holds + sg sigma_w face
+    if (net.wall_dof[w]) {
+      rhs(keep_index[net.wall_index(w)]) -= wall_sign(w) * net.wall_face(w) * delta_sigma[wall_axis(w)];
+    }
+  }
+  return rhs;
+}
+
+// Why a solve failed.
+std::string solve_failure(bool spinning, StaticSolver::Result solved) {
+  return spinning ? "the stiffness matrix is singular: a grain slides at every contact and "
+                    "none can stick (it spins freely: a local mechanism)"
+         : solved == StaticSolver::Result::singular
+             ? "the stiffness matrix is singular: the network is not stable under this load"
+             : "the solve failed: the network is not stable under this load";
+}
+
+// The status changes counted in res: opened, closed, to sliding, to elastic.
+struct ChangeCounts {
+  std::size_t opened = 0, closed = 0, to_sliding = 0, to_elastic = 0;
+  explicit ChangeCounts(const IncrementResult& res)
+      : opened(res.opened), closed(res.closed), to_sliding(res.to_sliding), to_elastic(res.to_elastic) {}
+  // The changes made since (as a message).
+  std::string since(const IncrementResult& res) const {
+    std::ostringstream os;
+    os << res.opened - opened << " opened, " << res.closed - closed << " closed, "
+       << res.to_sliding - to_sliding << " to sliding, " << res.to_elastic - to_elastic << " to elastic";
+    return os.str();
+  }
+};
+
+// The status checks after a solve, with the trial forces and the gaps of its
+// increments res.dq: the changes are made in net (statuses, contacts opened
+// and closed) and counted in res; with events, the first gradual change is
+// noted instead (first_event, first_kind).
+struct StatusChecks {
+  StaticNetwork& net;
+  IncrementResult& res;
+  StatusFlips& flips;
+  bool events;
+  double eps[2] = {0.0, 0.0};  // the cell's strain increments
+  bool changed = false;
+  double first_event = 1.0;
+  IncrementResult::Event first_kind = IncrementResult::Event::none;
+
+  StatusChecks(StaticNetwork& n, IncrementResult& r, StatusFlips& f, bool ev)
+      : net(n), res(r), flips(f), events(ev) {
+    for (int a = 0; a < 2; ++a) {
+      if (net.cell_dof[a]) eps[a] = res.dq[net.cell_index(a)];
+    }
+  }
+  void pairs() {
+    std::vector<StaticContact> kept, opened;
+    kept.reserve(net.contacts.size());
+    check_contacts(kept, opened);
+    std::vector<StaticContact> apart = check_gaps(kept);
+    apart.insert(apart.end(), opened.begin(), opened.end());
+    net.gaps.swap(apart);
+    net.contacts.swap(kept);
+  }
+  void walls() {
+    std::vector<StaticWallContact> kept, opened;
+    check_wall_contacts(kept, opened);
+    std::vector<StaticWallContact> apart = check_wall_gaps(kept);
+    apart.insert(apart.end(), opened.begin(), opened.end());
+    net.wall_contacts.swap(kept);
+    net.wall_gaps.swap(apart);
+  }
+
+ private:
+  void note_event(double a, IncrementResult::Event kind) {
+    if (a < first_event) {
+      first_event = a;
+      first_kind = kind;
+    }
+  }
+  // The outcome of coulomb_check on a contact (pair or wall) with key; a
+  // frozen one is left as it is (the System projects it onto its cone).
+  template <class Contact>
+  void coulomb(Contact& c, std::uint32_t key, const CoulombCheck& cc, double ft_ref) {
+    if (cc.outcome == Coulomb::event) {
+      note_event(cc.fraction, IncrementResult::Event::to_sliding);
+    } else if (cc.outcome != Coulomb::keep && !flips.frozen(key)) {
+      flips.flip(key);
+      c.sliding = cc.outcome == Coulomb::to_sliding;
+      c.ft0 = c.sliding ? cc.sign * std::max(std::abs(c.ft0), 1.0) : ft_ref;
+      ++(c.sliding ? res.to_sliding : res.to_elastic);
+      changed = true;
+    }
+  }
+  void check_contacts(std::vector<StaticContact>& kept, std::vector<StaticContact>& opened);
+  std::vector<StaticContact> check_gaps(std::vector<StaticContact>& kept);
+  void check_wall_contacts(std::vector<StaticWallContact>& kept, std::vector<StaticWallContact>& opened);
+  std::vector<StaticWallContact> check_wall_gaps(std::vector<StaticWallContact>& kept);
+};
+
+// The grain-grain contacts: kept (with their new statuses), or opened.
+void StatusChecks::check_contacts(std::vector<StaticContact>& kept, std::vector<StaticContact>& opened) {
+  const bool cp = net.lever == LeverArm::contact_point;
+  for (StaticContact c : net.contacts) {
+    const std::uint32_t i = c.i, j = c.j;
+    const Vec2 delta{res.dq[3 * j] - res.dq[3 * i] + eps[0] * c.r0.x,
+                     res.dq[3 * j + 1] - res.dq[3 * i + 1] + eps[1] * c.r0.y};
+    const Vec2 r = c.r0 + delta;
+    const double d = std::sqrt(dot(r, r));
+    const double h = c.ri + c.rj - d;
+    const double h0 = c.ri + c.rj - std::sqrt(dot(c.r0, c.r0));
+    if (h <= 0.0 && events && h0 > kNear * (c.ri + c.rj) && h0 / (h0 - h) > kImmediate) {
+      note_event(h0 / (h0 - h), IncrementResult::Event::opening);  // opens part-way
+      kept.push_back(c);
+      continue;
+    }
+    if (h <= 0.0 && !flips.frozen(c.pair)) {  // the contact opens
+      flips.flip(c.pair);
+      ++res.opened;
+      changed = true;
+      c.ft0 = 0.0;
+      c.sliding = false;
+      opened.push_back(c);
+      continue;
+    }
+    const Vec2 n = (1.0 / d) * r;
+    const double li = cp ? c.ri - 0.5 * h : c.ri, lj = cp ? c.rj - 0.5 * h : c.rj;
+    const double slip = dot(delta, perp(n)) - (li * res.dq[3 * i + 2] + lj * res.dq[3 * j + 2]);
+    // The elastic trial from the state: F_T there (on its cone if it slid).
+    const double ft_ref =
+        c.sliding_start ? std::copysign(net.mu * net.kn * h0, c.ft_start) : c.ft_start;
+    coulomb(c, c.pair,
+            coulomb_check(c.sliding, c.ft0, ft_ref, slip, net.mu, net.kn, net.kt, h0, h, c.ri + c.rj,
+                          events, kImmediate, kNear),
+            ft_ref);
+    kept.push_back(c);
+  }
+}
+
+// Gaps the increment would close become new (elastic, unloaded) contacts
+// (added to kept); returns those still apart.
+std::vector<StaticContact> StatusChecks::check_gaps(std::vector<StaticContact>& kept) {
+  std::vector<StaticContact> still_apart;
+  for (const StaticContact& c : net.gaps) {
+    if (net.rattler[c.i] || net.rattler[c.j]) {  // a rattler is pushed, not loaded
+      still_apart.push_back(c);
+      continue;
+    }
+    const Vec2 delta{res.dq[3 * c.j] - res.dq[3 * c.i] + eps[0] * c.r0.x,
+                     res.dq[3 * c.j + 1] - res.dq[3 * c.i + 1] + eps[1] * c.r0.y};
+    const Vec2 r = c.r0 + delta;
+    const double rs = c.ri + c.rj;
+    if (dot(r, r) < rs * rs && events) {
+      const double g0 = std::sqrt(dot(c.r0, c.r0)) - rs, g1 = std::sqrt(dot(r, r)) - rs;
+      const double a = g0 / (g0 - g1);
+      if (a > kImmediate && g0 > kNear * rs) {
+        note_event(a, IncrementResult::Event::closing);
+        still_apart.push_back(c);
+        continue;
+      }
+    }
+    if (dot(r, r) < rs * rs && !flips.frozen(c.pair)) {
+      flips.flip(c.pair);
+      kept.push_back(c);
+      ++res.closed;
+      changed = true;
+    } else {
+      still_apart.push_back(c);
+    }
+  }
+  return still_apart;
+}
+
+// The same checks for the grain-wall contacts ...
+void StatusChecks::check_wall_contacts(std::vector<StaticWallContact>& kept,
+                                       std::vector<StaticWallContact>& opened) {
+  for (StaticWallContact c : net.wall_contacts) {
+    const WallMotion wm = wall_motion(net, c, res.dq);
+    const double h0 = c.r - c.d0, h = wm.h;
+    if (h <= 0.0 && events && h0 > kNear * c.r && h0 / (h0 - h) > kImmediate) {
+      note_event(h0 / (h0 - h), IncrementResult::Event::opening);
+      kept.push_back(c);
+      continue;
+    }
+    if (h <= 0.0 && !flips.frozen(wall_key(c))) {
+      flips.flip(wall_key(c));
+      ++res.opened;
+      changed = true;
+      c.ft0 = 0.0;
+      c.sliding = net.wall_mu == 0.0;
+      opened.push_back(c);
+      continue;
+    }
+    if (net.wall_mu > 0.0) {
+      const double ft_ref =
+          c.sliding_start ? std::copysign(net.wall_mu * net.kn * h0, c.ft_start) : c.ft_start;
+      coulomb(c, wall_key(c),
+              coulomb_check(c.sliding, c.ft0, ft_ref, wm.slip, net.wall_mu, net.kn, net.kt, h0, h, c.r,
+                            events, kImmediate, kNear),
+              ft_ref);
+    }
+    kept.push_back(c);
+  }
+}
+
+// ... and for the grains near a wall (a new contact is added to kept);
+// returns those still apart.
+std::vector<StaticWallContact> StatusChecks::check_wall_gaps(std::vector<StaticWallContact>& kept) {
+  std::vector<StaticWallContact> apart;
+  for (StaticWallContact c : net.wall_gaps) {
+    const WallMotion wm = wall_motion(net, c, res.dq);
+    if (net.rattler[c.k] || wm.h <= 0.0) {
+      apart.push_back(c);
+      continue;
+    }
+    const double g0 = c.d0 - c.r, g1 = -wm.h;
+    if (events && g0 > kNear * c.r && g0 / (g0 - g1) > kImmediate) {
+      note_event(g0 / (g0 - g1), IncrementResult::Event::closing);
+      apart.push_back(c);
+      continue;
+    }
+    if (flips.frozen(wall_key(c))) {
+      apart.push_back(c);
+      continue;
+    }
+    flips.flip(wall_key(c));
+    c.ft0 = c.ft_start = 0.0;
+    c.sliding = c.sliding_start = net.wall_mu == 0.0;
+    kept.push_back(c);
+    ++res.closed;
+    changed = true;
+  }
+  return apart;
+}
+
 }  // namespace
 
 Stability stability_of(const StaticNetwork& network) {
@@ -194,292 +526,46 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
   IncrementResult res;
   StaticSolver own;
   StaticSolver& solver = shared ? *shared : own;
-  constexpr double kImmediate = 1e-9;  // a change this early counts as at the start
-  // ... and so does one within rounding of the lengths (a gap or an overlap
-  // below 1e-12 (R_i + R_j), a tangential force that close to the cone): the
-  // fraction just past it could not move the geometry across it.
-  constexpr double kNear = 1e-12;
-  std::function<std::string()> last_changes = [] { return std::string(); };
-  std::unordered_set<std::uint32_t> stuck;  // pairs made to stick (all-sliding grains)
-  // A contact whose status has changed and changed back is left in the status
-  // it has then: its two statuses contradict each other (the network's
-  // stiffness against its slip or its opening is negative), typically at a
-  // weak contact. The state reached keeps the difference (a tangential force
-  // the System projects onto the cone, a small overlap or gap) as an
-  // imbalance, which the caller measures against the equilibrium criterion.
-  constexpr int kMaxFlips = 2;
-  std::unordered_map<std::uint32_t, int> flips;
-  const auto frozen_key = [&](std::uint32_t key) {
-    const auto f = flips.find(key);
-    return f != flips.end() && f->second >= kMaxFlips;
-  };
-  const auto flip_key = [&](std::uint32_t key) {
-    if (++flips[key] == kMaxFlips) ++res.frozen;
-  };
-  const auto frozen = [&](const StaticContact& c) { return frozen_key(c.pair); };
-  const auto flip = [&](const StaticContact& c) { flip_key(c.pair); };
-  // (wall contacts: keys above the pair indices)
-  const auto wall_key = [](const StaticWallContact& c) {
-    return 0x80000000u + 4u * c.k + static_cast<std::uint32_t>(c.w);
-  };
-  std::size_t spinning = net.grains;        // a grain none of whose contacts can stick
+  StatusFlips flips(res.frozen);
+  Sticking sticking(net.grains);
+  std::string last_changes;  // of the last solve's checks
   for (int it = 0; it < max_iterations; ++it) {
     res.iterations = it + 1;
     // A rattler's contacts carry no force at equilibrium: they leave the
     // network (apply_increment moves rattlers off their overlaps).
     remove_rattlers(net);
-    const std::vector<std::uint8_t>& rattler = net.rattler;
-    // A grain whose every contact slides has no rotational stiffness (a zero
-    // column), and its torque balance, a condition on the normal forces alone,
-    // cannot hold in general: one contact must stick. Try its contacts in
-    // turn, the most loaded first, as long as the checks send them back.
-    std::vector<std::uint32_t> contacts_of(net.grains, 0), sliding_of(net.grains, 0);
-    for (const StaticContact& c : net.contacts) {
-      ++contacts_of[c.i];
-      ++contacts_of[c.j];
-      sliding_of[c.i] += c.sliding;
-      sliding_of[c.j] += c.sliding;
-    }
-    for (const StaticWallContact& c : net.wall_contacts) {  // (wall contacts never stick here)
-      ++contacts_of[c.k];
-      sliding_of[c.k] += c.sliding;
-    }
-    for (std::size_t k = 0; k < net.grains; ++k) {
-      if (contacts_of[k] == 0 || sliding_of[k] < contacts_of[k]) continue;
-      StaticContact* pick = nullptr;
-      const auto overlap = [](const StaticContact& c) {
-        return c.ri + c.rj - std::sqrt(dot(c.r0, c.r0));
-      };
-      for (StaticContact& c : net.contacts) {
-        if ((c.i != k && c.j != k) || stuck.count(c.pair)) continue;
-        if (!pick || overlap(c) > overlap(*pick)) pick = &c;
-      }
-      if (pick == nullptr) {
-        spinning = k;
-        continue;
-      }
-      stuck.insert(pick->pair);
-      pick->sliding = false;
-      pick->ft0 = pick->sliding_start ? std::copysign(net.mu * net.kn * overlap(*pick), pick->ft_start)
-                                      : pick->ft_start;
-      ++res.to_elastic;
-    }
+    sticking.apply(net, res.to_elastic);
     const Reduced red = reduced(net);
-    const std::vector<Eigen::Index>& keep_index = red.keep;
-    const Eigen::Index m = red.m, mg = red.mg;
-    const Eigen::SparseMatrix<double>& K = red.K;
-    const std::size_t dim = net.dofs();
-    // R(0) + J dq - A d(sigma) = 0 on the kept rows.
-    const std::vector<double> r0 = network_forces(net, std::vector<double>(dim, 0.0));
-    Eigen::VectorXd rhs(m);
-    for (std::size_t d = 0; d < dim; ++d) {
-      if (keep_index[d] >= 0) rhs(keep_index[d]) = -r0[d];
-    }
-    // (a rattler cannot carry a force: its rows stay decoupled)
-    for (std::size_t k = 0; dforce && k < net.grains; ++k) {
-      if (rattler[k]) continue;
-      for (int a = 0; a < 2; ++a) {
-        if (keep_index[3 * k + a] >= 0) rhs(keep_index[3 * k + a]) -= (*dforce)[2 * k + a];
-      }
-    }
-    for (int a = 0; a < 2; ++a) {
-      if (net.cell_dof[a]) rhs(keep_index[net.cell_index(a)]) += net.area * delta_sigma[a];
-    }
-    for (int w = 0; w < 4; ++w) {  // R_w holds + sg sigma_w face
-      if (net.wall_dof[w]) {
-        rhs(keep_index[net.wall_index(w)]) -= wall_sign(w) * net.wall_face(w) * delta_sigma[wall_axis(w)];
-      }
-    }
-    Eigen::VectorXd x(m);
-    const StaticSolver::Result solved = solver.solve(K, mg, red.pinned, rhs, x);
+    const Eigen::VectorXd rhs = load_vector(net, red, delta_sigma, dforce);
+    Eigen::VectorXd x(red.m);
+    const StaticSolver::Result solved = solver.solve(red.K, red.mg, red.pinned, rhs, x);
     if (solved != StaticSolver::Result::solved) {
       res.singular = true;
-      res.message = spinning < net.grains
-                        ? "the stiffness matrix is singular: a grain slides at every contact and "
-                          "none can stick (it spins freely: a local mechanism)"
-                        : solved == StaticSolver::Result::singular
-                              ? "the stiffness matrix is singular: the network is not stable under this load"
-                              : "the solve failed: the network is not stable under this load";
+      res.message = solve_failure(sticking.spinning < net.grains, solved);
       return res;
     }
+    const std::size_t dim = net.dofs();
     res.dq.assign(dim, 0.0);
     for (std::size_t d = 0; d < dim; ++d) {
-      if (keep_index[d] >= 0) res.dq[d] = x(keep_index[d]);
+      if (red.keep[d] >= 0) res.dq[d] = x(red.keep[d]);
     }
-    // Status checks with the trial forces of the increment.
-    const bool cp = net.lever == LeverArm::contact_point;
-    double eps[2] = {0.0, 0.0};
-    for (int a = 0; a < 2; ++a) {
-      if (net.cell_dof[a]) eps[a] = res.dq[net.cell_index(a)];
-    }
-    bool changed = false;
-    const std::size_t before[4] = {res.opened, res.closed, res.to_sliding, res.to_elastic};
-    last_changes = [&] {
-      std::ostringstream os;
-      os << res.opened - before[0] << " opened, " << res.closed - before[1] << " closed, "
-         << res.to_sliding - before[2] << " to sliding, " << res.to_elastic - before[3]
-         << " to elastic";
-      return os.str();
-    };
-    double first_event = 1.0;
-    IncrementResult::Event first_kind = IncrementResult::Event::none;
-    const auto note_event = [&](double a, IncrementResult::Event kind) {
-      if (a < first_event) {
-        first_event = a;
-        first_kind = kind;
-      }
-    };
-    std::vector<StaticContact> kept;
-    kept.reserve(net.contacts.size());
-    std::vector<StaticContact> opened_now;
-    for (StaticContact c : net.contacts) {
-      const std::uint32_t i = c.i, j = c.j;
-      const Vec2 delta{res.dq[3 * j] - res.dq[3 * i] + eps[0] * c.r0.x,
-                       res.dq[3 * j + 1] - res.dq[3 * i + 1] + eps[1] * c.r0.y};
-      const Vec2 r = c.r0 + delta;
-      const double d = std::sqrt(dot(r, r));
-      const double h = c.ri + c.rj - d;
-      const double h0 = c.ri + c.rj - std::sqrt(dot(c.r0, c.r0));
-      if (h <= 0.0 && events && h0 > kNear * (c.ri + c.rj) && h0 / (h0 - h) > kImmediate) {
-        note_event(h0 / (h0 - h), IncrementResult::Event::opening);  // opens part-way
-        kept.push_back(c);
-        continue;
-      }
-      if (h <= 0.0 && !frozen(c)) {  // the contact opens
-        flip(c);
-        ++res.opened;
-        changed = true;
-        c.ft0 = 0.0;
-        c.sliding = false;
-        opened_now.push_back(c);
-        continue;
-      }
-      const Vec2 n = (1.0 / d) * r;
-      const double li = cp ? c.ri - 0.5 * h : c.ri, lj = cp ? c.rj - 0.5 * h : c.rj;
-      const double slip = dot(delta, perp(n)) - (li * res.dq[3 * i + 2] + lj * res.dq[3 * j + 2]);
-      // The elastic trial from the state: F_T there (on its cone if it slid).
-      const double ft_ref =
-          c.sliding_start ? std::copysign(net.mu * net.kn * h0, c.ft_start) : c.ft_start;
-      const CoulombCheck cc = coulomb_check(c.sliding, c.ft0, ft_ref, slip, net.mu, net.kn, net.kt,
-                                            h0, h, c.ri + c.rj, events, kImmediate, kNear);
-      if (cc.outcome == Coulomb::event) {
-        note_event(cc.fraction, IncrementResult::Event::to_sliding);
-      } else if (cc.outcome != Coulomb::keep && !frozen(c)) {
-        // (a frozen one is left as it is: the System projects it onto its cone)
-        flip(c);
-        c.sliding = cc.outcome == Coulomb::to_sliding;
-        c.ft0 = c.sliding ? cc.sign * std::max(std::abs(c.ft0), 1.0) : ft_ref;
-        ++(c.sliding ? res.to_sliding : res.to_elastic);
-        changed = true;
-      }
-      kept.push_back(c);
-    }
-    // Gaps the increment would close become new (elastic, unloaded) contacts.
-    std::vector<StaticContact> still_apart;
-    for (const StaticContact& c : net.gaps) {
-      if (rattler[c.i] || rattler[c.j]) {  // a rattler is pushed, not loaded
-        still_apart.push_back(c);
-        continue;
-      }
-      const Vec2 delta{res.dq[3 * c.j] - res.dq[3 * c.i] + eps[0] * c.r0.x,
-                       res.dq[3 * c.j + 1] - res.dq[3 * c.i + 1] + eps[1] * c.r0.y};
-      const Vec2 r = c.r0 + delta;
-      const double rs = c.ri + c.rj;
-      if (dot(r, r) < rs * rs && events) {
-        const double g0 = std::sqrt(dot(c.r0, c.r0)) - rs, g1 = std::sqrt(dot(r, r)) - rs;
-        const double a = g0 / (g0 - g1);
-        if (a > kImmediate && g0 > kNear * rs) {
-          note_event(a, IncrementResult::Event::closing);
-          still_apart.push_back(c);
-          continue;
-        }
-      }
-      if (dot(r, r) < rs * rs && !frozen(c)) {
-        flip(c);
-        kept.push_back(c);
-        ++res.closed;
-        changed = true;
-      } else {
-        still_apart.push_back(c);
-      }
-    }
-    still_apart.insert(still_apart.end(), opened_now.begin(), opened_now.end());
-    net.gaps.swap(still_apart);
-    net.contacts.swap(kept);
-    // The same checks for the grain-wall contacts and the grains near a wall.
-    std::vector<StaticWallContact> wall_kept, wall_apart, wall_opened;
-    for (StaticWallContact c : net.wall_contacts) {
-      const WallMotion wm = wall_motion(net, c, res.dq);
-      const double h0 = c.r - c.d0, h = wm.h;
-      if (h <= 0.0 && events && h0 > kNear * c.r && h0 / (h0 - h) > kImmediate) {
-        note_event(h0 / (h0 - h), IncrementResult::Event::opening);
-        wall_kept.push_back(c);
-        continue;
-      }
-      if (h <= 0.0 && !frozen_key(wall_key(c))) {
-        flip_key(wall_key(c));
-        ++res.opened;
-        changed = true;
-        c.ft0 = 0.0;
-        c.sliding = net.wall_mu == 0.0;
-        wall_opened.push_back(c);
-        continue;
-      }
-      if (net.wall_mu > 0.0) {
-        const double ft_ref =
-            c.sliding_start ? std::copysign(net.wall_mu * net.kn * h0, c.ft_start) : c.ft_start;
-        const CoulombCheck cc = coulomb_check(c.sliding, c.ft0, ft_ref, wm.slip, net.wall_mu, net.kn,
-                                              net.kt, h0, h, c.r, events, kImmediate, kNear);
-        if (cc.outcome == Coulomb::event) {
-          note_event(cc.fraction, IncrementResult::Event::to_sliding);
-        } else if (cc.outcome != Coulomb::keep && !frozen_key(wall_key(c))) {
-          flip_key(wall_key(c));
-          c.sliding = cc.outcome == Coulomb::to_sliding;
-          c.ft0 = c.sliding ? cc.sign * std::max(std::abs(c.ft0), 1.0) : ft_ref;
-          ++(c.sliding ? res.to_sliding : res.to_elastic);
-          changed = true;
-        }
-      }
-      wall_kept.push_back(c);
-    }
-    for (StaticWallContact c : net.wall_gaps) {
-      const WallMotion wm = wall_motion(net, c, res.dq);
-      if (rattler[c.k] || wm.h <= 0.0) {
-        wall_apart.push_back(c);
-        continue;
-      }
-      const double g0 = c.d0 - c.r, g1 = -wm.h;
-      if (events && g0 > kNear * c.r && g0 / (g0 - g1) > kImmediate) {
-        note_event(g0 / (g0 - g1), IncrementResult::Event::closing);
-        wall_apart.push_back(c);
-        continue;
-      }
-      if (frozen_key(wall_key(c))) {
-        wall_apart.push_back(c);
-        continue;
-      }
-      flip_key(wall_key(c));
-      c.ft0 = c.ft_start = 0.0;
-      c.sliding = c.sliding_start = net.wall_mu == 0.0;
-      wall_kept.push_back(c);
-      ++res.closed;
-      changed = true;
-    }
-    wall_apart.insert(wall_apart.end(), wall_opened.begin(), wall_opened.end());
-    net.wall_contacts.swap(wall_kept);
-    net.wall_gaps.swap(wall_apart);
-    if (!changed) {
+    const ChangeCounts before(res);
+    StatusChecks checks(net, res, flips, events);
+    checks.pairs();
+    checks.walls();
+    if (!checks.changed) {
       res.converged = true;
-      res.event_fraction = first_event;
-      res.event = first_event < 1.0 ? first_kind : IncrementResult::Event::none;
+      res.event_fraction = checks.first_event;
+      res.event = checks.first_event < 1.0 ? checks.first_kind : IncrementResult::Event::none;
       for (const StaticContact& c : net.contacts) res.sliding += c.sliding;
       return res;
     }
+    last_changes = before.since(res);
   }
   // Typically one contact that opens when kept and closes when left out: the
   // network's compliance there is negative (it is unstable with these statuses).
   res.message = "no consistent set of contact statuses within " + std::to_string(max_iterations) +
-                " solves (the last one still changed: " + last_changes() + ")";
+                " solves (the last one still changed: " + last_changes + ")";
   return res;
 }
 

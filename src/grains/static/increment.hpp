@@ -1,4 +1,4 @@
-// The static method (SPEC §8), second part: one load increment on the contact
+// The static method (docs/model.md §8), second part: one load increment on the contact
 // network without inertia. From an equilibrium state, solve J Δq = −R(0) − ΔR
 // for the increments of the grains' displacements and rotations and of the
 // stress-controlled cell sides (rattlers left out, the rigid translation

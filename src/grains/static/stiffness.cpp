@@ -11,6 +11,16 @@
 
 namespace grains {
 
+namespace {
+// A contact's status where the last evaluation's flag is not at hand: F_T on
+// its Coulomb cone (coulomb_limit, the kernel's), to within the rounding that
+// apply_increment leaves (it puts sliding contacts just beyond the cone, for
+// the evaluation to project and flag them). Every contact of mu = 0.
+bool at_coulomb_limit(double ft, double mu, double fn_el) {
+  return fn_el > 0.0 && std::abs(ft) >= coulomb_limit(mu, fn_el) * (1.0 - 1e-12);
+}
+}  // namespace
+
 StaticNetwork static_network(const System& sys) {
   const Grains& g = sys.grains();
   const PairList& pl = sys.pairs();
@@ -33,8 +43,7 @@ StaticNetwork static_network(const System& sys) {
       // contacts just beyond the cone, for the evaluation to project and flag
       // them), or at the Coulomb limit.
       const double fn = sys.contact().kn * (rs - std::sqrt(dot(r, r)));
-      const bool at_limit = fn > 0.0 && std::abs(pl.ft[p]) >= sys.contact().mu * fn * (1.0 - 1e-12);
-      const bool sliding = pl.sliding[p] != 0 || at_limit;
+      const bool sliding = pl.sliding[p] != 0 || at_coulomb_limit(pl.ft[p], sys.contact().mu, fn);
       net.contacts.push_back(
           {i, j, p, r, g.radius[i], g.radius[j], pl.ft[p], sliding, pl.ft[p], sliding});
     }
@@ -65,17 +74,15 @@ StaticNetwork static_network(const System& sys) {
     }
     const double rmax = *std::max_element(g.radius.begin(), g.radius.end());
     for (std::uint32_t k = 0; k < g.size(); ++k) {
-      const double pos[2] = {cell.length[0] * g.sx[k], cell.length[1] * g.sy[k]};
       for (int w = 0; w < 4; ++w) {
-        const double d = wall_sign(w) * (pos[wall_axis(w)] - cell.wall[w].position);
+        const double d = wall_distance(cell, w, g.sx[k], g.sy[k]);  // as the time step's
         const double r = g.radius[k];
         if (d >= r) {
           if (d < r + 0.5 * rmax) net.wall_gaps.push_back({k, w, d, r, 0.0, false, 0.0, false});
           continue;
         }
         const double ft = g.wall_ft[w][k];
-        const double fn = net.kn * (r - d);
-        const bool sliding = net.wall_mu == 0.0 || std::abs(ft) >= net.wall_mu * fn * (1.0 - 1e-12);
+        const bool sliding = at_coulomb_limit(ft, net.wall_mu, net.kn * (r - d));
         net.wall_contacts.push_back({k, w, d, r, ft, sliding, ft, sliding});
       }
     }
@@ -86,15 +93,15 @@ StaticNetwork static_network(const System& sys) {
 WallMotion wall_motion(const StaticNetwork& net, const StaticWallContact& c,
                        const std::vector<double>& dq) {
   WallMotion m;
-  const int a = wall_axis(c.w);
-  const double sg = wall_sign(c.w);
-  m.nw = a == 0 ? Vec2{sg, 0.0} : Vec2{0.0, sg};
+  m.nw = wall_normal(c.w);
   const Vec2 t = perp(m.nw);
   const Vec2 du{dq[3 * c.k], dq[3 * c.k + 1]};
   const double dp = net.wall_dof[c.w] ? dq[net.wall_index(c.w)] : 0.0;
-  m.d = c.d0 + sg * ((a == 0 ? du.x : du.y) - dp);
+  // The time step's distance (wall_distance is linear: increments of the
+  // centre and of the wall give that of d).
+  m.d = c.d0 + wall_distance(c.w, wall_axis(c.w) == 0 ? du.x : du.y, dp);
   m.h = c.r - m.d;
-  m.l = net.lever == LeverArm::contact_point ? c.r - 0.5 * m.h : c.r;
+  m.l = lever_arm(net.lever, c.r, m.h);
   m.slip = dot(du, t) - m.l * dq[3 * c.k + 2];
   return m;
 }
@@ -119,7 +126,6 @@ void apply_increment(System& sys, const StaticNetwork& net, const std::vector<do
     cell.velocity[a] = cell.acceleration[a] = 0.0;
   }
   // New tangential forces, from the geometry before the grains move.
-  const bool cp = net.lever == LeverArm::contact_point;
   std::vector<double> ft(sys.pairs().size(), 0.0);
   for (const StaticContact& c : net.contacts) {
     const std::uint32_t i = c.i, j = c.j;
@@ -128,7 +134,7 @@ void apply_increment(System& sys, const StaticNetwork& net, const std::vector<do
     const double d = std::sqrt(dot(r, r));
     const double h = c.ri + c.rj - d;
     const Vec2 n = (1.0 / d) * r;
-    const double li = cp ? c.ri - 0.5 * h : c.ri, lj = cp ? c.rj - 0.5 * h : c.rj;
+    const double li = lever_arm(net.lever, c.ri, h), lj = lever_arm(net.lever, c.rj, h);
     const double slip = dot(delta, perp(n)) - (li * dq[3 * i + 2] + lj * dq[3 * j + 2]);
     const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
     // A sliding contact just beyond the cone: the System's own overlap differs
@@ -186,11 +192,10 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
       }
     }
   };
-  const auto wall_distance = [&](std::size_t k, int w) {
-    const double pos = wall_axis(w) == 0 ? cell.length[0] * g.sx[k] : cell.length[1] * g.sy[k];
-    return wall_sign(w) * (pos - cell.wall[w].position);
+  const auto distance = [&](std::size_t k, int w) {
+    return wall_distance(cell, w, g.sx[k], g.sy[k]);
   };
-  const auto wall_overlap = [&](std::size_t k, int w) { return g.radius[k] - wall_distance(k, w); };
+  const auto wall_overlap = [&](std::size_t k, int w) { return g.radius[k] - distance(k, w); };
   for (int pass = 0; pass < passes; ++pass) {
     ci.clear();
     cj.clear();
@@ -204,7 +209,7 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     if (cell.walls) {
       std::fill(wall_degree.begin(), wall_degree.end(), 0u);
       for (std::size_t k = 0; k < g.size(); ++k) {
-        for (int w = 0; w < 4; ++w) wall_degree[k] += wall_distance(k, w) < g.radius[k];
+        for (int w = 0; w < 4; ++w) wall_degree[k] += distance(k, w) < g.radius[k];
       }
     }
     const std::vector<std::uint8_t> rattler =
@@ -265,7 +270,7 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
       }
     });
     for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
-      for (int w = 0; w < 4; ++w) count[k] += wall_distance(k, w) < g.radius[k] * (1.0 - 1e-12);
+      for (int w = 0; w < 4; ++w) count[k] += distance(k, w) < g.radius[k] * (1.0 - 1e-12);
     }
     bool moved = false;
     for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
@@ -320,8 +325,8 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
     const double fn = net.kn * h;
     const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
     const double ft = c.sliding ? s * net.mu * fn : c.ft0;
-    const double li = cp ? c.ri - 0.5 * h : c.ri;
-    const double lj = cp ? c.rj - 0.5 * h : c.rj;
+    const double li = lever_arm(net.lever, c.ri, h);
+    const double lj = lever_arm(net.lever, c.rj, h);
     // dF_T/dδ (a row vector) and dF_T/dθ_i, dF_T/dθ_j.
     const Vec2 dft = c.sliding ? (-s * net.mu * net.kn) * n : (-net.kt) * tv;
     const double dft_ti = c.sliding ? 0.0 : net.kt * li;
@@ -399,15 +404,15 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
   // Grain-wall contacts: f = F_N nw + F_T t on the grain, τ = −l F_T; the
   // wall's row is the force on it along +e_a, −sg F_N (+ sg σ_w × face).
   for (const StaticWallContact& c : net.wall_contacts) {
-    const int a = wall_axis(c.w);
+    // The geometry of wall_motion at dq = 0 (the time step's).
     const double sg = wall_sign(c.w);
-    const Vec2 nw = a == 0 ? Vec2{sg, 0.0} : Vec2{0.0, sg};
+    const Vec2 nw = wall_normal(c.w);
     const Vec2 tv = perp(nw);
     const double h = c.r - c.d0;
     const double fn = net.kn * h;
     const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
     const double ft = c.sliding ? s * net.wall_mu * fn : c.ft0;
-    const double l = cp ? c.r - 0.5 * h : c.r;
+    const double l = lever_arm(net.lever, c.r, h);
     const double nv[2] = {nw.x, nw.y}, tw[2] = {tv.x, tv.y};
     // dF_N/du = −K_N nw, dF_N/dp = K_N sg; dF_T/du, /dθ, /dp.
     double dft_du[2], dft_dth, dft_dp;
@@ -527,10 +532,8 @@ std::vector<double> network_forces(const StaticNetwork& net, const std::vector<d
   // wall: mu = 0 and a history beyond any cone, so F_T = 0).
   for (const StaticWallContact& c : net.wall_contacts) {
     const WallMotion wm = wall_motion(net, c, q);
-    const int a = wall_axis(c.w);
-    const Vec2 du{q[3 * c.k], q[3 * c.k + 1]};
     const double dp = net.wall_dof[c.w] ? q[net.wall_index(c.w)] : 0.0;
-    const Vec2 rel{du.x - (a == 0 ? dp : 0.0), du.y - (a == 1 ? dp : 0.0)};
+    const Vec2 rel = relative_to_wall(c.w, {q[3 * c.k], q[3 * c.k + 1]}, dp);
     const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
     double ft = c.sliding ? s * kNever : c.ft0;
     const double mu = c.sliding ? net.wall_mu : kNever;

@@ -1,4 +1,4 @@
-// The static method (SPEC §8), first part: the contact network of an
+// The static method (docs/model.md §8), first part: the contact network of an
 // equilibrium state as a network of elastoplastic elements, and the Jacobian
 // of the grains' net forces and torques with respect to their displacement and
 // rotation increments, assembled in closed form.
@@ -48,7 +48,7 @@ struct StaticContact {
   bool sliding_start = false;
 };
 
-// A grain touching a wall (SPEC §5b): the wall as a partner of zero radius
+// A grain touching a wall (docs/model.md §5b): the wall as a partner of zero radius
 // whose inward normal nw = ±e_a does not turn; h = r − d with d the distance
 // of the grain's centre from the wall; slip t·Δu − l Δθ (t = perp(nw)).
 struct StaticWallContact {

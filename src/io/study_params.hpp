@@ -1,0 +1,64 @@
+// A parsed study -> the library's parameters and samples: the one mapping
+// used by `grains run`, `prepare`, `render`, `bench` (and the bindings), so
+// that no driver converts keys by hand. Also the model parameters a sample
+// file carries as attributes, written and read back by the same table.
+#pragma once
+#include <cstddef>
+#include <filesystem>
+#include <string>
+
+#include "grains/params.hpp"
+#include "grains/protocols/biaxial.hpp"
+#include "grains/protocols/preparation.hpp"
+#include "grains/sample.hpp"
+#include "io/config.hpp"
+#include "io/hdf5_sample.hpp"
+
+namespace grains::io {
+
+// K_N = kappa P, K_T = kt_ratio K_N, and the rest of [contact]; mu is the
+// given friction (the preparation's or the tests').
+ContactParams contact_params(const Study& s, double mu);
+// The same with the tests' friction, contact.mu.
+ContactParams contact_params(const Study& s);
+IntegrationParams integration_params(const Study& s);
+// [preparation], with mu_test = contact.mu; validated.
+PreparationParams preparation_params(const Study& s);
+// Stage k (from 0), with the study's pressure.
+StageSpec stage_spec(const Study& s, std::size_t k);
+
+// Root attribute of a prepared sample file: 1 if the preparation reached
+// equilibrium, 0 for the last state of one that did not (prepared.failed.h5,
+// sample.failed.h5). Absent (older files, snapshots): not known.
+inline constexpr const char* kEquilibriumAttribute = "equilibrium";
+
+// A .h5 or .txt sample; ParameterError naming sample.from if it does not
+// exist, or if it is marked as the state of a failed preparation.
+SampleState load_sample(const std::filesystem::path& from);
+// The study's sample: [sample] from, else a gas at phi_gas, in a periodic cell
+// or between walls ([sample] boundary).
+SampleState study_sample(const Study& s);
+
+// Memory a run of n grains needs, estimated before anything is allocated:
+// kRunBytesPerGrain covers the engine's arrays, the Verlet list of a dense
+// packing (about four pairs per grain within the skin), the measurements'
+// contact tables and a snapshot's copy (measured: 340 bytes per grain in a
+// gas, about 600 in a dense packing; docs/performance.md).
+inline constexpr std::uint64_t kRunBytesPerGrain = 1000;
+inline constexpr std::uint64_t kRunBaseBytes = 64ull << 20;
+std::uint64_t estimated_run_bytes(std::size_t n);
+// MemAvailable of /proc/meminfo in bytes; 0 where it cannot be read.
+std::uint64_t available_memory_bytes();
+// Throws ParameterError naming sample.n, the estimate and the memory
+// available when the estimate exceeds it, unless sample.check_memory = false.
+void check_memory(const Study& s, std::size_t n);
+
+// The model of a run as root attributes of its sample and snapshot files
+// (kappa, kt_ratio, mu, zeta, lever_arm, wall_mu, pressure, mu_prep,
+// dt_factor, seed, version), plus the time step dt in force.
+Attributes model_attributes(const Study& s, double dt);
+// The study those attributes describe: the keys written by model_attributes,
+// the defaults (default_study()) where a file has none.
+Study model_from_attributes(const Attributes& a);
+
+}  // namespace grains::io
