@@ -28,6 +28,8 @@ cat > short.toml <<'TOML'
 [sample]
 n = 150
 seed = 3
+[integration]
+threads = 1
 [[stage]]
 kind = "src"
 gamma = 1e-3
