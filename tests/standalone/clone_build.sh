@@ -44,6 +44,8 @@ grep -q '"equilibrium"\|"stages"' out/summary.json || { echo "FAIL: summary.json
 rate=$(build/bin/grains bench --sample bench/data/dense_5600.txt --steps 20 --threads 1 |
        awk '/^particle_steps_per_second:/ {print $2}')
 [[ -n $rate ]] || { echo "FAIL: grains bench on bench/data/dense_5600.txt in the clone"; exit 1; }
-bench/data/make_lammps_data.sh bench/data/dense_5600.txt | grep -q '^5600 atoms$' ||
+# (to a file: grep -q would stop reading early, and pipefail count the writer's SIGPIPE)
+bench/data/make_lammps_data.sh bench/data/dense_5600.txt > dense_5600.data &&
+  grep -q '^5600 atoms$' dense_5600.data && [[ $(grep -c '^[0-9]* 1 ' dense_5600.data) -eq 5600 ]] ||
   { echo "FAIL: the LAMMPS data file of the reference packing"; exit 1; }
 echo "clone of $(git rev-parse --short HEAD) builds and runs alone ($rate particle-steps/s on 20 steps)"
