@@ -131,7 +131,7 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
   a["z"] = m.z;
   a["x0"] = m.x0;
   a["q"] = m.q;
-  a["eps2"] = std::isfinite(ref_l2) ? 1.0 - m.l2 / ref_l2 : nan;
+  a["eps2"] = std::isfinite(ref_l2) && ref_l2 > 0.0 ? 1.0 - m.l2 / ref_l2 : nan;
   a["source"] = sample.filename().string();
   a["label"] = attr_text(at, "label", "");
   io::write_arrays_h5(data, arrays, a);
