@@ -91,12 +91,11 @@ int prepare(const PrepareOptions& o) {
   }
   if (!res.equilibrium) {
     std::fprintf(stderr,
-                 "grains prepare: no equilibrium after %llu steps (fmax = %.3g aP, torque_max = %.3g "
-                 "a^2P, stress error %.3g; tolerances %.3g, %.3g, %.3g). Raise preparation.max_steps "
-                 "or the tolerances. The last state is in %s.\n",
-                 static_cast<unsigned long long>(res.steps), res.final.fmax, res.final.torque_max,
-                 res.final.stress_error, pp.tol.force, pp.tol.torque, pp.tol.stress,
-                 sample_file.string().c_str());
+                 "grains prepare: no equilibrium after %llu steps (criterion %s: %s). Raise "
+                 "preparation.max_steps or the tolerances. The last state is in %s.\n",
+                 static_cast<unsigned long long>(res.steps),
+                 std::string(to_name(pp.tol.criterion)).c_str(),
+                 describe_equilibrium(res.final, pp.tol).c_str(), sample_file.string().c_str());
     return 3;
   }
   if (!o.quiet) {

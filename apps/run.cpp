@@ -329,10 +329,10 @@ int Runner::prepare() {
     attrs[io::kEquilibriumAttribute] = std::int64_t{0};
     io::write_sample_h5(out_ / "prepared.failed.h5", sys_->export_state(), attrs);
     throw SimulationError(fmt::format(
-        "preparation: no equilibrium after {} steps (fmax = {:.3g} aP, torque_max = {:.3g} a^2P, "
-        "stress error {:.3g}); raise preparation.max_steps or the tolerances (the last state is "
-        "prepared.failed.h5)",
-        res.steps, res.final.fmax, res.final.torque_max, res.final.stress_error));
+        "preparation: no equilibrium after {} steps (criterion {}: {}); raise "
+        "preparation.max_steps or the tolerances (the last state is prepared.failed.h5)",
+        res.steps, to_name(s.preparation.tol.criterion),
+        describe_equilibrium(res.final, s.preparation.tol)));
   }
   io::Attributes attrs = io::model_attributes(s, sys_->dt());
   attrs[io::kEquilibriumAttribute] = std::int64_t{1};

@@ -38,7 +38,7 @@ namespace {
 const std::vector<std::string> kStateColumns = {
     "steps_to_equilibrium", "q_target", "method", "status_iterations", "static_sliding",
     "to_sliding", "to_elastic", "opened", "closed", "substeps", "corrections", "imbalance",
-    "negative_modes", "min_pivot", "frozen"};
+    "negative_modes", "min_pivot", "frozen", "held"};
 const std::vector<std::string> kPerturbColumns = {"deps1",      "deps2",      "depsv",
                                                   "eps1_stage", "eps2_stage", "epsv_stage",
                                                   "steps_to_equilibrium"};
@@ -110,7 +110,7 @@ void RunTables::static_state(std::size_t stage, const Measurements& m, const Ref
                           d(i.step.to_sliding), d(i.step.to_elastic), d(i.step.opened),
                           d(i.step.closed), d(i.step.substeps), d(i.step.corrections),
                           i.step.imbalance, d(i.stability.negative), i.stability.min_pivot,
-                          d(i.step.frozen)}));
+                          d(i.step.frozen), d(i.step.held)}));
 }
 
 void RunTables::creep(std::size_t stage, const Measurements& m, const Reference& ref,

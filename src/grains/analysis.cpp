@@ -1,6 +1,8 @@
 // Measurements of docs/model.md §6 and the equilibrium criterion of docs/model.md §7e.
 #include "grains/analysis.hpp"
 
+#include <sstream>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -181,8 +183,7 @@ Measurements measure(const System& sys, double pressure) {
   for (std::size_t k = 0; k < n; ++k) {
     d_xx += g.mass[k] * g.ux[k] * g.ux[k];
     d_yy += g.mass[k] * g.uy[k] * g.uy[k];
-    ekin += 0.5 * g.mass[k] * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]) +
-            0.5 / g.inv_inertia[k] * g.omega[k] * g.omega[k];
+    ekin += 0.5 * g.mass[k] * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]);
     solid += std::numbers::pi * g.radius[k] * g.radius[k];
     const double f = fx[k] * fx[k] + fy[k] * fy[k];
     f2 += f;
@@ -213,6 +214,15 @@ Measurements measure(const System& sys, double pressure) {
   for (std::size_t c = 0; c < cd.i.size(); ++c) backbone += !rattler[cd.i[c]] && !rattler[cd.j[c]];
   for (std::size_t c = 0; c < wd.grain.size(); ++c) wall_backbone += !rattler[wd.grain[c]];
   m.rattlers = nr;
+  // Rotational kinetic energy, of the network's grains and of the rattlers
+  // apart (a rattler keeps the spin it had in the gas: nothing brakes it).
+  double erot = 0.0, erot_rattlers = 0.0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double e = 0.5 / g.inv_inertia[k] * g.omega[k] * g.omega[k];
+    (rattler[k] ? erot_rattlers : erot) += e;
+  }
+  m.erot = erot / static_cast<double>(n) / pressure;
+  m.erot_rattlers = erot_rattlers / static_cast<double>(n) / pressure;
   m.x0 = static_cast<double>(nr) / static_cast<double>(n);
   const double nnr = static_cast<double>(n - nr);
   m.z_inner = n > nr ? 2.0 * static_cast<double>(backbone) / nnr : 0.0;
@@ -228,6 +238,8 @@ Measurements measure(const System& sys, double pressure) {
   m.f2 = std::sqrt(f2 / static_cast<double>(n)) / pressure;
   m.fmax = fmax / pressure;
   m.torque_max = tmax / pressure;
+  // Strain rates in 1/tau, tau = sqrt(m / P) (m = 1).
+  const double rate_unit = 1.0 / std::sqrt(pressure);
   if (cell.walls) {
     // Each stress-controlled wall: elastic force of the grains against the
     // applied force (target stress times the current face length).
@@ -238,6 +250,7 @@ Measurements measure(const System& sys, double pressure) {
       const double err = applied != 0.0 ? std::abs(wall_f[w] - applied) / std::abs(applied)
                                         : std::abs(wall_f[w]) / (pressure * cell.box(1 - wall_axis(w)));
       m.stress_error = std::max(m.stress_error, err);
+      m.cell_rate = std::max(m.cell_rate, std::abs(wl.velocity) / cell.box(wall_axis(w)) * rate_unit);
     }
     return m;
   }
@@ -248,12 +261,30 @@ Measurements measure(const System& sys, double pressure) {
     const double err = target != 0.0 ? std::abs(sig[a] - target) / std::abs(target)
                                      : std::abs(sig[a]) / pressure;
     m.stress_error = std::max(m.stress_error, err);
+    m.cell_rate = std::max(m.cell_rate, std::abs(cell.velocity[a]) / cell.length[a] * rate_unit);
   }
   return m;
 }
 
 bool is_equilibrium(const Measurements& m, const EquilibriumTolerances& tol) {
-  return m.fmax < tol.force && m.torque_max < tol.torque && m.stress_error < tol.stress;
+  const bool at_rest = m.stress_error < tol.stress && m.cell_rate < tol.cell_rate;
+  if (tol.criterion == EquilibriumCriterion::f2_ec) return at_rest && m.f2 <= tol.f2 && m.ec <= tol.ec;
+  return at_rest && m.fmax < tol.force && m.torque_max < tol.torque;
+}
+
+std::string describe_equilibrium(const Measurements& m, const EquilibriumTolerances& tol) {
+  std::ostringstream os;
+  os.precision(3);
+  if (tol.criterion == EquilibriumCriterion::f2_ec) {
+    os << "f_2 " << m.f2 << " aP (tolerance " << tol.f2 << "), e_c " << m.ec << " a^2P (tolerance "
+       << tol.ec << ")";
+  } else {
+    os << "largest net force " << m.fmax << " aP (tolerance " << tol.force << "), largest torque "
+       << m.torque_max << " a^2P (tolerance " << tol.torque << ")";
+  }
+  os << ", stress error " << m.stress_error << " (tolerance " << tol.stress
+     << "), cell strain rate " << m.cell_rate << "/tau (tolerance " << tol.cell_rate << ")";
+  return os.str();
 }
 
 }  // namespace grains

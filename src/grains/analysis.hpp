@@ -8,6 +8,7 @@
 // Net forces for f_2, fmax and the criterion: elastic contact forces + external.
 #pragma once
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "grains/params.hpp"
@@ -36,7 +37,15 @@ struct Measurements {
   double sigma1_wall = 0.0, sigma2_wall = 0.0;  // from the wall forces (NaN without walls)
   double x0 = 0.0;   // rattler fraction
   double xs = 0.0;   // sliding fraction of the contacts
-  double ec = 0.0;   // kinetic energy per grain / (a^2 P)
+  // Kinetic energies per grain / (a^2 P), of the fluctuating motion (velocities
+  // relative to the affine field of the cell), all divided by N:
+  double ec = 0.0;    // translational, (1/N) sum m_i |u_i|^2 / 2: the distance to equilibrium
+  double erot = 0.0;  // rotational, (1/N) sum I_i omega_i^2 / 2 over the non-rattlers
+  double erot_rattlers = 0.0;  // the same over the rattlers (their spin from the gas)
+  // Largest strain rate |dL_a/dt| / L_a (1/tau) of a stress-controlled side (the
+  // cell's, or the distance between the two walls of the axis); 0 where no side
+  // is stress controlled.
+  double cell_rate = 0.0;
   double f2 = 0.0;   // r.m.s. net force / (a P)
   double fmax = 0.0;        // largest net force / (a P)
   double torque_max = 0.0;  // largest net torque / (a^2 P)
@@ -48,6 +57,10 @@ Measurements measure(const System& sys, double pressure = 1.0);
 
 // docs/model.md §7e on a measurement of sys.
 bool is_equilibrium(const Measurements& m, const EquilibriumTolerances& tol);
+// The measures of the criterion against their tolerances, for a report:
+// "largest net force 3.2e-4 aP (tolerance 1e-4), ..., cell strain rate 2e-8/tau
+// (tolerance 1e-6)".
+std::string describe_equilibrium(const Measurements& m, const EquilibriumTolerances& tol);
 
 // Rattlers: repeatedly remove grains with fewer than 2 force-carrying contacts
 // among the remaining ones. Contacts are pairs (i[c], j[c]) of indices < n;

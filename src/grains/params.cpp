@@ -33,6 +33,9 @@ void EquilibriumTolerances::validate(const std::string& prefix) const {
   check_range(kTolerance, force, prefix + ".tol_force");
   check_range(kTolerance, torque, prefix + ".tol_torque");
   check_range(kTolerance, stress, prefix + ".tol_stress");
+  check_range(kTolerance, f2, prefix + ".tol_f2");
+  check_range(kTolerance, ec, prefix + ".tol_ec");
+  check_range(kTolerance, cell_rate, prefix + ".tol_cell_rate");
 }
 
 }  // namespace grains

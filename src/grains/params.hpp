@@ -71,12 +71,30 @@ struct IntegrationParams {
   bool operator==(const IntegrationParams&) const = default;
 };
 
-// Equilibrium criterion (docs/model.md §7e), in units of aP, a^2 P and relative.
+// Equilibrium criterion (docs/model.md §7e): the two of the original studies.
+enum class EquilibriumCriterion {
+  max_force,  // series A: every grain's net force < tol_force aP, net torque < tol_torque a^2 P
+  f2_ec,      // series B: f_2 <= tol_f2 aP and e_c <= tol_ec a^2 P
+};
+
+template <>
+struct EnumNames<EquilibriumCriterion> {
+  static constexpr std::array<std::pair<EquilibriumCriterion, std::string_view>, 2> values{
+      {{EquilibriumCriterion::max_force, "max_force"}, {EquilibriumCriterion::f2_ec, "f2_ec"}}};
+};
+
+// Both criteria also ask every stress-controlled component within tol_stress
+// (relative) of its target and the cell at rest: every stress-controlled side
+// (or wall) moving at a strain rate |dL/dt| / L below tol_cell_rate / tau.
 struct EquilibriumTolerances {
-  double force = 1e-4;
-  double torque = 1e-4;
-  double stress = 1e-4;
-  static constexpr RealRange kTolerance = open_closed(0.0, 1.0);  // each of the three
+  EquilibriumCriterion criterion = EquilibriumCriterion::max_force;
+  double force = 1e-4;   // aP, max_force
+  double torque = 1e-4;  // a^2 P, max_force
+  double f2 = 1e-5;      // aP, f2_ec
+  double ec = 1e-8;      // a^2 P, f2_ec
+  double stress = 1e-4;  // relative, both
+  double cell_rate = 1e-6;  // 1/tau, both
+  static constexpr RealRange kTolerance = open_closed(0.0, 1.0);  // each of them
   // prefix: "preparation" or "stage.2", for the keys of the messages
   void validate(const std::string& prefix = "preparation") const;
   bool operator==(const EquilibriumTolerances&) const = default;

@@ -179,6 +179,65 @@ void CsvWriter::suspend() {
   if (err != 0) fail(partial_path(), "cannot write", err);
 }
 
+namespace {
+
+std::vector<std::string> split_csv_line(std::string_view line) {
+  std::vector<std::string> out;
+  std::size_t from = 0;
+  while (true) {
+    const std::size_t comma = line.find(',', from);
+    out.emplace_back(line.substr(from, comma == std::string_view::npos ? line.npos : comma - from));
+    if (comma == std::string_view::npos) return out;
+    from = comma + 1;
+  }
+}
+
+}  // namespace
+
+bool CsvWriter::migrate_partial(const fs::path& partial, const std::vector<std::string>& columns) {
+  std::string text;
+  {
+    std::FILE* f = std::fopen(partial.c_str(), "rb");
+    if (f == nullptr) fail(partial, "cannot open", errno);
+    char buf[65536];
+    std::size_t got;
+    while ((got = std::fread(buf, 1, sizeof buf, f)) > 0) text.append(buf, got);
+    std::fclose(f);
+  }
+  const std::size_t eol = text.find('\n');
+  if (eol == std::string::npos) return false;
+  const std::vector<std::string> old = split_csv_line(std::string_view(text).substr(0, eol));
+  // Where each current column is in the old rows (npos: absent there).
+  std::vector<std::size_t> from(columns.size(), std::string::npos);
+  std::size_t found = 0;
+  for (std::size_t c = 0; c < columns.size(); ++c) {
+    for (std::size_t k = 0; k < old.size(); ++k) {
+      if (old[k] == columns[c]) {
+        from[c] = k;
+        ++found;
+        break;
+      }
+    }
+  }
+  if (found != old.size() || old.size() == columns.size()) return false;
+  std::string out;
+  for (std::size_t c = 0; c < columns.size(); ++c) out += (c ? "," : "") + columns[c];
+  out += '\n';
+  std::size_t at = eol + 1;
+  while (at < text.size()) {
+    const std::size_t end = text.find('\n', at);
+    if (end == std::string::npos) break;  // a cut last line: dropped, as the checkpoint did
+    const std::vector<std::string> cells = split_csv_line(std::string_view(text).substr(at, end - at));
+    if (cells.size() != old.size()) return false;
+    for (std::size_t c = 0; c < columns.size(); ++c)
+      out += (c ? "," : "") + (from[c] == std::string::npos ? std::string("nan") : cells[from[c]]);
+    out += '\n';
+    at = end + 1;
+  }
+  write_file_atomic(partial, out);
+  return true;
+}
+
 CsvWriter CsvWriter::resume(fs::path path, std::vector<std::string> columns, std::uint64_t bytes) {
   CsvWriter w;
   w.path_ = std::move(path);
@@ -202,8 +261,14 @@ CsvWriter CsvWriter::resume(fs::path path, std::vector<std::string> columns, std
   const std::size_t got = std::fread(header.data(), 1, header.size(), w.file_);
   if (got != header.size() || header != expected) {
     std::fclose(std::exchange(w.file_, nullptr));  // keep the .partial: no rename
-    throw IoError(fmt::format("{}: cannot resume: its header is not the expected columns",
-                              partial.string()));
+    // A table of an earlier release whose columns are all still written: its
+    // rows are rewritten under the current header, nan in the new columns.
+    if (!migrate_partial(partial, w.columns_)) {
+      throw IoError(fmt::format("{}: cannot resume: its header is not the expected columns",
+                                partial.string()));
+    }
+    w.file_ = std::fopen(partial.c_str(), "r+");
+    if (w.file_ == nullptr) fail(partial, "cannot open", errno);
   }
   if (std::fseek(w.file_, 0, SEEK_END) != 0) {
     const int err = errno;

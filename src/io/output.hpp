@@ -64,7 +64,9 @@ class CsvWriter {
   void suspend();
   // Continues an interrupted file: "<path>.partial" cut back to `bytes` (what a
   // checkpoint recorded), then appended to. Throws IoError if it is missing,
-  // shorter than that, or its header is not these columns.
+  // shorter than that, or its header is not these columns. A file of an earlier
+  // release whose every column is among these (the current ones add columns)
+  // is first rewritten under this header, nan in the columns it lacks.
   static CsvWriter resume(std::filesystem::path path, std::vector<std::string> columns,
                           std::uint64_t bytes);
 
@@ -74,6 +76,10 @@ class CsvWriter {
 
  private:
   CsvWriter() = default;
+  // The rewrite of resume(); false (file untouched) where the old header has a
+  // column that is not among `columns`, or no new one.
+  static bool migrate_partial(const std::filesystem::path& partial,
+                              const std::vector<std::string>& columns);
   std::filesystem::path path_;
   std::vector<std::string> columns_;
   std::FILE* file_ = nullptr;

@@ -5,8 +5,8 @@ namespace grains::io {
 std::vector<std::string> measurement_columns(bool walls) {
   std::vector<std::string> cols = {
       "step", "t", "l1", "l2", "phi", "sigma1", "sigma2", "q", "p", "sigma12",
-      "sigma1_dyn", "sigma2_dyn", "p_dyn", "z", "x0", "xs", "ec", "f2", "fmax",
-      "torque_max", "contacts", "sliding"};
+      "sigma1_dyn", "sigma2_dyn", "p_dyn", "z", "x0", "xs", "ec", "erot", "erot_rattlers",
+      "f2", "fmax", "torque_max", "cell_rate", "contacts", "sliding"};
   if (walls) cols.insert(cols.end(), {"z_inner", "wall_contacts", "sigma1_wall", "sigma2_wall"});
   return cols;
 }
@@ -14,8 +14,8 @@ std::vector<std::string> measurement_columns(bool walls) {
 std::vector<double> measurement_row(const Measurements& m, bool walls) {
   std::vector<double> row = {
       static_cast<double>(m.step), m.time, m.l1, m.l2, m.phi, m.sigma1, m.sigma2, m.q, m.p,
-      m.sigma12, m.sigma1_dyn, m.sigma2_dyn, m.p_dyn, m.z, m.x0, m.xs, m.ec, m.f2, m.fmax,
-      m.torque_max, static_cast<double>(m.contacts), static_cast<double>(m.sliding)};
+      m.sigma12, m.sigma1_dyn, m.sigma2_dyn, m.p_dyn, m.z, m.x0, m.xs, m.ec, m.erot,
+      m.erot_rattlers, m.f2, m.fmax, m.torque_max, m.cell_rate, static_cast<double>(m.contacts), static_cast<double>(m.sliding)};
   if (walls) {
     row.insert(row.end(), {m.z_inner, static_cast<double>(m.wall_contacts), m.sigma1_wall,
                            m.sigma2_wall});
@@ -29,6 +29,8 @@ void add_measurements(JsonObject& json, const Measurements& m) {
       .set("x0", m.x0)
       .set("xs", m.xs)
       .set("ec", m.ec)
+      .set("erot", m.erot)
+      .set("erot_rattlers", m.erot_rattlers)
       .set("f2", m.f2)
       .set("fmax", m.fmax)
       .set("torque_max", m.torque_max)
@@ -37,6 +39,7 @@ void add_measurements(JsonObject& json, const Measurements& m) {
       .set("sigma2", m.sigma2)
       .set("q", m.q)
       .set("stress_error", m.stress_error)
+      .set("cell_rate", m.cell_rate)
       .set("contacts", static_cast<std::int64_t>(m.contacts))
       .set("time", m.time);
 }

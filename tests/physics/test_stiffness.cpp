@@ -257,16 +257,16 @@ class SquareLattice : public ::testing::Test {
  protected:
   static constexpr int kSide = 4;
   static constexpr double kKn = 1e4, kDx = 1.0 - 1e-4, kDy = 1.0 - 2e-4;
-  static std::unique_ptr<System> lattice(double mu = 0.5) {
+  static std::unique_ptr<System> lattice(double mu = 0.5, int side = kSide) {
     std::vector<double> x, y, r;
-    for (int a = 0; a < kSide; ++a) {
-      for (int b = 0; b < kSide; ++b) {
+    for (int a = 0; a < side; ++a) {
+      for (int b = 0; b < side; ++b) {
         x.push_back((a + 0.5) * kDx);
         y.push_back((b + 0.5) * kDy);
         r.push_back(0.5);
       }
     }
-    auto sys = std::make_unique<System>(test::make_sample(kSide * kDx, kSide * kDy, x, y, r),
+    auto sys = std::make_unique<System>(test::make_sample(side * kDx, side * kDy, x, y, r),
                                         test::contact_params(kKn, 0.5 * kKn, mu, 1.0),
                                         test::serial_integration());
     sys->cell().hold_stress(0, kKn * (1.0 - kDx) / kDy);
@@ -307,9 +307,9 @@ TEST_F(SquareLattice, StressIncrementCompressesTheLoadedChainsAsComputedByHand) 
 
 // Frictionless (every contact sliding at the start, mu = 0), the lattice
 // still carries an axial stress increment: no contact needs to slip. Each
-// disk, free to spin with all its contacts sliding, has one contact made to
-// stick (elastic, F_T = 0), which it keeps as nothing slips; the response is
-// the frictional one.
+// disk is free to spin with all its contacts sliding, none of which can
+// stick without friction: a local mechanism (docs/model.md §8), its rotation
+// held; the response is the frictional one.
 TEST_F(SquareLattice, FrictionlessLatticeCarriesAnAxialIncrementWithoutSlip) {
   auto sys = lattice(0.0);
   StaticNetwork net = static_network(*sys);
@@ -318,7 +318,8 @@ TEST_F(SquareLattice, FrictionlessLatticeCarriesAnAxialIncrementWithoutSlip) {
   const double dsigma[2] = {ds1, 0.0};
   const IncrementResult inc = static_increment(net, dsigma);
   ASSERT_TRUE(inc.converged) << inc.message;
-  EXPECT_GT(inc.to_elastic, 0u);  // the sticking contacts
+  EXPECT_EQ(inc.to_elastic, 0u);  // no contact made to stick
+  EXPECT_EQ(inc.held, static_cast<std::size_t>(kSide * kSide));  // every rotation held
   const double e1 = -ds1 * kDy / (kKn * kDx);
   EXPECT_NEAR(inc.dq[net.cell_index(0)], e1, 1e-6 * std::abs(e1));
   for (std::size_t k = 0; k < 3 * net.grains; ++k) EXPECT_NEAR(inc.dq[k], 0.0, 1e-12);

@@ -127,7 +127,8 @@ TEST(Preparation, PressureTwoWithStiffnessScaledByKappa) {
 }
 
 TEST(Preparation, TighterTolerancesAreMet) {
-  const EquilibriumTolerances tol{1e-5, 1e-5, 1e-5};
+  EquilibriumTolerances tol;
+  tol.force = tol.torque = tol.stress = 1e-5;
   const PrepRun run = prepare(200, 3, 1.0, tol);
   expect_prepared(run, 1.0, tol);
 }

@@ -163,6 +163,45 @@ TEST_F(Stages, SicStatesAreEquilibriaAtTheirTargetsAndUnloadingLowersQ) {
   EXPECT_EQ(rec.targets[3], 0.1);
 }
 
+// Series B's criterion (f2_ec): every state has f_2 <= 1e-5 and e_c <= 1e-8
+// (translational), the cell at rest; the states of max_force on the same
+// sample do not all meet it (so the criterion is the one applied), and both
+// reach the same strains to well within the increment's response.
+TEST_F(Stages, SicWithTheSeriesBCriterionReachesItsThresholds) {
+  ASSERT_TRUE(ok_);
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = 0.05;
+  spec.q_max = 0.15;
+  Recorder a;
+  {
+    auto sys = prepared();
+    StageProgress pr;
+    ASSERT_EQ(run(*sys, spec, reference(*sys), a, pr), StageStatus::done);
+  }
+  spec.tol.criterion = EquilibriumCriterion::f2_ec;
+  Recorder b;
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, b, pr), StageStatus::done);
+  ASSERT_EQ(b.states.size(), 3u);
+  ASSERT_EQ(a.states.size(), 3u);
+  bool a_meets_b = true;
+  for (std::size_t k = 0; k < 3; ++k) {
+    const Measurements& m = b.states[k];
+    EXPECT_LE(m.f2, 1e-5) << k;
+    EXPECT_LE(m.ec, 1e-8) << k;
+    EXPECT_LT(m.cell_rate, 1e-6) << k;
+    EXPECT_LT(m.stress_error, 1e-4) << k;
+    a_meets_b = a_meets_b && a.states[k].f2 <= 1e-5 && a.states[k].ec <= 1e-8;
+    const Strains ea = strains(a.states[k].l1, a.states[k].l2, ref);
+    const Strains eb = strains(m.l1, m.l2, ref);
+    EXPECT_NEAR(eb.eps2, ea.eps2, 0.02 * std::abs(ea.eps2) + 1e-7) << k;
+  }
+  EXPECT_FALSE(a_meets_b) << "max_force states already meet f2_ec: the test shows nothing";
+}
+
 TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {
   ASSERT_TRUE(ok_);
   auto sys = prepared();
@@ -308,6 +347,49 @@ TEST_F(Stages, StaticUnloadingIsSteeperThanLoading) {
       EXPECT_NEAR(rec->states[k].q, rec->targets[k], 2e-4);
     }
   }
+}
+
+// A frictionless packing (prepared and tested at mu = 0): every grain slides
+// at every contact and is free to spin, a local mechanism each (docs/model.md
+// §8), which once ended the static method at its first increment ("a grain
+// slides at every contact and none can stick"). Their rotations are held,
+// and the network carries the load by its normal forces: the static
+// increment is the dynamic SIC one, to 1%, for dq = 0.002 (at dq = 0.01 they
+// differ by 7%: a frictionless network changes its contacts within that
+// step, and the static load step takes it as one linear increment).
+TEST(FrictionlessStages, EveryGrainFreeToSpinIsHeldAndStaticEqualsDynamic) {
+  ContactParams c = contact();
+  c.mu = 0.0;
+  System prep(make_gas(200, 0.2, 3), c, integration());
+  PreparationParams pp;
+  pp.mu_prep = 0.0;
+  pp.mu_test = 0.0;
+  pp.tol.force = pp.tol.torque = pp.tol.stress = 1e-6;
+  ASSERT_TRUE(prepare_isotropic(prep, pp).equilibrium);
+  const EngineState start = prep.save();
+  const double dq = 0.002;
+  System st_sys(start, c, integration());
+  const Reference ref{st_sys.cell().length[0], st_sys.cell().length[1]};
+  const double dsigma[2] = {0.0, dq};
+  const IncrementResult st = static_load_step(st_sys, dsigma);
+  ASSERT_TRUE(st.converged) << st.message;
+  EXPECT_GT(st.held, 100u);  // (nearly) every grain of the network
+  const Strains se = strains(st_sys.cell().length[0], st_sys.cell().length[1], ref);
+
+  System dyn(start, c, integration());
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = dq;
+  spec.q_max = dq;
+  spec.tol.force = spec.tol.torque = spec.tol.stress = 1e-6;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run_stage(dyn, spec, "stage.1", ref, NAN, pr, rec), StageStatus::done);
+  ASSERT_EQ(rec.states.size(), 1u);
+  const Strains d = strains(rec.states[0].l1, rec.states[0].l2, ref);
+  ASSERT_GT(d.eps2, 1e-6);
+  EXPECT_NEAR(se.eps2, d.eps2, 0.01 * std::abs(d.eps2));
+  EXPECT_NEAR(se.eps1, d.eps1, 0.01 * std::abs(d.eps2));
 }
 
 // Friction all but removed from the prepared packing (mu = 1e-3): its

@@ -250,7 +250,7 @@ TEST(Measure, FrictionlessContactsWithHistoryAllSlide) {
 TEST(Measure, KineticEnergyPerGrainOfAGas) {
   SampleState s = make_gas(150, 0.2, 5);
   Random rng(77);
-  double ekin = 0.0, kxx = 0.0, kyy = 0.0;
+  double ekin = 0.0, erot = 0.0, kxx = 0.0, kyy = 0.0;
   for (std::size_t k = 0; k < s.size(); ++k) {
     s.vx[k] = rng.uniform(-1.0, 1.0);
     s.vy[k] = rng.uniform(-1.0, 1.0);
@@ -258,7 +258,8 @@ TEST(Measure, KineticEnergyPerGrainOfAGas) {
     const double r = s.radius[k];
     const double m = 4.0 * r * r;      // (d/a)^2
     const double inertia = m * r * r / 2.0;  // m d^2 / 8
-    ekin += 0.5 * m * (s.vx[k] * s.vx[k] + s.vy[k] * s.vy[k]) + 0.5 * inertia * s.omega[k] * s.omega[k];
+    ekin += 0.5 * m * (s.vx[k] * s.vx[k] + s.vy[k] * s.vy[k]);  // translation only
+    erot += 0.5 * inertia * s.omega[k] * s.omega[k];
     kxx += m * s.vx[k] * s.vx[k];
     kyy += m * s.vy[k] * s.vy[k];
   }
@@ -267,6 +268,8 @@ TEST(Measure, KineticEnergyPerGrainOfAGas) {
   const double n = static_cast<double>(s.size());
   EXPECT_EQ(m1.contacts, 0u);
   EXPECT_NEAR(m1.ec, ekin / n, 1e-14 * ekin / n);
+  EXPECT_EQ(m1.erot, 0.0);  // every grain of a gas is a rattler
+  EXPECT_NEAR(m1.erot_rattlers, erot / n, 1e-14 * erot / n);
   const Measurements m2 = measure(sys, 2.5);
   EXPECT_NEAR(m2.ec, ekin / n / 2.5, 1e-14 * ekin / n);
   // No contacts: the static stress is zero, the dynamic one is the kinetic term.
@@ -386,7 +389,10 @@ TEST(Measure, StressErrorOfStressControlledSides) {
 }
 
 TEST(IsEquilibrium, StrictThresholdsOnEachTolerance) {
-  const EquilibriumTolerances tol{1e-4, 2e-4, 3e-4};
+  EquilibriumTolerances tol;
+  tol.force = 1e-4;
+  tol.torque = 2e-4;
+  tol.stress = 3e-4;
   Measurements ok;
   ok.fmax = 0.99e-4;
   ok.torque_max = 1.99e-4;
@@ -427,9 +433,97 @@ TEST(IsEquilibrium, StrictThresholdsOnEachTolerance) {
 
 TEST(IsEquilibrium, DefaultsAreSpecValues) {
   const EquilibriumTolerances tol;
+  EXPECT_EQ(tol.criterion, EquilibriumCriterion::max_force);
   EXPECT_EQ(tol.force, 1e-4);
   EXPECT_EQ(tol.torque, 1e-4);
   EXPECT_EQ(tol.stress, 1e-4);
+  EXPECT_EQ(tol.f2, 1e-5);  // series B: f_2 <= 1e-5 aP, e_c <= 1e-8 a^2 P
+  EXPECT_EQ(tol.ec, 1e-8);
+}
+
+// Series B (f2_ec): f_2 and e_c at most their tolerances, whatever the
+// largest force; the stresses on target and the cell at rest in both criteria.
+TEST(IsEquilibrium, SeriesBCriterionOnF2AndEc) {
+  EquilibriumTolerances tol;
+  tol.criterion = EquilibriumCriterion::f2_ec;
+  Measurements m;
+  m.f2 = 1e-5;
+  m.ec = 1e-8;
+  m.fmax = 0.5;        // one grain far out: not part of this criterion
+  m.torque_max = 0.5;
+  EXPECT_TRUE(is_equilibrium(m, tol));
+  const double up = 1.0 + 1e-12;
+  Measurements a = m;
+  a.f2 = 1e-5 * up;
+  EXPECT_FALSE(is_equilibrium(a, tol));
+  a = m;
+  a.ec = 1e-8 * up;
+  EXPECT_FALSE(is_equilibrium(a, tol));
+  a = m;
+  a.ec = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_FALSE(is_equilibrium(a, tol));
+  // The same state under series A fails on fmax.
+  tol.criterion = EquilibriumCriterion::max_force;
+  EXPECT_FALSE(is_equilibrium(m, tol));
+}
+
+TEST(IsEquilibrium, TheCellMustBeAtRestInBothCriteria) {
+  for (const auto c : {EquilibriumCriterion::max_force, EquilibriumCriterion::f2_ec}) {
+    EquilibriumTolerances tol;
+    tol.criterion = c;
+    tol.cell_rate = 1e-6;
+    Measurements m;  // all zero: in equilibrium
+    EXPECT_TRUE(is_equilibrium(m, tol));
+    m.cell_rate = 0.99e-6;
+    EXPECT_TRUE(is_equilibrium(m, tol));
+    m.cell_rate = 1e-6;
+    EXPECT_FALSE(is_equilibrium(m, tol)) << to_name(c);
+    m.cell_rate = 0.0;
+    m.stress_error = 2e-4;
+    EXPECT_FALSE(is_equilibrium(m, tol)) << to_name(c);
+  }
+}
+
+// e_c is the translational energy; the spin goes to erot (network grains)
+// or erot_rattlers: a lattice whose grains all spin, plus a lone spinning
+// grain (a rattler), at rest otherwise, has e_c = 0.
+TEST(Measure, SpinIsNotKineticEnergyOfTranslation) {
+  SampleState s = square_lattice();
+  s.lx = s.ly = kM * kSpacing + 2.0;  // room for a lone grain at the corner
+  s.resize(kM * kM + 1);
+  s.x.back() = s.y.back() = kM * kSpacing + 1.0;
+  s.radius.back() = 0.5;
+  for (std::size_t k = 0; k < s.size(); ++k) s.omega[k] = k + 1 == s.size() ? 4.0 : 2.0;
+  System sys(s, contact(1000.0, 0.5), serial());
+  const Measurements m = measure(sys);
+  const double n = static_cast<double>(s.size());
+  const double inertia = 1.0 * 0.25 / 2.0;  // m d^2 / 8, m = 1, d = 1
+  EXPECT_EQ(m.ec, 0.0);
+  EXPECT_EQ(m.rattlers, 1u);
+  EXPECT_NEAR(m.erot, (n - 1.0) * 0.5 * inertia * 4.0 / n, 1e-14);
+  EXPECT_NEAR(m.erot_rattlers, 0.5 * inertia * 16.0 / n, 1e-14);
+  // A translation of the lone grain is e_c, whatever it is.
+  SampleState t = s;
+  t.vx.back() = 0.3;
+  t.vy.back() = -0.4;
+  System sys2(t, contact(1000.0, 0.5), serial());
+  EXPECT_NEAR(measure(sys2).ec, 0.5 * 1.0 * 0.25 / n, 1e-15);
+  EXPECT_NEAR(measure(sys2, 2.0).ec, 0.5 * 1.0 * 0.25 / n / 2.0, 1e-15);
+}
+
+// The cell's strain rate of the stress-controlled sides, in 1/tau.
+TEST(Measure, CellRateOfStressControlledSides) {
+  System sys(three_disks(), contact(8.0, 1.0), serial());
+  sys.cell().velocity[0] = 0.16;  // strain controlled: not counted
+  sys.cell().velocity[1] = -0.04;
+  EXPECT_EQ(measure(sys).cell_rate, 0.0);
+  sys.cell().control[1] = AxisControl::stress;
+  sys.cell().target_stress[1] = 0.01;
+  EXPECT_NEAR(measure(sys).cell_rate, 0.04 / 8.0, 1e-15);
+  // tau = sqrt(m / P): at P = 4 a rate of 1/tau is 2 per unit time.
+  EXPECT_NEAR(measure(sys, 4.0).cell_rate, 0.04 / 8.0 / 2.0, 1e-15);
+  sys.cell().control[0] = AxisControl::stress;
+  EXPECT_NEAR(measure(sys).cell_rate, 0.16 / 8.0, 1e-15);
 }
 
 }  // namespace

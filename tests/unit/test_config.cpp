@@ -15,6 +15,7 @@
 
 #include "common/test_helpers.hpp"
 #include "io/config.hpp"
+#include "io/sweep.hpp"
 
 namespace grains::io {
 namespace {
@@ -363,6 +364,24 @@ TEST(ConfigOverrides, CreateMissingSection) {
   EXPECT_EQ(s.preparation.max_steps, 1000);
 }
 
+// The equilibrium criterion and its thresholds, per preparation and per stage.
+TEST(ConfigCriterion, SeriesBCriterionPerPreparationAndStage) {
+  const Study s = parse_study(
+      "[preparation]\ncriterion = \"f2_ec\"\ntol_f2 = 2e-5\ntol_ec = 3e-8\n"
+      "tol_cell_rate = 1e-7\n[[stage]]\nkind = \"sic\"\ncriterion = \"f2_ec\"\n"
+      "[[stage]]\nkind = \"src\"\n");
+  EXPECT_EQ(s.preparation.tol.criterion, EquilibriumCriterion::f2_ec);
+  EXPECT_EQ(s.preparation.tol.f2, 2e-5);
+  EXPECT_EQ(s.preparation.tol.ec, 3e-8);
+  EXPECT_EQ(s.preparation.tol.cell_rate, 1e-7);
+  EXPECT_EQ(s.stages[0].tol.criterion, EquilibriumCriterion::f2_ec);
+  EXPECT_EQ(s.stages[0].tol.f2, 1e-5);  // each stage its own, with the defaults
+  EXPECT_EQ(s.stages[1].tol.criterion, EquilibriumCriterion::max_force);
+  EXPECT_EQ(parse_study(to_toml(s, "test")), s);
+  EXPECT_EQ(parse_error("[preparation]\ncriterion = \"energy\"\n"),
+            "preparation.criterion = \"energy\": must be one of \"max_force\", \"f2_ec\"");
+}
+
 TEST(ConfigValidate, NamesTheFirstBadField) {
   Study s;
   s.integration.skin = 0.0;
@@ -400,7 +419,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 26u + 25u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 30u + 29u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
@@ -505,6 +524,8 @@ TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
       {"src", "resume_after_creep", "\"yes\""}, {"src", "kind", "\"x\""},
       {"static", "max_status_iterations", "0"}, {"static", "max_events", "0"},
       {"static", "require_positive", "1"},     {"static", "status_changes", "\"exact\""},
+      {"sic", "criterion", "\"series_b\""},   {"sic", "tol_f2", "0"},
+      {"sic", "tol_ec", "1.5"},                {"creep", "tol_cell_rate", "-1e-6"},
   };
   std::set<std::string> covered;
   for (const Case& c : cases) {
@@ -522,6 +543,38 @@ TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
 }
 
 #ifdef GRAINS_SOURCE_DIR
+// Every study shipped in examples/ parses, at every point of its sweep, and
+// the studies of the original's series use that series' criterion
+// (docs/reproduction.md): series A (walls) max_force, series B (periodic)
+// f2_ec, and SIC on nominal stresses.
+TEST(ConfigExamples, EveryExampleStudyParses) {
+  const std::filesystem::path root = std::filesystem::path(GRAINS_SOURCE_DIR) / "examples";
+  int files = 0;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(root)) {
+    if (e.path().extension() != ".toml") continue;
+    ++files;
+    const SweptStudy swept = split_sweep(grains::test::slurp(e.path()), e.path().string());
+    for (std::size_t p = 0; p < swept.sweep.points(); ++p) {
+      Study st;
+      EXPECT_NO_THROW(st = parse_study(swept.study, swept.sweep.overrides(p))) << e.path();
+      if (e.path().parent_path().filename() == "paper" ||
+          e.path().parent_path().filename() == "full") {
+        const bool walls = st.sample.boundary == Boundary::walls;
+        const auto series = walls ? EquilibriumCriterion::max_force : EquilibriumCriterion::f2_ec;
+        // (rate.toml starts from sic.toml's prepared sample, given by --set.)
+        if (swept.study.find("[preparation]") != std::string::npos)
+          EXPECT_EQ(st.preparation.tol.criterion, series) << e.path();
+        for (const StageSpec& stage : st.stages) {
+          if (stage.kind != StageKind::sic) continue;
+          EXPECT_EQ(stage.tol.criterion, series) << e.path();
+          EXPECT_EQ(stage.stress_measure, StressMeasure::nominal) << e.path();
+        }
+      }
+    }
+  }
+  EXPECT_GE(files, 15);
+}
+
 // docs/config.md must keep a row for every key with its type, default and range.
 TEST(ConfigKeys, DocumentedInConfigMd) {
   const std::string doc = grains::test::slurp(std::filesystem::path(GRAINS_SOURCE_DIR) / "docs" / "config.md");

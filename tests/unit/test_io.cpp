@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <string>
 #include <thread>
@@ -563,6 +564,34 @@ TEST_F(IoTest, CsvWriterMoves) {
   b.row({2.5});
   b.close();
   EXPECT_EQ(slurp(p), "x\n1.5\n2.5\n");
+}
+
+// A table of an earlier release (fewer columns) resumes under the current
+// header: its rows keep their values, nan in the columns it lacks; a table
+// with a column the current one does not have is refused, untouched.
+TEST_F(IoTest, CsvResumesATableOfAnEarlierReleaseUnderTheNewHeader) {
+  const fs::path p = dir_ / "series.csv";
+  const std::string old_text = "step,ec,f2\n1,0.5,2\n2,0.25,3\n3,0.125";  // last line cut
+  {
+    std::ofstream(p.string() + ".partial", std::ios::binary) << old_text;
+  }
+  {
+    CsvWriter w = CsvWriter::resume(p, {"step", "ec", "erot", "f2", "cell_rate"}, old_text.size());
+    w.row({4.0, 0.1, 0.2, 4.0, 1e-7});
+    w.close();
+  }
+  EXPECT_EQ(slurp(p),
+            "step,ec,erot,f2,cell_rate\n"
+            "1,0.5,nan,2,nan\n"
+            "2,0.25,nan,3,nan\n"
+            "4,0.1,0.2,4,1e-07\n");
+  const std::string other = "step,gone\n1,2\n";
+  {
+    std::ofstream(p.string() + ".partial", std::ios::binary) << other;
+  }
+  EXPECT_TRUE(throws_io_error([&] { CsvWriter::resume(p, {"step", "ec"}, other.size()); },
+                              {"header is not the expected columns"}));
+  EXPECT_EQ(slurp(p.string() + ".partial"), other);
 }
 
 // JSON.

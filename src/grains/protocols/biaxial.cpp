@@ -158,10 +158,8 @@ double measured_q(const Measurements& m, const StageSpec& s, const Reference& re
                                  const std::string& what, const Measurements& m) {
   std::ostringstream os;
   os << name << " (" << to_string(s.kind) << "): " << what << " not in equilibrium after "
-     << s.max_steps_per_state << " steps (step " << sys.steps() << "): largest net force "
-     << m.fmax << " aP (tolerance " << s.tol.force << "), largest torque " << m.torque_max
-     << " (tolerance " << s.tol.torque << "), stress error " << m.stress_error << " (tolerance "
-     << s.tol.stress << "), kinetic energy per grain " << m.ec
+     << s.max_steps_per_state << " steps (step " << sys.steps() << ", criterion "
+     << to_name(s.tol.criterion) << "): " << describe_equilibrium(m, s.tol)
      << ". The state may be unstable (no equilibrium at this load: the sample fails), or it needs "
         "more steps: raise "
      << name << ".max_steps_per_state";
@@ -559,8 +557,7 @@ StageStatus Runner::static_method() {
       } else if (!is_equilibrium(mm, s_.tol)) {
         std::ostringstream os;
         os << "the state reached is not in equilibrium, even after " << polish
-           << " steps of dynamic relaxation (fmax = " << mm.fmax << " aP, torque " << mm.torque_max
-           << ", stress error " << mm.stress_error << ")";
+           << " steps of dynamic relaxation (" << describe_equilibrium(mm, s_.tol) << ")";
         end = os.str();
       } else if (s_.require_positive && !stab.positive) {
         std::ostringstream os;

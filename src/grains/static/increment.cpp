@@ -4,6 +4,7 @@
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include "grains/static/increment.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <sstream>
@@ -14,8 +15,10 @@
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseLU>
 #include <Eigen/Eigenvalues>
+#include <Eigen/OrderingMethods>
 
 #include "grains/analysis.hpp"
+#include "grains/core/random.hpp"
 #include "grains/state.hpp"
 
 namespace grains {
@@ -66,7 +69,7 @@ Reduced reduced(const StaticNetwork& net) {
   // (With walls, the held walls fix the translation: no grain is pinned.)
   std::size_t pinned = net.grains;
   for (std::size_t k = 0; k < net.grains && pinned == net.grains && !net.walls; ++k) {
-    if (net.rattler.empty() || !net.rattler[k]) pinned = k;
+    if ((net.rattler.empty() || !net.rattler[k]) && !net.is_held(3 * k)) pinned = k;
   }
   red.pinned = pinned;
   Eigen::Index m = 0;
@@ -83,14 +86,20 @@ Reduced reduced(const StaticNetwork& net) {
   std::vector<Eigen::Triplet<double>> t;
   t.reserve(static_cast<std::size_t>(J.nonZeros()) + 3 * net.grains);
   for (Eigen::Index col = 0; col < J.outerSize(); ++col) {
+    if (net.is_held(static_cast<std::size_t>(col))) continue;
     for (Eigen::SparseMatrix<double>::InnerIterator e(J, col); e; ++e) {
       const Eigen::Index r = red.keep[e.row()], c = red.keep[e.col()];
-      if (r >= 0 && c >= 0) t.emplace_back(r, c, e.value());
+      if (r >= 0 && c >= 0 && !net.is_held(static_cast<std::size_t>(e.row()))) t.emplace_back(r, c, e.value());
     }
   }
+  // Rattlers and held unknowns: decoupled rows (a diagonal entry, a zero
+  // right-hand side: load_vector).
   for (std::size_t k = 0; k < net.grains; ++k) {
-    if (net.rattler.empty() || !net.rattler[k]) continue;
-    for (int a = 0; a < 3; ++a) t.emplace_back(red.keep[3 * k + a], red.keep[3 * k + a], -net.kn);
+    const bool rattler = !net.rattler.empty() && net.rattler[k];
+    for (int a = 0; a < 3; ++a) {
+      if ((rattler || net.is_held(3 * k + a)) && red.keep[3 * k + a] >= 0)
+        t.emplace_back(red.keep[3 * k + a], red.keep[3 * k + a], -net.kn);
+    }
   }
   red.K.resize(m, m);
   red.K.setFromTriplets(t.begin(), t.end());
@@ -147,10 +156,14 @@ CoulombCheck coulomb_check(bool sliding, double ft0, double ft_ref, double slip,
     r.outcome = Coulomb::to_sliding;
     return r;
   }
+  // (Without friction a sliding contact stays so: its cone is F_T = 0.)
   const double s = ft0 < 0.0 ? -1.0 : 1.0;
-  if (s * trial < mu * fn * (1.0 - 1e-9)) r.outcome = Coulomb::to_elastic;
+  if (mu > 0.0 && s * trial < mu * fn * (1.0 - 1e-9)) r.outcome = Coulomb::to_elastic;
   return r;
 }
+
+// Local modes held in one increment, at most.
+constexpr int kMaxHolds = 64;
 
 // Status changes this early in the increment count as at its start ...
 constexpr double kImmediate = 1e-9;
@@ -191,17 +204,20 @@ std::uint32_t wall_key(const StaticWallContact& c) {
 // A grain whose every contact slides has no rotational stiffness (a zero
 // column), and its torque balance, a condition on the normal forces alone,
 // cannot hold in general: one contact must stick. Its contacts are tried in
-// turn, the most loaded first, as long as the checks send them back.
+// turn, the most loaded first, as long as the checks send them back. A grain
+// none of whose contacts can stick (or that touches only frictionless walls
+// and sliding contacts) is free to spin: a local mechanism, which carries no
+// macroscopic strain. Its rotation is held (StaticNetwork::held) and the
+// increment goes on; the dynamic relaxation after the increment lets it turn.
 struct Sticking {
   std::unordered_set<std::uint32_t> stuck;  // pairs made to stick
-  std::size_t spinning;                     // a grain none of whose contacts can stick
-  explicit Sticking(std::size_t grains) : spinning(grains) {}
   // Makes one more contact stick at each grain whose contacts all slide;
-  // counts them in to_elastic.
-  void apply(StaticNetwork& net, std::size_t& to_elastic);
+  // counts them in to_elastic; holds the rotation of those that cannot
+  // (counted in held).
+  void apply(StaticNetwork& net, std::size_t& to_elastic, std::size_t& held);
 };
 
-void Sticking::apply(StaticNetwork& net, std::size_t& to_elastic) {
+void Sticking::apply(StaticNetwork& net, std::size_t& to_elastic, std::size_t& held) {
   std::vector<std::uint32_t> contacts_of(net.grains, 0), sliding_of(net.grains, 0);
   for (const StaticContact& c : net.contacts) {
     ++contacts_of[c.i];
@@ -215,14 +231,17 @@ void Sticking::apply(StaticNetwork& net, std::size_t& to_elastic) {
   }
   const auto overlap = [](const StaticContact& c) { return c.ri + c.rj - std::sqrt(dot(c.r0, c.r0)); };
   for (std::size_t k = 0; k < net.grains; ++k) {
-    if (contacts_of[k] == 0 || sliding_of[k] < contacts_of[k]) continue;
+    if (contacts_of[k] == 0 || sliding_of[k] < contacts_of[k] || net.is_held(3 * k + 2)) continue;
     StaticContact* pick = nullptr;
     for (StaticContact& c : net.contacts) {
-      if ((c.i != k && c.j != k) || stuck.count(c.pair)) continue;
+      // (Without friction no contact can stick: the cone is the line F_T = 0.)
+      if ((c.i != k && c.j != k) || stuck.count(c.pair) || net.mu == 0.0) continue;
       if (!pick || overlap(c) > overlap(*pick)) pick = &c;
     }
     if (pick == nullptr) {
-      spinning = k;
+      if (net.held.empty()) net.held.assign(net.grains, StaticNetwork::kHeldNone);
+      net.held[k] = StaticNetwork::kHeldRotation;
+      ++held;
       continue;
     }
     stuck.insert(pick->pair);
@@ -243,10 +262,10 @@ Eigen::VectorXd load_vector(const StaticNetwork& net, const Reduced& red, const 
   const std::vector<double> r0 = network_forces(net, std::vector<double>(dim, 0.0));
   Eigen::VectorXd rhs(red.m);
   for (std::size_t d = 0; d < dim; ++d) {
-    if (keep_index[d] >= 0) rhs(keep_index[d]) = -r0[d];
+    if (keep_index[d] >= 0) rhs(keep_index[d]) = net.is_held(d) ? 0.0 : -r0[d];
   }
   for (std::size_t k = 0; dforce && k < net.grains; ++k) {
-    if (net.rattler[k]) continue;
+    if (net.rattler[k] || net.is_held(3 * k)) continue;
     for (int a = 0; a < 2; ++a) {
       if (keep_index[3 * k + a] >= 0) rhs(keep_index[3 * k + a]) -= (*dforce)[2 * k + a];
     }
@@ -262,13 +281,112 @@ Eigen::VectorXd load_vector(const StaticNetwork& net, const Reduced& red, const 
   return rhs;
 }
 
+// The softest mode of the grain block of a network whose solve failed, and
+// whether it is local (docs/model.md §8): a zero mode carried by a few grains
+// on their own (a grain held by two sliding contacts, one spinning between
+// frictionless walls) is a local event, which costs no macroscopic strain;
+// one spread over the network is a mechanism of the network, the end of its
+// stability range. Found by inverse iteration with the stiffness −K shifted
+// by 1e-6 K_N (so that it factorizes even where −K is singular): the mode of
+// the eigenvalue nearest 0. Its weight on grain k: |Δu_k|² + (R_k Δθ_k)²;
+// the grains that hold 99% of it are the mode's grains. Local: at most
+// max(4, N_network / 50) grains (a cluster small against the sample, which
+// cannot strain it), or any number that only turn (below). Whether holding them was right is then the stage's to
+// judge by the macroscopic checks after the increment: the response must not
+// jump, and the state reached must relax dynamically to an equilibrium.
+struct SoftMode {
+  std::vector<std::uint32_t> grains;  // the grains holding 99% of the weight, heaviest first
+  bool rotation = false;              // every one of them (almost) only turns
+  std::size_t limit = kMinLocalGrains;  // the most grains of a local mode
+  // A mode that only turns grains (gears: a chain or a tree of sticking
+  // contacts whose grains counter-rotate without slip; the grains of a
+  // frictionless packing) moves no centre, so it strains nothing however many
+  // grains it spans: local too.
+  bool local() const { return !grains.empty() && (rotation || grains.size() <= limit); }
+  static constexpr std::size_t kMinLocalGrains = 4, kLocalFraction = 50;
+};
+
+SoftMode softest_mode(const StaticNetwork& net, const Reduced& red) {
+  SoftMode mode;
+  const Eigen::Index mg = red.mg;
+  if (mg == 0) return mode;
+  std::size_t network = 0;
+  for (std::size_t k = 0; k < net.grains; ++k) network += net.rattler.empty() || !net.rattler[k];
+  mode.limit = std::max(SoftMode::kMinLocalGrains, network / SoftMode::kLocalFraction);
+  Eigen::SparseMatrix<double> A = -red.K.topLeftCorner(mg, mg);
+  for (Eigen::Index k = 0; k < mg; ++k) A.coeffRef(k, k) += 1e-6 * net.kn;
+  A.makeCompressed();
+  Eigen::AMDOrdering<int> amd;
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> perm;
+  amd(A, perm);
+  const Eigen::SparseMatrix<double> PA = perm.transpose() * A * perm;
+  Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::NaturalOrdering<int>> lu;
+  lu.setPivotThreshold(0.01);
+  lu.compute(PA);
+  if (lu.info() != Eigen::Success) return mode;
+  Eigen::VectorXd x(mg);
+  Random rng(12345);
+  for (Eigen::Index k = 0; k < mg; ++k) x(k) = rng.uniform(-1.0, 1.0);
+  for (int it = 0; it < 30; ++it) {
+    const Eigen::VectorXd y = perm * lu.solve(Eigen::VectorXd(perm.transpose() * x));
+    const double norm = y.norm();
+    if (!(norm > 0.0) || !std::isfinite(norm)) return mode;
+    x = y / norm;
+  }
+  std::vector<double> radius(net.grains, 0.5);
+  for (const StaticContact& c : net.contacts) {
+    radius[c.i] = c.ri;
+    radius[c.j] = c.rj;
+  }
+  for (const StaticWallContact& c : net.wall_contacts) radius[c.k] = c.r;
+  std::vector<double> weight(net.grains, 0.0), turn(net.grains, 0.0);
+  for (std::size_t d = 0; d < 3 * net.grains; ++d) {
+    const Eigen::Index r = red.keep[d];
+    if (r < 0 || r >= mg) continue;
+    const std::size_t k = d / 3;
+    const double v = d % 3 == 2 ? radius[k] * x(r) : x(r);
+    weight[k] += v * v;
+    if (d % 3 == 2) turn[k] += v * v;
+  }
+  double total = 0.0;
+  for (double w : weight) total += w;
+  std::vector<std::uint32_t> order(net.grains);
+  for (std::uint32_t k = 0; k < net.grains; ++k) order[k] = k;
+  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return weight[a] > weight[b]; });
+  double held = 0.0;
+  mode.rotation = true;
+  for (const std::uint32_t k : order) {
+    if (held >= 0.99 * total) break;
+    mode.grains.push_back(k);
+    held += weight[k];
+    mode.rotation = mode.rotation && turn[k] >= 0.99 * weight[k];
+  }
+  return mode;
+}
+
+// Holds the grains of a local mode (their rotation only if it only turns them).
+void hold(StaticNetwork& net, const SoftMode& mode) {
+  if (net.held.empty()) net.held.assign(net.grains, StaticNetwork::kHeldNone);
+  for (const std::uint32_t k : mode.grains) {
+    net.held[k] = mode.rotation && net.held[k] != StaticNetwork::kHeldGrain
+                      ? StaticNetwork::kHeldRotation
+                      : StaticNetwork::kHeldGrain;
+  }
+}
+
+// A solution this large is no increment: the matrix is singular to rounding.
+bool runaway(const Eigen::VectorXd& x, Eigen::Index mg) {
+  return mg > 0 && x.head(mg).cwiseAbs().maxCoeff() > 0.1;
+}
+
 // Why a solve failed.
-std::string solve_failure(bool spinning, StaticSolver::Result solved) {
-  return spinning ? "the stiffness matrix is singular: a grain slides at every contact and "
-                    "none can stick (it spins freely: a local mechanism)"
-         : solved == StaticSolver::Result::singular
-             ? "the stiffness matrix is singular: the network is not stable under this load"
-             : "the solve failed: the network is not stable under this load";
+std::string solve_failure(StaticSolver::Result solved, std::size_t mode_grains) {
+  std::ostringstream os;
+  os << (solved == StaticSolver::Result::singular ? "the stiffness matrix is singular"
+                                                  : "the solve failed")
+     << ": a mechanism of the network (its softest mode spreads over " << mode_grains
+     << " grains), not stable under this load";
+  return os.str();
 }
 
 // The status changes counted in res: opened, closed, to sliding, to elastic.
@@ -527,22 +645,38 @@ IncrementResult static_increment(StaticNetwork& net, const double delta_sigma[2]
   StaticSolver own;
   StaticSolver& solver = shared ? *shared : own;
   StatusFlips flips(res.frozen);
-  Sticking sticking(net.grains);
+  Sticking sticking;
   std::string last_changes;  // of the last solve's checks
   for (int it = 0; it < max_iterations; ++it) {
     res.iterations = it + 1;
     // A rattler's contacts carry no force at equilibrium: they leave the
     // network (apply_increment moves rattlers off their overlaps).
     remove_rattlers(net);
-    sticking.apply(net, res.to_elastic);
-    const Reduced red = reduced(net);
-    const Eigen::VectorXd rhs = load_vector(net, red, delta_sigma, dforce);
+    sticking.apply(net, res.to_elastic, res.held);
+    Reduced red = reduced(net);
     Eigen::VectorXd x(red.m);
-    const StaticSolver::Result solved = solver.solve(red.K, red.mg, red.pinned, rhs, x);
-    if (solved != StaticSolver::Result::solved) {
-      res.singular = true;
-      res.message = solve_failure(sticking.spinning < net.grains, solved);
-      return res;
+    StaticSolver::Result solved = StaticSolver::Result::failed;
+    // A singular matrix whose softest mode is local: those grains are held
+    // and the solve is made again (at most kMaxHolds times per increment).
+    for (int holds = 0;; ++holds) {
+      const Eigen::VectorXd rhs = load_vector(net, red, delta_sigma, dforce);
+      solved = solver.solve(red.K, red.mg, red.pinned, rhs, x);
+      if (solved == StaticSolver::Result::solved && runaway(x, red.mg)) {
+        solved = StaticSolver::Result::singular;
+        solver.reset();
+      }
+      if (solved == StaticSolver::Result::solved) break;
+      const SoftMode mode = softest_mode(net, red);
+      if (!mode.local() || holds >= kMaxHolds) {
+        res.singular = true;
+        res.message = solve_failure(solved, mode.grains.size());
+        return res;
+      }
+      hold(net, mode);
+      res.held += mode.grains.size();
+      solver.reset();
+      red = reduced(net);
+      x.resize(red.m);
     }
     const std::size_t dim = net.dofs();
     res.dq.assign(dim, 0.0);
@@ -646,6 +780,7 @@ IncrementResult static_load_step(System& sys, const double delta_sigma[2],
     total.opened += part.opened;
     total.closed += part.closed;
     total.frozen += part.frozen;
+    total.held += part.held;
     if (!part.converged) {
       // Iterated statuses that do not settle: try half as much (a load step
       // cut into parts of at least 1/1024), unless the matrix is singular.

@@ -30,6 +30,11 @@ struct IncrementResult {
   // What that first gradual change is (with events).
   enum class Event { none, to_sliding, opening, closing } event = Event::none;
   std::size_t frozen = 0;       // contacts left in a status after changing back and forth
+  // Grains held as local mechanisms (docs/model.md §8): a grain free to spin
+  // (its rotation), the grains of a local zero mode of the stiffness (all of
+  // their unknowns). Not the end of the range; summed over the parts of a
+  // load step (static_load_step).
+  std::size_t held = 0;
   std::size_t substeps = 0;     // parts solved and applied (static_load_step)
   int corrections = 0;          // of them, increments at constant load (static_load_step)
   double imbalance = 0.0;       // left at the end, relative (static_load_step)

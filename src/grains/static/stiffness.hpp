@@ -88,6 +88,20 @@ struct StaticNetwork {
   double sigma_ext[2] = {0.0, 0.0};   // prescribed stresses of those sides
   // Grains left out of the last solve (static_increment): empty before one.
   std::vector<std::uint8_t> rattler;
+  // Local mechanisms (docs/model.md §8) held by static_increment: per grain
+  // kHeldNone, kHeldRotation (a grain free to spin: every contact slides and
+  // none can stick) or kHeldGrain (a grain or a few carrying a zero mode of
+  // the stiffness on their own). A held unknown leaves the solve (its row is
+  // decoupled, its increment 0) while the grain's contacts stay in the
+  // network, so that its neighbours feel its forces. Empty: none held.
+  std::vector<std::uint8_t> held;
+  static constexpr std::uint8_t kHeldNone = 0, kHeldRotation = 1, kHeldGrain = 2;
+  // Whether unknown d (< 3 grains) is held.
+  bool is_held(std::size_t d) const {
+    if (held.empty() || d >= 3 * grains) return false;
+    const std::uint8_t h = held[d / 3];
+    return h == kHeldGrain || (h == kHeldRotation && d % 3 == 2);
+  }
   // Constant external forces on the grains at the state (fx, fy per grain;
   // empty: none), part of the residual.
   std::vector<double> external;
