@@ -101,13 +101,15 @@ class Runner final : public StageObserver {
 
   // StageObserver
   void series(const Measurements& m) override { tables_.series(stage_number(), m, run_.ref); }
-  void state(const Measurements& m, std::uint64_t steps, double q_target) override {
+  void state(const Measurements& m, std::uint64_t steps, double q_target,
+             const StrainTypes& types) override {
     ++run_.states_written;
-    tables_.state(stage_number(), m, run_.ref, steps, q_target);
+    tables_.state(stage_number(), m, run_.ref, steps, q_target, types);
   }
-  void static_state(const Measurements& m, double q_target, const StaticStateInfo& i) override {
+  void static_state(const Measurements& m, double q_target, const StaticStateInfo& i,
+                    const StrainTypes& types) override {
     ++run_.states_written;
-    tables_.static_state(stage_number(), m, run_.ref, q_target, i);
+    tables_.static_state(stage_number(), m, run_.ref, q_target, i, types);
   }
   void creep(const Measurements& m, std::uint64_t episode, double t_creep) override {
     tables_.creep(stage_number(), m, run_.ref, episode, t_creep);

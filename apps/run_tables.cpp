@@ -38,7 +38,10 @@ namespace {
 const std::vector<std::string> kStateColumns = {
     "steps_to_equilibrium", "q_target", "method", "status_iterations", "static_sliding",
     "to_sliding", "to_elastic", "opened", "closed", "substeps", "corrections", "imbalance",
-    "negative_modes", "min_pivot", "frozen", "held"};
+    "negative_modes", "min_pivot", "frozen", "held", "relax_deps2", "eps1_I", "eps2_I", "epsv_I",
+    "eps1_II", "eps2_II", "epsv_II", "young", "poisson"};
+// Where the type columns start in kStateColumns.
+constexpr std::size_t kTypeColumns = 17;
 const std::vector<std::string> kPerturbColumns = {"deps1",      "deps2",      "depsv",
                                                   "eps1_stage", "eps2_stage", "epsv_stage",
                                                   "steps_to_equilibrium"};
@@ -95,22 +98,38 @@ void RunTables::series(std::size_t stage, const Measurements& m, const Reference
   series_->row(stage_row(walls_, {d(stage)}, m, ref));
 }
 
+namespace {
+
+void put_types(std::vector<double>& last, const StrainTypes& t) {
+  for (int a = 0; a < 3; ++a) {
+    last[kTypeColumns + a] = t.eps_I[a];
+    last[kTypeColumns + 3 + a] = t.eps_II[a];
+  }
+  last[kTypeColumns + 6] = t.young;
+  last[kTypeColumns + 7] = t.poisson;
+}
+
+}  // namespace
+
 void RunTables::state(std::size_t stage, const Measurements& m, const Reference& ref,
-                      std::uint64_t steps, double q_target) {
+                      std::uint64_t steps, double q_target, const StrainTypes& types) {
   std::vector<double> last(kStateColumns.size(), 0.0);
   last[0] = d(steps);
   last[1] = q_target;  // method 0: dynamic
+  put_types(last, types);
   states_->row(stage_row(walls_, {d(stage)}, m, ref, last));
 }
 
 void RunTables::static_state(std::size_t stage, const Measurements& m, const Reference& ref,
-                             double q_target, const StaticStateInfo& i) {
-  states_->row(stage_row(walls_, {d(stage)}, m, ref,
-                         {d(i.relax_steps), q_target, 1.0, d(i.step.iterations), d(i.step.sliding),
-                          d(i.step.to_sliding), d(i.step.to_elastic), d(i.step.opened),
-                          d(i.step.closed), d(i.step.substeps), d(i.step.corrections),
-                          i.step.imbalance, d(i.stability.negative), i.stability.min_pivot,
-                          d(i.step.frozen), d(i.step.held)}));
+                             double q_target, const StaticStateInfo& i, const StrainTypes& types) {
+  std::vector<double> last = {d(i.relax_steps), q_target, i.bridged ? 2.0 : 1.0, d(i.step.iterations),
+                              d(i.step.sliding), d(i.step.to_sliding), d(i.step.to_elastic),
+                              d(i.step.opened), d(i.step.closed), d(i.step.substeps),
+                              d(i.step.corrections), i.step.imbalance, d(i.stability.negative),
+                              i.stability.min_pivot, d(i.step.frozen), d(i.step.held), i.relax_deps2};
+  last.resize(kStateColumns.size(), 0.0);
+  put_types(last, types);
+  states_->row(stage_row(walls_, {d(stage)}, m, ref, last));
 }
 
 void RunTables::creep(std::size_t stage, const Measurements& m, const Reference& ref,

@@ -43,9 +43,9 @@ class RunTables {
   // One row for each event of a stage; stage counts from 1.
   void series(std::size_t stage, const Measurements& m, const Reference& ref);
   void state(std::size_t stage, const Measurements& m, const Reference& ref, std::uint64_t steps,
-             double q_target);
+             double q_target, const StrainTypes& types);
   void static_state(std::size_t stage, const Measurements& m, const Reference& ref, double q_target,
-                    const StaticStateInfo& info);
+                    const StaticStateInfo& info, const StrainTypes& types);
   void creep(std::size_t stage, const Measurements& m, const Reference& ref, std::uint64_t episode,
              double t_creep);
   void perturb(std::size_t stage, const Measurements& m, const Reference& ref, std::uint64_t repeat,

@@ -118,6 +118,23 @@ def finite(x, y):
     return x[keep], y[keep]
 
 
+def select_types(table, stage):
+    """Return (eps2_I, eps2_II, epsv_I, epsv_II, q) of one stage's states, or None.
+
+    The cumulative type I (the network's own response) and type II
+    (rearrangements) strains of SIC and static states (docs/model.md §8);
+    None where the table has no such columns or no finite value.
+    """
+    names = ("eps2_I", "eps2_II", "epsv_I", "epsv_II")
+    if table is None or any(n not in table for n in names):
+        return None
+    rows = table["stage"] == stage
+    cols = [table[n][rows] for n in names] + [table["q"][rows]]
+    if not np.isfinite(cols[0]).any():
+        return None
+    return cols
+
+
 def plot_stage(path, stage, kind, series, states, suffix, dpi):
     """Draw one stage into path (atomically); return False if nothing to draw."""
     s_eps2, s_q, s_epsv = select(series, stage)
@@ -135,8 +152,15 @@ def plot_stage(path, stage, kind, series, states, suffix, dpi):
             ax.plot(*marks, "o", color="C3", ms=4, label="equilibrium states")
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
+    types = select_types(states, stage)
+    if types is not None:
+        e2i, e2ii, evi, evii, tq = types
+        top.plot(*finite(e2i, tq), "--", color="C2", lw=1.0, label="type I (network)")
+        top.plot(*finite(e2ii, tq), ":", color="C1", lw=1.4, label="type II (rearrangements)")
+        bottom.plot(*finite(e2i, evi), "--", color="C2", lw=1.0)
+        bottom.plot(*finite(e2ii, evii), ":", color="C1", lw=1.4)
     if curves[2][0].size:
-        top.legend(loc="best")
+        top.legend(loc="best", fontsize="small")
     bottom.set_xlabel("ε₂")
     title = f"stage {stage}: {kind}"
     top.set_title(f"{title}, {suffix}" if suffix else title)

@@ -171,6 +171,8 @@ System::System(const EngineState& st, const ContactParams& contact,
   derive_pair_data();
 }
 
+void System::restore(const EngineState& st) { *this = System(st, contact_, integ_); }
+
 EngineState System::save() const {
   EngineState st;
   st.grains = g_;

@@ -73,6 +73,9 @@ class System {
   System(const EngineState& state, const ContactParams& contact,
          const IntegrationParams& integration);
   EngineState save() const;
+  // Back to a saved state of this system (same contact law and integration):
+  // the state as System(state, ...) would start from it.
+  void restore(const EngineState& state);
 
   void step();
   // nsteps steps, or fewer: it stops after the first step that raises a flag

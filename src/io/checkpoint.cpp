@@ -153,6 +153,17 @@ const std::vector<Entry>& checkpoint_fields() {
                  GRAINS_REAL(run.progress.eps_stage[1]), GRAINS_REAL(run.progress.eps_stage[2]),
                  GRAINS_REAL(run.progress.eps_state[0]), GRAINS_REAL(run.progress.eps_state[1]),
                  GRAINS_REAL(run.progress.eps_state[2])}}},
+      // (since 0.2: the type I / type II strains, the static trend)
+      {"pr_recent_deps2", RealVec([](C& c) -> std::vector<double>& { return c.run.progress.recent_deps2; }),
+       true},
+      {"pr_type1_ok", GRAINS_INT(run.progress.type1_ok), true},
+      {"pr_strain_types",
+       RealPack{{GRAINS_REAL(run.progress.type1_next[0]), GRAINS_REAL(run.progress.type1_next[1]),
+                 GRAINS_REAL(run.progress.type1_next[2]), GRAINS_REAL(run.progress.eps_I[0]),
+                 GRAINS_REAL(run.progress.eps_I[1]), GRAINS_REAL(run.progress.eps_I[2]),
+                 GRAINS_REAL(run.progress.eps_II[0]), GRAINS_REAL(run.progress.eps_II[1]),
+                 GRAINS_REAL(run.progress.eps_II[2])}},
+       true},
   };
   return fields;
 }

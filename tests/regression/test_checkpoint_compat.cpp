@@ -148,6 +148,11 @@ TEST(CheckpointTable, RoundTripsEveryRunField) {
   r.progress.range_end = "a singular matrix";
   r.progress.last_deps2 = 2e-5;
   r.progress.no_equilibrium = true;
+  r.progress.type1_ok = true;
+  r.progress.type1_next[1] = 3e-6;
+  r.progress.eps_I[2] = -1e-5;
+  r.progress.eps_II[0] = 2e-4;
+  r.progress.recent_deps2 = {1e-7, 2e-7, 1.5e-7};
   r.stage_steps = {10, 20};
   r.stage_final = {1.0, 2.0, 3.0};
   r.table_bytes["perturb.csv"] = 99;

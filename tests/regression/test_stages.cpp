@@ -28,18 +28,22 @@ struct Recorder : StageObserver {
   std::uint64_t stop_after = 0;  // > 0: ask to stop after that many polls
   std::uint64_t polls = 0;
   void series(const Measurements& m) override { rows.push_back(m); }
-  void state(const Measurements& m, std::uint64_t steps, double q) override {
+  void state(const Measurements& m, std::uint64_t steps, double q, const StrainTypes& t) override {
+    types.push_back(t);
     states.push_back(m);
     state_steps.push_back(steps);
     targets.push_back(q);
   }
-  void static_state(const Measurements& m, double q, const StaticStateInfo& i) override {
+  void static_state(const Measurements& m, double q, const StaticStateInfo& i,
+                    const StrainTypes& t) override {
+    types.push_back(t);
     states.push_back(m);
     targets.push_back(q);
     state_steps.push_back(0);
     statics.push_back(i);
   }
   std::vector<StaticStateInfo> statics;
+  std::vector<StrainTypes> types;
   void creep(const Measurements& m, std::uint64_t, double) override { creeps.push_back(m); }
   void perturb(const Measurements& m, std::uint64_t, const Strains& inc, const Strains& tot,
                std::uint64_t) override {
@@ -200,6 +204,49 @@ TEST_F(Stages, SicWithTheSeriesBCriterionReachesItsThresholds) {
     EXPECT_NEAR(eb.eps2, ea.eps2, 0.02 * std::abs(ea.eps2) + 1e-7) << k;
   }
   EXPECT_FALSE(a_meets_b) << "max_force states already meet f2_ec: the test shows nothing";
+}
+
+// Type I / type II (docs/model.md §8): the strain of each SIC state splits
+// into the previous state's network response (type I) and the rest; the two
+// add up to the state's strain, exactly. In the strictly quasistatic range
+// (small increments from a tightly balanced state) type II is a small share;
+// in big increments (dq = 0.2, which rearrange the network) it is large.
+// The tangent response is that of a solid: E > 0, 0 < nu < 1.
+TEST_F(Stages, SicStrainSplitsIntoTypeIAndTypeII) {
+  ASSERT_TRUE(ok_);
+  for (const double dq : {0.01, 0.2}) {
+    auto sys = prepared();
+    const Reference ref = reference(*sys);
+    StageSpec spec;
+    spec.kind = StageKind::sic;
+    spec.dq = dq;
+    spec.q_max = 3 * dq;
+    spec.tol.force = spec.tol.torque = spec.tol.stress = 1e-6;
+    Recorder rec;
+    StageProgress pr;
+    ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+    ASSERT_EQ(rec.types.size(), rec.states.size());
+    ASSERT_GE(rec.states.size(), 2u);
+    double most_ii = 0.0;
+    for (std::size_t k = 0; k < rec.states.size(); ++k) {
+      const Strains e = strains(rec.states[k].l1, rec.states[k].l2, ref);
+      const StrainTypes& t = rec.types[k];
+      EXPECT_NEAR(t.eps_I[1] + t.eps_II[1], e.eps2, 1e-12) << dq << " " << k;
+      EXPECT_NEAR(t.eps_I[0] + t.eps_II[0], e.eps1, 1e-12) << dq << " " << k;
+      EXPECT_GT(t.eps_I[1], 0.0) << dq << " " << k;
+      if (dq < 0.1) {
+        EXPECT_GT(t.young, 0.0) << k;
+        EXPECT_GT(t.poisson, 0.0) << k;
+        EXPECT_LT(t.poisson, 1.0) << k;
+      }
+      most_ii = std::max(most_ii, std::abs(t.eps_II[1]) / std::abs(e.eps2));
+    }
+    if (dq < 0.1) {
+      EXPECT_LT(most_ii, 0.05) << "type II share in the quasistatic range";
+    } else {
+      EXPECT_GT(most_ii, 0.2) << "type II share of big increments";
+    }
+  }
 }
 
 TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {

@@ -6,6 +6,7 @@
 // an interrupted and resumed stage takes exactly the same steps.
 #include "grains/protocols/biaxial.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -24,6 +25,29 @@ Strains strains(double l1, double l2, const Reference& ref) {
   s.eps2 = 1.0 - l2 / ref.l2;
   s.epsv = 1.0 - (l1 * l2) / (ref.l1 * ref.l2);
   return s;
+}
+
+bool network_response(const System& sys, const double dsigma[2], const Reference& ref,
+                      double (&deps)[3]) {
+  deps[0] = deps[1] = deps[2] = 0.0;
+  StaticNetwork net = static_network(sys);
+  const IncrementResult inc = static_increment(net, dsigma);
+  if (!inc.converged) return false;
+  const Cell& c = sys.cell();
+  double dl[2] = {0.0, 0.0};
+  for (int a = 0; a < 2; ++a) {
+    if (net.cell_dof[a]) dl[a] = inc.dq[net.cell_index(a)] * c.length[a];
+    const int lo = 2 * a, hi = 2 * a + 1;
+    if (net.walls) {
+      dl[a] = (net.wall_dof[hi] ? inc.dq[net.wall_index(hi)] : 0.0) -
+              (net.wall_dof[lo] ? inc.dq[net.wall_index(lo)] : 0.0);
+    }
+  }
+  const double l1 = c.box(0), l2 = c.box(1);
+  deps[0] = -dl[0] / ref.l1;
+  deps[1] = -dl[1] / ref.l2;
+  deps[2] = -((l1 + dl[0]) * (l2 + dl[1]) - l1 * l2) / (ref.l1 * ref.l2);
+  return std::isfinite(deps[0]) && std::isfinite(deps[1]);
 }
 
 void StageSpec::validate(const std::string& name) const {
@@ -100,6 +124,14 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
+// Of a state that has no type split (creep, perturbation).
+StrainTypes no_types() {
+  StrainTypes t;
+  for (int a = 0; a < 3; ++a) t.eps_I[a] = t.eps_II[a] = kNaN;
+  t.young = t.poisson = kNaN;
+  return t;
+}
+
 // Target k (1, 2, ...) of a staircase from q_start in steps dq. When 1/|dq| is
 // an integer (0.05, 1e-3, ...) and q_start a multiple of dq, the target is the
 // correctly rounded (n / (1/|dq|)), so a row says 0.15 rather than
@@ -166,6 +198,11 @@ double measured_q(const Measurements& m, const StageSpec& s, const Reference& re
   throw SimulationError(os.str());
 }
 
+// The share of the network's own response d eps_2 beyond which the strain of
+// the dynamic relaxation after a static increment ends the range: the state
+// the network reached was no equilibrium it can hold (model.md §8).
+constexpr double kRelaxShare = 0.5;
+
 class Runner {
  public:
   Runner(System& sys, const StageSpec& s, const std::string& name, const Reference& ref,
@@ -173,6 +210,80 @@ class Runner {
       : sys_(sys), s_(s), name_(name), ref_(ref), pr_(pr), obs_(obs) {}
 
   Measurements m() const { return measure(sys_, s_.pressure); }
+
+  // Type I / type II strains (docs/model.md §8). The current network's static
+  // response to the SIC increment from q_from to q_to (Cauchy, sigma_1 held),
+  // before the dynamics carries it out.
+  void predict_type1(double q_from, double q_to) {
+    const double dsigma[2] = {0.0, s_.pressure * (q_to - q_from)};
+    pr_.type1_ok = network_response(sys_, dsigma, ref_, pr_.type1_next);
+  }
+  // The strain of the state just reached (since eps_state) booked as type I,
+  // the prediction where the network carried the increment, and type II, the
+  // rest (all of it where it did not); dq_load: the increment of q.
+  StrainTypes book_types(double dq_load) {
+    const Strains e = eps();
+    const double d[3] = {e.eps1 - pr_.eps_state[0], e.eps2 - pr_.eps_state[1],
+                         e.epsv - pr_.eps_state[2]};
+    for (int a = 0; a < 3; ++a) {
+      const double one = pr_.type1_ok ? pr_.type1_next[a] : 0.0;
+      pr_.eps_I[a] += one;
+      pr_.eps_II[a] += d[a] - one;
+    }
+    return types(dq_load);
+  }
+  // A static increment whose solve failed (a mode of the network that is not
+  // local, statuses that do not settle) carried by the dynamics instead, at
+  // the next target: if the strain stays within (1 + kRelaxShare) times the
+  // last increment's and the state reaches equilibrium, the failure was
+  // local after all and the range goes on from that state (true); else the
+  // (the last increment's: the mean over the last kTrendIncrements, since a
+  // state in equilibrium to the criterion's 1e-4 leaves the next increment
+  // the relaxation of what is left, and two in a row then differ by 30%);
+  // range ends, `end` saying why. The dynamics runs to equilibrium (the
+  // strain on the way overshoots, as the cell's mass rings), or until the
+  // strain passes 20 times the last increment's (a run-away), or
+  // max_steps_per_state.
+  bool bridge(double next, double l2_before, const std::string& why, std::string& end) {
+    sys_.cell().hold_stress(1, s_.pressure * (1.0 + next));
+    sys_.cell().velocity[0] = sys_.cell().velocity[1] = 0.0;
+    double last = 0.0;  // the trend: the mean |d eps_2| of the last increments
+    for (const double d : pr_.recent_deps2) last += std::abs(d);
+    last /= static_cast<double>(std::max<std::size_t>(1, pr_.recent_deps2.size()));
+    Measurements mq;
+    double d2 = 0.0;
+    bool eq = false;
+    for (std::uint64_t k = 1; k <= s_.max_steps_per_state; ++k) {
+      sys_.step();
+      if (k % s_.check_every != 0) continue;
+      d2 = (l2_before - sys_.cell().box(1)) / ref_.l2;
+      if (std::abs(d2) > 20.0 * last) break;
+      if ((eq = equilibrium(mq))) break;
+    }
+    if (eq && std::abs(d2) <= (1.0 + kRelaxShare) * last) return true;
+    std::ostringstream os;
+    os << why << "; carried by the dynamics instead, the increment ";
+    if (eq || std::abs(d2) > 20.0 * last) {
+      os << "rearranges the sample: d eps_2 = " << d2 << " against " << last
+         << " for the last increments (mean)";
+    } else {
+      os << "finds no equilibrium (d eps_2 = " << d2 << ", last increments " << last << ")";
+    }
+    end = os.str();
+    return false;
+  }
+
+  StrainTypes types(double dq_load) const {
+    StrainTypes t;
+    for (int a = 0; a < 3; ++a) {
+      t.eps_I[a] = pr_.eps_I[a];
+      t.eps_II[a] = pr_.eps_II[a];
+    }
+    const bool ok = pr_.type1_ok && pr_.type1_next[1] != 0.0;
+    t.young = ok ? s_.pressure * dq_load / pr_.type1_next[1] : kNaN;
+    t.poisson = ok ? -pr_.type1_next[0] / pr_.type1_next[1] : kNaN;
+    return t;
+  }
   Strains eps() const { return strains(sys_.cell().box(0), sys_.cell().box(1), ref_); }
   // The current strains into eps_stage or eps_state of the progress.
   void store_eps(double (&to)[3]) const {
@@ -307,7 +418,7 @@ Runner::Episode Runner::episode_check() {
       pr_.no_equilibrium = true;
       return Episode::flowing;
     }
-    obs_.state(mm, pr_.state_steps, kNaN);
+    obs_.state(mm, pr_.state_steps, kNaN, no_types());
     obs_.snapshot("creep_" + std::to_string(pr_.episode));
     return Episode::equilibrium;
   }
@@ -379,6 +490,7 @@ StageStatus Runner::sic() {
         finish();
         return StageStatus::done;
       }
+      predict_type1(pr_.q_target, next);
       pr_.q_target = next;
       pr_.in_state = true;
       pr_.state_steps = 0;
@@ -397,7 +509,9 @@ StageStatus Runner::sic() {
         return StageStatus::done;
       }
       if (equilibrium(mm)) {
-        obs_.state(mm, pr_.state_steps, pr_.q_target);
+        const double q_before = pr_.state == 0 ? pr_.q_start
+                                               : staircase_q(pr_.q_start, s_.dq, pr_.state);
+        obs_.state(mm, pr_.state_steps, pr_.q_target, book_types(pr_.q_target - q_before));
         ++pr_.state;
         pr_.in_state = false;
         if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
@@ -466,7 +580,7 @@ StageStatus Runner::perturb() {
       Measurements mm;
       if (equilibrium(mm)) {
         pr_.in_state = false;
-        obs_.state(mm, pr_.state_steps, kNaN);
+        obs_.state(mm, pr_.state_steps, kNaN, no_types());
         if (!pr_.relaxing) {
           const Strains e = eps();
           const Strains inc{e.eps1 - pr_.eps_state[0], e.eps2 - pr_.eps_state[1],
@@ -494,10 +608,13 @@ StageStatus Runner::perturb() {
 
 // docs/model.md §8: q stepped by dq on the contact network without inertia, each
 // increment solved with consistent statuses and applied; the stage ends at the
-// last target or where the stability range ends: the matrix is singular, no
-// consistent status set exists, the increment needs more than max_events
-// parts, the response jumps, the state fails the dynamic equilibrium check,
-// or (require_positive) the symmetric part of the stiffness is not positive.
+// last target or where the stability range ends: the matrix is singular (a
+// mode that is not local), no consistent status set exists, the increment
+// needs more than max_events parts, the response jumps, the dynamic
+// relaxation of the state reached rearranges it (a strain beyond kRelaxShare
+// of the network's), the state fails the dynamic equilibrium check, or
+// (require_positive) the symmetric part of the stiffness is not positive.
+
 StageStatus Runner::static_method() {
   Cell& c = sys_.cell();
   if (!pr_.started) {
@@ -520,15 +637,22 @@ StageStatus Runner::static_method() {
     // target (exact decimals, as in SIC).
     const double dsigma[2] = {0.0, s_.pressure * (next - pr_.q_target)};
     const double l2_before = sys_.cell().box(1);
+    store_eps(pr_.eps_state);
+    double eps_static[3] = {pr_.eps_state[0], pr_.eps_state[1], pr_.eps_state[2]};
     LoadStepOptions opt;
     opt.events = s_.status_changes == StatusChanges::events;
     opt.max_iterations = s_.max_status_iterations;
     opt.max_substeps = s_.max_events;
+    const EngineState before = sys_.save();
     const IncrementResult inc = static_load_step(sys_, dsigma, opt);
     std::string end;
-    if (!inc.converged) end = inc.message;
+    // (The dynamics starts from the state the increment started from, not
+    // from the parts of it the solves applied before failing.)
+    if (!inc.converged && pr_.state > 0) sys_.restore(before);
+    const bool bridged = !inc.converged && pr_.state > 0 && bridge(next, l2_before, inc.message, end);
+    if (!inc.converged && !bridged && end.empty()) end = inc.message;
     if (end.empty()) c.hold_stress(1, s_.pressure * (1.0 + next));  // the exact target
-    double deps2 = 0.0;
+    double deps2 = 0.0, relax_deps2 = 0.0, l2_static = l2_before;
     Measurements mm;
     Stability stab;
     std::uint64_t polish = 0;
@@ -536,6 +660,8 @@ StageStatus Runner::static_method() {
       // What the corrections left (a rattler caught in a cage, a contact whose
       // statuses contradict each other) is relaxed by the dynamic code at the
       // same stresses, if it exceeds the equilibrium criterion.
+      l2_static = sys_.cell().box(1);
+      store_eps(eps_static);
       if (!equilibrium(mm)) {
         sys_.cell().velocity[0] = sys_.cell().velocity[1] = 0.0;
         while (polish < s_.max_steps_per_state) {
@@ -546,6 +672,8 @@ StageStatus Runner::static_method() {
         if (!is_equilibrium(mm, s_.tol)) mm = m();
       }
       deps2 = (l2_before - sys_.cell().box(1)) / ref_.l2;
+      relax_deps2 = (l2_static - sys_.cell().box(1)) / ref_.l2;
+      const double static_deps2 = deps2 - relax_deps2;
       stab = stability_of(static_network(sys_));
       // A response much larger than the last one: the network is about to fail.
       if (pr_.state > 0 && std::abs(deps2) > 20.0 * std::abs(pr_.last_deps2) &&
@@ -553,6 +681,15 @@ StageStatus Runner::static_method() {
         std::ostringstream os;
         os << "the response jumps: |d eps_2| = " << std::abs(deps2) << " against "
            << std::abs(pr_.last_deps2) << " for the increment before";
+        end = os.str();
+      } else if (std::abs(relax_deps2) > kRelaxShare * std::abs(static_deps2) &&
+                 std::abs(relax_deps2) > 1e-9) {
+        // The network did not carry the increment by itself: the dynamics from
+        // the state it reached moved on (a rearrangement, or grains held as
+        // local that were not). docs/model.md §8.
+        std::ostringstream os;
+        os << "the state the network reached rearranges: its dynamic relaxation adds d eps_2 = "
+           << relax_deps2 << " to the network's " << static_deps2;
         end = os.str();
       } else if (!is_equilibrium(mm, s_.tol)) {
         std::ostringstream os;
@@ -573,14 +710,31 @@ StageStatus Runner::static_method() {
       finish();
       return StageStatus::done;
     }
+    // Type I: the network's own response; type II: what the relaxation added.
+    const double q_before = pr_.q_target;
+    {
+      const Strains e = eps();
+      const double after[3] = {e.eps1, e.eps2, e.epsv};
+      pr_.type1_ok = true;
+      for (int a = 0; a < 3; ++a) {
+        pr_.type1_next[a] = eps_static[a] - pr_.eps_state[a];
+        pr_.eps_I[a] += pr_.type1_next[a];
+        pr_.eps_II[a] += after[a] - eps_static[a];
+      }
+    }
     pr_.q_target = next;
     pr_.last_deps2 = deps2;
+    pr_.recent_deps2.push_back(deps2);
+    if (pr_.recent_deps2.size() > StageProgress::kTrendIncrements)
+      pr_.recent_deps2.erase(pr_.recent_deps2.begin());
     ++pr_.state;
     StaticStateInfo info;
     info.step = inc;
     info.relax_steps = polish;
+    info.bridged = bridged;
+    info.relax_deps2 = relax_deps2;
     info.stability = stab;
-    obs_.static_state(mm, pr_.q_target, info);
+    obs_.static_state(mm, pr_.q_target, info, types(next - q_before));
     obs_.series(mm);
     if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
       obs_.snapshot("state_" + std::to_string(pr_.state));

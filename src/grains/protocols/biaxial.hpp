@@ -156,13 +156,48 @@ struct StageProgress {
   // static: the end of the stability range, its reason, the last increment's |Δeps_2|
   std::string range_end;
   double last_deps2 = 0.0;
+  // SIC and static: the type I / type II split of the strains (docs/model.md
+  // §8). type1_next: the current network's static response (d eps_1, d eps_2,
+  // d eps_v) to the increment under way, type1_ok whether it carries it;
+  // eps_I, eps_II: the stage's cumulative type I and type II strains.
+  double type1_next[3] = {0, 0, 0};
+  bool type1_ok = false;
+  double eps_I[3] = {0, 0, 0};
+  double eps_II[3] = {0, 0, 0};
+  // static: d eps_2 of the last few increments (at most kTrendIncrements),
+  // the network's trend against which a bridged increment is judged.
+  std::vector<double> recent_deps2;
+  static constexpr std::size_t kTrendIncrements = 5;
   bool operator==(const StageProgress&) const = default;
 };
+
+// Of a SIC or static state: the stage's cumulative type I and type II strains
+// (eps_1, eps_2, eps_v) and the tangent response of the network there for the
+// stress path at hand (docs/model.md §8): E = d sigma_2 / d eps_2 (units of
+// P) and nu = -d eps_1 / d eps_2, at fixed sigma_1; NaN where the network
+// could not carry the increment.
+struct StrainTypes {
+  double eps_I[3] = {0, 0, 0};
+  double eps_II[3] = {0, 0, 0};
+  double young = 0.0;
+  double poisson = 0.0;
+};
+
+// The static response (d eps_1, d eps_2, d eps_v relative to ref) of the
+// system's contact network to the Cauchy stress increments dsigma, computed
+// without applying it; false where the network cannot carry it (the
+// increment's statuses do not settle, or its matrix is singular).
+bool network_response(const System& sys, const double dsigma[2], const Reference& ref,
+                      double (&deps)[3]);
 
 // Diagnostics of one static increment, reported with its state.
 struct StaticStateInfo {
   IncrementResult step;           // the load step: solves, parts, status changes, imbalance
   std::uint64_t relax_steps = 0;  // dynamic steps that relaxed what the static solve left
+  double relax_deps2 = 0.0;       // the strain d eps_2 of that relaxation (0 without one)
+  // The solve failed and the dynamics carried the increment, on the
+  // network's trend (a failure that was local after all: docs/model.md §8).
+  bool bridged = false;
   Stability stability;            // of the symmetric part of the stiffness at the state
 };
 
@@ -174,9 +209,11 @@ class StageObserver {
   virtual void series(const Measurements& m) = 0;
   // An equilibrium state: end of a SIC step, a creep episode or a perturbation
   // repeat; steps = steps it took; target q for SIC (NaN otherwise).
-  virtual void state(const Measurements& m, std::uint64_t steps, double q_target) = 0;
+  virtual void state(const Measurements& m, std::uint64_t steps, double q_target,
+                     const StrainTypes& types) = 0;
   // A state reached by the static method (steps = 0), with its diagnostics.
-  virtual void static_state(const Measurements& m, double q_target, const StaticStateInfo& info) = 0;
+  virtual void static_state(const Measurements& m, double q_target, const StaticStateInfo& info,
+                            const StrainTypes& types) = 0;
   virtual void creep(const Measurements& m, std::uint64_t episode, double t_creep) = 0;
   virtual void perturb(const Measurements& m, std::uint64_t repeat, const Strains& increment,
                        const Strains& since_stage, std::uint64_t steps) = 0;
