@@ -711,17 +711,9 @@ StageStatus Runner::static_method() {
       return StageStatus::done;
     }
     // Type I: the network's own response; type II: what the relaxation added.
-    const double q_before = pr_.q_target;
-    {
-      const Strains e = eps();
-      const double after[3] = {e.eps1, e.eps2, e.epsv};
-      pr_.type1_ok = true;
-      for (int a = 0; a < 3; ++a) {
-        pr_.type1_next[a] = eps_static[a] - pr_.eps_state[a];
-        pr_.eps_I[a] += pr_.type1_next[a];
-        pr_.eps_II[a] += after[a] - eps_static[a];
-      }
-    }
+    pr_.type1_ok = true;
+    for (int a = 0; a < 3; ++a) pr_.type1_next[a] = eps_static[a] - pr_.eps_state[a];
+    const StrainTypes state_types = book_types(next - pr_.q_target);
     pr_.q_target = next;
     pr_.last_deps2 = deps2;
     pr_.recent_deps2.push_back(deps2);
@@ -734,7 +726,7 @@ StageStatus Runner::static_method() {
     info.bridged = bridged;
     info.relax_deps2 = relax_deps2;
     info.stability = stab;
-    obs_.static_state(mm, pr_.q_target, info, types(next - q_before));
+    obs_.static_state(mm, pr_.q_target, info, state_types);
     obs_.series(mm);
     if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
       obs_.snapshot("state_" + std::to_string(pr_.state));

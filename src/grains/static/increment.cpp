@@ -15,7 +15,6 @@
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseLU>
 #include <Eigen/Eigenvalues>
-#include <Eigen/OrderingMethods>
 
 #include "grains/analysis.hpp"
 #include "grains/core/random.hpp"
@@ -316,19 +315,13 @@ SoftMode softest_mode(const StaticNetwork& net, const Reduced& red) {
   Eigen::SparseMatrix<double> A = -red.K.topLeftCorner(mg, mg);
   for (Eigen::Index k = 0; k < mg; ++k) A.coeffRef(k, k) += 1e-6 * net.kn;
   A.makeCompressed();
-  Eigen::AMDOrdering<int> amd;
-  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> perm;
-  amd(A, perm);
-  const Eigen::SparseMatrix<double> PA = perm.transpose() * A * perm;
-  Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::NaturalOrdering<int>> lu;
-  lu.setPivotThreshold(0.01);
-  lu.compute(PA);
-  if (lu.info() != Eigen::Success) return mode;
+  PermutedLU lu;
+  if (!lu.compute(A)) return mode;
   Eigen::VectorXd x(mg);
   Random rng(12345);
   for (Eigen::Index k = 0; k < mg; ++k) x(k) = rng.uniform(-1.0, 1.0);
   for (int it = 0; it < 30; ++it) {
-    const Eigen::VectorXd y = perm * lu.solve(Eigen::VectorXd(perm.transpose() * x));
+    const Eigen::VectorXd y = lu.solve(x);
     const double norm = y.norm();
     if (!(norm > 0.0) || !std::isfinite(norm)) return mode;
     x = y / norm;

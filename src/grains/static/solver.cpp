@@ -11,16 +11,37 @@
 
 namespace grains {
 
+// (A third of the fill and of the time of SparseLU's own column ordering with
+// partial pivoting.)
+struct PermutedLU::Impl {
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> perm;
+  Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::NaturalOrdering<int>> lu;
+};
+
+PermutedLU::PermutedLU() = default;
+PermutedLU::~PermutedLU() = default;
+
+bool PermutedLU::compute(const Eigen::SparseMatrix<double>& A) {
+  impl_ = std::make_unique<Impl>();
+  impl_->lu.setPivotThreshold(0.01);
+  Eigen::AMDOrdering<int> amd;
+  amd(A, impl_->perm);
+  const Eigen::SparseMatrix<double> PA = impl_->perm.transpose() * A * impl_->perm;
+  impl_->lu.compute(PA);
+  return impl_->lu.info() == Eigen::Success;
+}
+
+Eigen::VectorXd PermutedLU::solve(const Eigen::VectorXd& b) const {
+  const Eigen::VectorXd pb = impl_->perm.transpose() * b;
+  const Eigen::VectorXd y = impl_->lu.solve(pb);
+  return impl_->perm * y;
+}
+
 struct StaticSolver::Impl {
   bool valid = false;
   Eigen::Index m = 0, mg = 0;
   std::size_t layout = 0;
-  // A = P L U Pᵀ: a symmetric fill-reducing permutation (AMD on A + Aᵀ), then
-  // LU with a preference for the diagonal (the matrix is nearly symmetric and
-  // its diagonal dominant): a third of the fill and of the time of SparseLU's
-  // own column ordering with partial pivoting.
-  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> perm;
-  std::unique_ptr<Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::NaturalOrdering<int>>> lu;
+  PermutedLU lu;      // of the grain block A
   Eigen::MatrixXd X;  // A⁻¹ B
   Eigen::MatrixXd C;  // C (nc x mg), dense
   Eigen::FullPivLU<Eigen::MatrixXd> schur;
@@ -58,14 +79,7 @@ bool StaticSolver::Impl::factorize(const Eigen::SparseMatrix<double>& K, Eigen::
   m = K.rows();
   mg = grain_block;
   const Eigen::Index nc = m - mg;
-  lu = std::make_unique<Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::NaturalOrdering<int>>>();
-  lu->setPivotThreshold(0.01);
-  const Eigen::SparseMatrix<double> A = K.topLeftCorner(mg, mg);
-  Eigen::AMDOrdering<int> amd;
-  amd(A, perm);
-  const Eigen::SparseMatrix<double> PA = perm.transpose() * A * perm;
-  lu->compute(PA);
-  if (lu->info() != Eigen::Success) return false;
+  if (!lu.compute(K.topLeftCorner(mg, mg))) return false;
   if (nc > 0) {
     const Eigen::MatrixXd B = Eigen::MatrixXd(K.topRightCorner(mg, nc));
     C = Eigen::MatrixXd(K.bottomLeftCorner(nc, mg));
@@ -80,11 +94,7 @@ bool StaticSolver::Impl::factorize(const Eigen::SparseMatrix<double>& K, Eigen::
   return true;
 }
 
-Eigen::VectorXd StaticSolver::Impl::grain_solve(const Eigen::VectorXd& b) const {
-  const Eigen::VectorXd pb = perm.transpose() * b;
-  const Eigen::VectorXd y = lu->solve(pb);
-  return perm * y;
-}
+Eigen::VectorXd StaticSolver::Impl::grain_solve(const Eigen::VectorXd& b) const { return lu.solve(b); }
 
 Eigen::VectorXd StaticSolver::Impl::apply(const Eigen::VectorXd& b) const {
   const Eigen::Index nc = m - mg;

@@ -20,6 +20,24 @@
 
 namespace grains {
 
+// The direct factorization of the solves below: A = P L U Pᵀ, a symmetric
+// fill-reducing permutation (AMD on A + Aᵀ), then LU with a preference for
+// the diagonal (the matrices are nearly symmetric, their diagonal dominant).
+class PermutedLU {
+ public:
+  PermutedLU();
+  ~PermutedLU();
+  PermutedLU(const PermutedLU&) = delete;
+  PermutedLU& operator=(const PermutedLU&) = delete;
+  // False where the factorization fails (a singular matrix).
+  bool compute(const Eigen::SparseMatrix<double>& A);
+  Eigen::VectorXd solve(const Eigen::VectorXd& b) const;
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
 class StaticSolver {
  public:
   StaticSolver();
