@@ -111,12 +111,27 @@ class Runner final : public StageObserver {
     ++run_.states_written;
     tables_.static_state(stage_number(), m, run_.ref, q_target, i, types);
   }
-  void creep(const Measurements& m, std::uint64_t episode, double t_creep) override {
-    tables_.creep(stage_number(), m, run_.ref, episode, t_creep);
+  void creep(const Measurements& m, std::uint64_t episode, double t_creep,
+             const ResponseType& type) override {
+    tables_.creep(stage_number(), m, run_.ref, episode, t_creep, type);
+    if (type.rearranged >= 0) {
+      log_.log(fmt::format("stage {} creep episode {}: {}", stage_number(), episode,
+                           type.rearranged ? "a rearrangement" : "type I only (the network's response)"));
+    }
   }
   void perturb(const Measurements& m, std::uint64_t repeat, const Strains& inc, const Strains& tot,
-               std::uint64_t steps) override {
-    tables_.perturb(stage_number(), m, run_.ref, repeat, inc, tot, steps);
+               std::uint64_t steps, const ResponseType& type) override {
+    tables_.perturb(stage_number(), m, run_.ref, repeat, inc, tot, steps, type);
+  }
+  void restart_state(const Measurements& m, std::uint64_t restart, std::uint64_t from_state,
+                     double q_target, const StaticStateInfo& info) override {
+    tables_.restart_state(stage_number(), m, run_.ref, restart, from_state, q_target, info);
+  }
+  void restart_end(std::uint64_t restart, std::uint64_t from_state, double q_last, std::size_t states,
+                   const std::string& range_end) override {
+    log_.log(fmt::format("stage {} static restart {} from SIC state {}: {} states to q = {:.6g}; {}",
+                         stage_number(), restart, from_state, states, q_last,
+                         range_end.empty() ? std::string("to q_max") : range_end));
   }
   void snapshot(const std::string& label) override {
     write_snapshot(fmt::format("stage{}_{}", stage_number(), label));

@@ -5,6 +5,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <limits>
 
 #include "io/records.hpp"
 
@@ -39,12 +40,25 @@ const std::vector<std::string> kStateColumns = {
     "steps_to_equilibrium", "q_target", "method", "status_iterations", "static_sliding",
     "to_sliding", "to_elastic", "opened", "closed", "substeps", "corrections", "imbalance",
     "negative_modes", "min_pivot", "frozen", "held", "relax_deps2", "eps1_I", "eps2_I", "epsv_I",
-    "eps1_II", "eps2_II", "epsv_II", "young", "poisson"};
+    "eps1_II", "eps2_II", "epsv_II", "young", "poisson", "rearranged"};
 // Where the type columns start in kStateColumns.
 constexpr std::size_t kTypeColumns = 17;
-const std::vector<std::string> kPerturbColumns = {"deps1",      "deps2",      "depsv",
-                                                  "eps1_stage", "eps2_stage", "epsv_stage",
-                                                  "steps_to_equilibrium"};
+const std::vector<std::string> kPerturbColumns = {
+    "deps1", "deps2", "depsv", "eps1_stage", "eps2_stage", "epsv_stage", "steps_to_equilibrium",
+    "deps1_I", "deps2_I", "depsv_I", "rearranged"};
+// Of creep.csv: the episode's type I prediction and (on its last row) the verdict.
+const std::vector<std::string> kCreepColumns = {"deps1_I", "deps2_I", "depsv_I", "rearranged"};
+// Of restarts.csv, after the measurements (as the static states of states.csv).
+const std::vector<std::string> kRestartColumns = {"q_target", "status_iterations", "static_sliding",
+                                                  "opened", "closed", "held", "relax_deps2", "bridged"};
+
+// A verdict (-1: none yet) as a table value.
+double verdict(int v) { return v < 0 ? std::numeric_limits<double>::quiet_NaN() : v; }
+std::vector<double> response_values(const ResponseType& t) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  return {t.carried ? t.eps_I[0] : nan, t.carried ? t.eps_I[1] : nan, t.carried ? t.eps_I[2] : nan,
+          verdict(t.rearranged)};
+}
 
 double d(std::uint64_t v) { return static_cast<double>(v); }
 
@@ -55,11 +69,12 @@ RunTables::RunTables(fs::path out, bool walls, const std::vector<StageSpec>& sta
   for (const StageSpec& s : stages) {
     creep_ = creep_ || s.kind == StageKind::creep || (s.kind == StageKind::src && !s.creep_at.empty());
     perturb_ = perturb_ || s.kind == StageKind::perturb;
+    restarts_ = restarts_ || (s.kind == StageKind::sic && s.static_restarts);
   }
 }
 
 std::vector<std::optional<io::CsvWriter>*> RunTables::all() {
-  return {&series_, &states_, &creep_table_, &perturb_table_, &prep_};
+  return {&series_, &states_, &creep_table_, &perturb_table_, &restarts_table_, &prep_};
 }
 
 void RunTables::open_preparation(std::optional<std::uint64_t> bytes) {
@@ -90,7 +105,13 @@ void RunTables::open_stages(const std::map<std::string, std::uint64_t>* bytes) {
   };
   open(series_, "series.csv", stage_columns(walls_, {"stage"}));
   open(states_, "states.csv", stage_columns(walls_, {"stage"}, kStateColumns));
-  if (creep_) open(creep_table_, "creep.csv", stage_columns(walls_, {"stage", "episode", "t_creep"}));
+  if (creep_) {
+    open(creep_table_, "creep.csv", stage_columns(walls_, {"stage", "episode", "t_creep"}, kCreepColumns));
+  }
+  if (restarts_) {
+    open(restarts_table_, "restarts.csv",
+         stage_columns(walls_, {"stage", "restart", "from_state"}, kRestartColumns));
+  }
   if (perturb_) open(perturb_table_, "perturb.csv", stage_columns(walls_, {"stage", "repeat"}, kPerturbColumns));
 }
 
@@ -107,6 +128,7 @@ void put_types(std::vector<double>& last, const StrainTypes& t) {
   }
   last[kTypeColumns + 6] = t.young;
   last[kTypeColumns + 7] = t.poisson;
+  last[kTypeColumns + 8] = verdict(t.rearranged);
 }
 
 }  // namespace
@@ -133,15 +155,25 @@ void RunTables::static_state(std::size_t stage, const Measurements& m, const Ref
 }
 
 void RunTables::creep(std::size_t stage, const Measurements& m, const Reference& ref,
-                      std::uint64_t episode, double t_creep) {
-  creep_table_->row(stage_row(walls_, {d(stage), d(episode), t_creep}, m, ref));
+                      std::uint64_t episode, double t_creep, const ResponseType& type) {
+  creep_table_->row(stage_row(walls_, {d(stage), d(episode), t_creep}, m, ref, response_values(type)));
+}
+
+void RunTables::restart_state(std::size_t stage, const Measurements& m, const Reference& ref,
+                              std::uint64_t restart, std::uint64_t from_state, double q_target,
+                              const StaticStateInfo& i) {
+  restarts_table_->row(stage_row(walls_, {d(stage), d(restart), d(from_state)}, m, ref,
+                                 {q_target, d(i.step.iterations), d(i.step.sliding), d(i.step.opened),
+                                  d(i.step.closed), d(i.step.held), i.relax_deps2, i.bridged ? 1.0 : 0.0}));
 }
 
 void RunTables::perturb(std::size_t stage, const Measurements& m, const Reference& ref,
                         std::uint64_t repeat, const Strains& inc, const Strains& tot,
-                        std::uint64_t steps) {
-  perturb_table_->row(stage_row(walls_, {d(stage), d(repeat)}, m, ref,
-                                {inc.eps1, inc.eps2, inc.epsv, tot.eps1, tot.eps2, tot.epsv, d(steps)}));
+                        std::uint64_t steps, const ResponseType& type) {
+  std::vector<double> last = {inc.eps1, inc.eps2, inc.epsv, tot.eps1, tot.eps2, tot.epsv, d(steps)};
+  const std::vector<double> r = response_values(type);
+  last.insert(last.end(), r.begin(), r.end());
+  perturb_table_->row(stage_row(walls_, {d(stage), d(repeat)}, m, ref, last));
 }
 
 std::map<std::string, std::uint64_t> RunTables::bytes() {
@@ -159,7 +191,7 @@ void RunTables::suspend() {
 }
 
 void RunTables::close() {
-  for (auto* w : {&series_, &states_, &creep_table_, &perturb_table_}) {
+  for (auto* w : {&series_, &states_, &creep_table_, &perturb_table_, &restarts_table_}) {
     if (*w) (*w)->close();
   }
 }

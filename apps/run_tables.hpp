@@ -1,7 +1,7 @@
 // The record of a study run (apps/run.cpp): its CSV tables and its log.
 //
-// RunTables writes preparation.csv, series.csv, states.csv, creep.csv and
-// perturb.csv (as "<name>.partial" until the run ends), one row per event of
+// RunTables writes preparation.csv, series.csv, states.csv, creep.csv,
+// perturb.csv and restarts.csv (as "<name>.partial" until the run ends), one row per event of
 // the stages, and reports the bytes written so that a checkpoint can cut
 // them back on resuming. RunLog is log.txt, the messages on stderr and the
 // terminal's progress line.
@@ -47,9 +47,14 @@ class RunTables {
   void static_state(std::size_t stage, const Measurements& m, const Reference& ref, double q_target,
                     const StaticStateInfo& info, const StrainTypes& types);
   void creep(std::size_t stage, const Measurements& m, const Reference& ref, std::uint64_t episode,
-             double t_creep);
+             double t_creep, const ResponseType& type);
   void perturb(std::size_t stage, const Measurements& m, const Reference& ref, std::uint64_t repeat,
-               const Strains& increment, const Strains& since_stage, std::uint64_t steps);
+               const Strains& increment, const Strains& since_stage, std::uint64_t steps,
+               const ResponseType& type);
+  // restarts.csv (SIC static_restarts): a state of a static restart.
+  void restart_state(std::size_t stage, const Measurements& m, const Reference& ref,
+                     std::uint64_t restart, std::uint64_t from_state, double q_target,
+                     const StaticStateInfo& info);
 
   std::map<std::string, std::uint64_t> bytes();  // of every open table
   void suspend();  // all open tables stay ".partial", for a resume or a failure
@@ -61,8 +66,8 @@ class RunTables {
 
   std::filesystem::path out_;
   bool walls_;
-  bool creep_ = false, perturb_ = false;
-  std::optional<io::CsvWriter> prep_, series_, states_, creep_table_, perturb_table_;
+  bool creep_ = false, perturb_ = false, restarts_ = false;
+  std::optional<io::CsvWriter> prep_, series_, states_, creep_table_, perturb_table_, restarts_table_;
 };
 
 class RunLog {

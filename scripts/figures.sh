@@ -1,7 +1,7 @@
 #!/bin/sh
 # The figures of the original studies (docs/model.md §10), see docs/reproduction.md.
 # Quick mode (default): smaller samples and ensembles, larger load steps, and
-# for some figures faster rates than the originals; about 20 minutes on the
+# for some figures faster rates than the originals; about 40 minutes on the
 # 2-core machine. Full mode (--full): the sizes, rates and load steps of the
 # original studies (examples/paper/full/); about 10 hours on 2 cores, see
 # docs/reproduction.md for the expected time of each figure. Ensembles resume:
@@ -29,10 +29,12 @@ if [ "$mode" = full ]; then
   studies=$paper/full
   band_samples=10
   src_band_samples=32
+  q1_samples=8
 else
   studies=$paper
   band_samples=4
   src_band_samples=12
+  q1_samples=4
 fi
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
@@ -91,11 +93,12 @@ took "fig4_kappa"
 
 # 5. A SIC staircase with the static method overlaid (examples/static_vs_dynamic;
 # the same in both modes).
-if [ ! -f "$out/static_vs_dynamic/static_vs_dynamic.png" ]; then
+if [ ! -f "$out/static_vs_dynamic/static_vs_dynamic_series_a.png" ]; then
   GRAINS="$grains" PYTHON="$python" "$here/examples/static_vs_dynamic/run.sh" "$out/static_vs_dynamic" > /dev/null
 fi
 cp "$out/static_vs_dynamic/static_vs_dynamic.png" "$out/fig5_sic_static.png"
-took "fig5_sic_static"
+cp "$out/static_vs_dynamic/static_vs_dynamic_series_a.png" "$out/fig5b_series_a_static.png"
+took "fig5_sic_static fig5b_series_a_static"
 
 # 6. Creep episodes in both regimes, and 7. random-load perturbations at
 # q = 0.2 and 0.5 (examples/creep.toml, examples/perturb.toml; the same in
@@ -107,8 +110,20 @@ run_once "$here/examples/perturb.toml" "$out/perturb"
 "$python" "$paper/figures.py" perturb "$out/perturb" "$out/fig7_perturb.png"
 took "fig7_perturb"
 
+# 8. q1, the end of the static range, as a statistic: series B (periodic,
+# 1024 and 3025 disks; in the full mode also series A between walls).
+"$grains" ensemble "$paper/q1_series_b.toml" --samples "$q1_samples" --out "$out/q1_b" -q
+if [ "$mode" = full ]; then
+  "$grains" ensemble "$paper/q1_series_a.toml" --samples "$q1_samples" --out "$out/q1_a" -q
+  "$python" "$paper/figures.py" q1 "$out/fig8_q1_a.png" "series A (walls), static method, dq = 0.01" \
+    "$out/q1_a" > "$out/fig8_q1_a.md"
+fi
+"$python" "$paper/figures.py" q1 "$out/fig8_q1_b.png" "series B (periodic), static method, dq = 0.01" \
+  "$out/q1_b" > "$out/fig8_q1_b.md"
+took "fig8_q1"
+
 echo "figures ($mode mode) in $out: fig1_sizes fig2_bands fig2b_bands_src fig3_rate fig4_kappa" \
-  "fig5_sic_static fig6_creep fig7_perturb ($(( $(date +%s) - start )) s)"
+  "fig5_sic_static fig5b_series_a_static fig6_creep fig7_perturb fig8_q1 ($(( $(date +%s) - start )) s)"
 for b in bands bands_src; do
   if [ -f "$out/$b/aggregate/band_width_fit.json" ]; then
     echo "$b: band width ~ N^b: $(grep exponent "$out/$b/aggregate/band_width_fit.json")"

@@ -12,7 +12,12 @@ usage:
                                              against the creep time (creep.csv),
                                              the one that flowed marked
   figures.py perturb RUN_DIR OUT.png          strains after each repeat of the
-                                             perturbation stages (perturb.csv)
+                                             perturbation stages (perturb.csv),
+                                             the repeats judged a rearrangement
+                                             marked
+  figures.py q1 OUT.png TITLE ENSEMBLE_DIR...  q1 (summary.json) of every sample
+                                             against N, with the mean and r.m.s.
+                                             spread per N; the table is printed
 
 Debian's matplotlib: run it with /usr/bin/python3.
 """
@@ -134,10 +139,14 @@ def perturb(run, out):
     for ax, stage in zip(axes[0], stages):
         rs = [r for r in rows if int(r["stage"]) == stage]
         rep = [0] + [int(r["repeat"]) for r in rs]
+        moved = [i + 1 for i, r in enumerate(rs) if r.get("rearranged") == "1"]
         for key, label, color in (("eps2_stage", r"$\varepsilon_2$", "C0"),
                                   ("eps1_stage", r"$\varepsilon_1$", "C1"),
                                   ("epsv_stage", r"$\varepsilon_v$", "C2")):
-            ax.plot(rep, [0.0] + [float(r[key]) for r in rs], "o-", ms=3, color=color, label=label)
+            ys = [0.0] + [float(r[key]) for r in rs]
+            ax.plot(rep, ys, "o-", ms=3, color=color, label=label)
+            ax.plot([rep[i] for i in moved], [ys[i] for i in moved], "o", ms=7, mfc="none",
+                    color="k", label="a rearrangement (model.md §8)" if key == "eps2_stage" and moved else None)
         ax.set_title(f"stage {stage}: q = {float(rs[0]['q']):.2f}")
         ax.set_xlabel("repeat (a fresh random force set, to equilibrium)")
         ax.set_ylabel("strain since the stage start")
@@ -147,8 +156,42 @@ def perturb(run, out):
     fig.savefig(out, dpi=110)
 
 
+def q1(out, title, *ensembles):
+    """q1 of every sample (the end of the static method's stability range)
+    against N, the mean and r.m.s. spread per N."""
+    by_n = {}
+    for ens in ensembles:
+        for d in sorted(glob.glob(os.path.join(ens, "samples", "*"))):
+            path = os.path.join(d, "summary.json")
+            if not os.path.exists(path):
+                continue
+            with open(path) as f:
+                summ = json.load(f)
+            if summ.get("q1") is not None:
+                by_n.setdefault(int(summ["n"]), []).append(float(summ["q1"]))
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    print("| N | samples | q1 of each | mean | r.m.s. spread |")
+    print("| --- | --- | --- | --- | --- |")
+    for n, qs in sorted(by_n.items()):
+        mean = sum(qs) / len(qs)
+        sd = (sum((q - mean) ** 2 for q in qs) / (len(qs) - 1)) ** 0.5 if len(qs) > 1 else 0.0
+        ax.plot([n] * len(qs), qs, "o", ms=4, mfc="none", color="C0")
+        ax.errorbar([n], [mean], yerr=[sd], fmt="s", color="C3", capsize=4)
+        print(f"| {n} | {len(qs)} | {', '.join(f'{q:.2f}' for q in qs)} | {mean:.3f} | {sd:.3f} |")
+    ax.set_xscale("log")
+    ax.set_xlabel("N (disks)")
+    ax.set_ylabel("q1, end of the static range")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+
+
 def main(argv):
     kinds = {"sweep": (sweep, 3), "rate": (rate, 3), "creep": (creep, 2), "perturb": (perturb, 2)}
+    if len(argv) >= 5 and argv[1] == "q1":
+        q1(*argv[2:])
+        return
     if len(argv) < 2 or argv[1] not in kinds or len(argv) - 2 != kinds[argv[1]][1]:
         sys.exit(__doc__)
     kinds[argv[1]][0](*argv[2:])

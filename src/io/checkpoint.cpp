@@ -157,6 +157,7 @@ const std::vector<Entry>& checkpoint_fields() {
       {"pr_recent_deps2", RealVec([](C& c) -> std::vector<double>& { return c.run.progress.recent_deps2; }),
        true},
       {"pr_type1_ok", GRAINS_INT(run.progress.type1_ok), true},
+      {"pr_restarts", GRAINS_INT(run.progress.restarts), true},
       {"pr_strain_types",
        RealPack{{GRAINS_REAL(run.progress.type1_next[0]), GRAINS_REAL(run.progress.type1_next[1]),
                  GRAINS_REAL(run.progress.type1_next[2]), GRAINS_REAL(run.progress.eps_I[0]),

@@ -329,12 +329,19 @@ const std::vector<StageKey>& stage_key_table() {
                 "also end the stability range where the symmetric part of the stiffness is not "
                 "positive definite (a sufficient condition of stability, lost early once contacts "
                 "slide)"),
+      stage_key("static_restarts", BoolRule<C>{GRAINS_FIELD(C, static_restarts)}, "sic", "",
+                "after each state reached by a rearrangement, restart the static method from it "
+                "until its stability range ends: the stability intervals of the staircase "
+                "(restarts.csv); the SIC goes on unchanged"),
       stage_key("f0", RealRule<C>{GRAINS_FIELD(C, f0), C::kF0}, "perturb", "aP",
                 "random force components uniform in [-f0, f0]"),
       stage_key("repeats", IntRule<C>{GRAINS_INT_FIELD(C, repeats), C::kRepeats}, "perturb", "",
                 "number of random force sets, each to equilibrium"),
       stage_key("seed", IntRule<C>{GRAINS_INT_FIELD(C, seed), C::kSeed}, "perturb", "",
                 "seed of the random forces"),
+      stage_key("rattler_forces", BoolRule<C>{GRAINS_FIELD(C, rattler_forces)}, "perturb", "",
+                "random forces on every grain, rattlers included; false: only on the grains of "
+                "the network at the repeat's start (the others get the same forces)"),
   };
   return keys;
 }

@@ -11,6 +11,8 @@
 #include <sstream>
 #include <vector>
 
+#include "grains/analysis.hpp"
+#include "grains/core/vec2.hpp"
 #include "grains/protocols/biaxial.hpp"
 #include "grains/protocols/preparation.hpp"
 #include "grains/static/increment.hpp"
@@ -44,12 +46,37 @@ struct Recorder : StageObserver {
   }
   std::vector<StaticStateInfo> statics;
   std::vector<StrainTypes> types;
-  void creep(const Measurements& m, std::uint64_t, double) override { creeps.push_back(m); }
+  void creep(const Measurements& m, std::uint64_t, double, const ResponseType& t) override {
+    creeps.push_back(m);
+    creep_types.push_back(t);
+  }
   void perturb(const Measurements& m, std::uint64_t, const Strains& inc, const Strains& tot,
-               std::uint64_t) override {
+               std::uint64_t, const ResponseType& t) override {
     perturbs.push_back(m);
     increments.push_back(inc);
     totals.push_back(tot);
+    perturb_types.push_back(t);
+  }
+  std::vector<ResponseType> creep_types, perturb_types;
+  struct Restart {
+    std::uint64_t from = 0;
+    std::vector<Measurements> states;
+    std::vector<double> targets;
+    std::string end;
+  };
+  std::vector<Restart> restarts;
+  void restart_state(const Measurements& m, std::uint64_t r, std::uint64_t from, double q,
+                     const StaticStateInfo&) override {
+    if (restarts.size() < r) restarts.resize(r);
+    restarts[r - 1].from = from;
+    restarts[r - 1].states.push_back(m);
+    restarts[r - 1].targets.push_back(q);
+  }
+  void restart_end(std::uint64_t r, std::uint64_t from, double, std::size_t,
+                   const std::string& end) override {
+    if (restarts.size() < r) restarts.resize(r);
+    restarts[r - 1].from = from;
+    restarts[r - 1].end = end;
   }
   void snapshot(const std::string& label) override { snapshots.push_back(label); }
   void progress(double, const Measurements&) override {}
@@ -88,10 +115,34 @@ class Stages : public ::testing::Test {
     ok_ = prepare_isotropic(sys, pp).equilibrium;
     engine_ = std::make_unique<EngineState>(sys.save());
   }
-  static void TearDownTestSuite() { engine_.reset(); }
+  static void TearDownTestSuite() {
+    engine_.reset();
+    rest_.reset();
+  }
 
   std::unique_ptr<System> prepared() const {
     return std::make_unique<System>(*engine_, contact(), integration());
+  }
+  // The prepared state brought to rest (f_2 <= 1e-9 aP, e_c <= 1e-10 a^2 P,
+  // stresses within 1e-7): nothing moving in it, not even the rattlers.
+  std::unique_ptr<System> at_rest() const {
+    if (!rest_) {
+      auto sys = prepared();
+      StageSpec rest;
+      rest.kind = StageKind::perturb;
+      rest.f0 = 0.0;
+      rest.repeats = 1;
+      rest.tol.criterion = EquilibriumCriterion::f2_ec;
+      rest.tol.f2 = 1e-9;
+      rest.tol.ec = 1e-10;
+      rest.tol.stress = 1e-7;
+      Recorder rec;
+      StageProgress pr;
+      const Reference ref{sys->cell().length[0], sys->cell().length[1]};
+      if (run_stage(*sys, rest, "stage.1", ref, NAN, pr, rec) != StageStatus::done) return nullptr;
+      rest_ = std::make_unique<EngineState>(sys->save());
+    }
+    return std::make_unique<System>(*rest_, contact(), integration());
   }
   static Reference reference(const System& s) { return {s.cell().length[0], s.cell().length[1]}; }
   static StageStatus run(System& sys, const StageSpec& spec, const Reference& ref,
@@ -101,9 +152,11 @@ class Stages : public ::testing::Test {
 
   static bool ok_;
   static std::unique_ptr<EngineState> engine_;
+  static std::unique_ptr<EngineState> rest_;
 };
 bool Stages::ok_ = false;
 std::unique_ptr<EngineState> Stages::engine_;
+std::unique_ptr<EngineState> Stages::rest_;
 
 TEST_F(Stages, SrcHoldsLateralStressAndDrivesAxialStrainExactly) {
   ASSERT_TRUE(ok_);
@@ -247,6 +300,66 @@ TEST_F(Stages, SicStrainSplitsIntoTypeIAndTypeII) {
       EXPECT_GT(most_ii, 0.2) << "type II share of big increments";
     }
   }
+}
+
+// The verdict on each SIC state (docs/model.md §8) and the static restarts
+// after the rearrangements (static_restarts): the SIC itself is the same bit
+// for bit with or without them (each restart runs on the saved state, which
+// is restored); there is one restart per state judged a rearrangement,
+// starting there; and where the next SIC state was type I only, the
+// restart's first increment is the type I part of that SIC increment (the
+// same network carrying the same load), to 5% (the static load step corrects
+// what the one-shot prediction leaves).
+TEST_F(Stages, SicJudgesEachStateAndRestartsTheStaticMethodAfterRearrangements) {
+  ASSERT_TRUE(ok_);
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = 0.05;
+  spec.q_max = 0.9;
+  spec.tol.force = spec.tol.torque = spec.tol.stress = 1e-6;
+  auto a = prepared();
+  const Reference ref = reference(*a);
+  Recorder ra;
+  StageProgress pa;
+  ASSERT_EQ(run(*a, spec, ref, ra, pa), StageStatus::done);
+  spec.static_restarts = true;
+  auto b = prepared();
+  Recorder rb;
+  StageProgress pb;
+  ASSERT_EQ(run(*b, spec, ref, rb, pb), StageStatus::done);
+  ASSERT_EQ(ra.states.size(), rb.states.size());
+  std::vector<std::size_t> rearranged;
+  for (std::size_t k = 0; k < ra.states.size(); ++k) {
+    EXPECT_EQ(ra.states[k].l2, rb.states[k].l2) << k;
+    EXPECT_EQ(ra.states[k].l1, rb.states[k].l1) << k;
+    ASSERT_GE(rb.types[k].rearranged, 0) << k;
+    if (rb.types[k].rearranged == 1) rearranged.push_back(k + 1);  // (states count from 1)
+  }
+  EXPECT_EQ(a->steps(), b->steps());
+  ASSERT_GE(rearranged.size(), 1u);
+  ASSERT_LT(rearranged.size(), ra.states.size());  // some type I only
+  ASSERT_EQ(rb.restarts.size(), rearranged.size());
+  EXPECT_EQ(pb.restarts, rearranged.size());
+  std::size_t compared = 0;
+  for (std::size_t r = 0; r < rb.restarts.size(); ++r) {
+    const auto& rs = rb.restarts[r];
+    EXPECT_EQ(rs.from, rearranged[r]);
+    const Measurements& from = rb.states[rs.from - 1];
+    if (rs.states.empty()) {  // its range ended at once, or it started at q_max
+      EXPECT_TRUE(!rs.end.empty() || from.q + spec.dq > spec.q_max) << r;
+      continue;
+    }
+    EXPECT_NEAR(rs.targets[0], from.q + spec.dq, 1e-12) << r;
+    const std::size_t next = rs.from;  // index of SIC state from + 1
+    if (next < rb.states.size() && rb.types[next].rearranged == 0) {
+      const double de_static = strains(rs.states[0].l1, rs.states[0].l2, ref).eps2 -
+                               strains(from.l1, from.l2, ref).eps2;
+      const double de_sic = rb.types[next].eps_I[1] - rb.types[next - 1].eps_I[1];
+      EXPECT_NEAR(de_static, de_sic, 0.05 * std::abs(de_sic)) << r;
+      ++compared;
+    }
+  }
+  EXPECT_GE(compared, 1u);
 }
 
 TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {
@@ -396,6 +509,103 @@ TEST_F(Stages, StaticUnloadingIsSteeperThanLoading) {
   }
 }
 
+// A local event inside a stable packing (docs/model.md §8): a rattler moved to
+// touch two grains of the network with a negligible force (an overlap of
+// 1e-9 a: 1e-5 aP, below the equilibrium criterion) either leaves them again
+// (its contacts open, or the grain is held) or, wedged between two grains
+// that the load brings together, joins the network: either way the static
+// stage goes on, the same five increments as the packing without it, each
+// within 1% of its strain (here it joins: 0.1% stiffer, one strut more in
+// 200 grains). (The other local events are in test_stiffness.cpp, frictionless
+// lattice, and FrictionlessStages below; the ends of the range in
+// StaticStageReportsTheEndOfTheStabilityRange and ...MadeUnstableOnPurpose.)
+TEST_F(Stages, RattlerClosingAGapWithANegligibleForceDoesNotEndTheStaticRange) {
+  ASSERT_TRUE(ok_);
+  auto host = at_rest();
+  ASSERT_TRUE(host);
+  auto guest = std::make_unique<System>(host->save(), contact(), integration());
+  const Grains& g = guest->grains();
+  const double l[2] = {guest->cell().length[0], guest->cell().length[1]};
+  const std::size_t n = g.size();
+  const std::vector<std::uint8_t> rattler =
+      state_rattlers(*guest, contact_data(*guest), wall_contact_data(*guest));
+  // (the real separation b - a, nearest periodic image)
+  const auto sep = [&](double ax, double ay, std::size_t b) {
+    double dx = g.sx[b] - ax, dy = g.sy[b] - ay;
+    dx -= std::round(dx);
+    dy -= std::round(dy);
+    return Vec2{dx * l[0], dy * l[1]};
+  };
+  const double delta = 1e-9;
+  bool placed = false;
+  for (std::size_t k = 0; k < n && !placed; ++k) {
+    if (!rattler[k]) continue;
+    for (std::size_t i = 0; i < n && !placed; ++i) {
+      if (rattler[i] || i == k) continue;
+      for (std::size_t j = i + 1; j < n && !placed; ++j) {
+        if (rattler[j] || j == k) continue;
+        const Vec2 dij = sep(g.sx[i], g.sy[i], j);
+        const double d = std::sqrt(dot(dij, dij));
+        const double ri = g.radius[i] + g.radius[k] - delta, rj = g.radius[j] + g.radius[k] - delta;
+        if (d >= ri + rj || d <= std::abs(ri - rj)) continue;
+        // The two points at distances ri from i and rj from j; the one nearer k.
+        const double a = (ri * ri - rj * rj + d * d) / (2.0 * d), h = std::sqrt(ri * ri - a * a);
+        const Vec2 e{dij.x / d, dij.y / d}, nrm{-e.y, e.x};
+        const Vec2 dik = sep(g.sx[i], g.sy[i], k);
+        Vec2 best{0.0, 0.0};
+        double best_d = 1e300;
+        for (const double side : {1.0, -1.0}) {
+          const Vec2 p{a * e.x + side * h * nrm.x, a * e.y + side * h * nrm.y};
+          const double dk = (p.x - dik.x) * (p.x - dik.x) + (p.y - dik.y) * (p.y - dik.y);
+          if (dk < best_d) {
+            best_d = dk;
+            best = p;
+          }
+        }
+        if (best_d > 0.25 * g.radius[k] * g.radius[k]) continue;  // near where it rattles
+        const double px = g.sx[i] + best.x / l[0], py = g.sy[i] + best.y / l[1];
+        bool free = true;
+        for (std::size_t m = 0; m < n && free; ++m) {
+          if (m == k || m == i || m == j) continue;
+          const Vec2 dm = sep(px, py, m);
+          free = std::sqrt(dot(dm, dm)) > g.radius[m] + g.radius[k];
+        }
+        if (!free) continue;
+        Grains& gw = guest->grains();
+        gw.sx[k] = px;
+        gw.sy[k] = py;
+        gw.ux[k] = gw.uy[k] = gw.omega[k] = 0.0;
+        placed = true;
+      }
+    }
+  }
+  ASSERT_TRUE(placed) << "no rattler could be placed against two grains";
+  guest->invalidate_neighbors();
+  guest->compute_forces();
+  ASSERT_LT(measure(*guest, 1.0).rattlers, measure(*host, 1.0).rattlers);  // one rattler fewer
+  const Reference ref = reference(*host);
+  StageSpec spec;
+  spec.kind = StageKind::static_method;
+  spec.dq = 0.01;
+  spec.q_max = 0.05;
+  Recorder rh, rg;
+  StageProgress ph, pg;
+  ASSERT_EQ(run(*host, spec, ref, rh, ph), StageStatus::done);
+  ASSERT_TRUE(ph.range_end.empty()) << ph.range_end;
+  ASSERT_EQ(run(*guest, spec, ref, rg, pg), StageStatus::done);
+  EXPECT_TRUE(pg.range_end.empty()) << pg.range_end;
+  ASSERT_EQ(rg.states.size(), rh.states.size());
+  ASSERT_EQ(rh.states.size(), 5u);
+  double before_h = 0.0, before_g = 0.0;
+  for (std::size_t k = 0; k < rh.states.size(); ++k) {
+    const double eh = strains(rh.states[k].l1, rh.states[k].l2, ref).eps2;
+    const double eg = strains(rg.states[k].l1, rg.states[k].l2, ref).eps2;
+    EXPECT_NEAR(eg - before_g, eh - before_h, 0.01 * (eh - before_h)) << k;
+    before_h = eh;
+    before_g = eg;
+  }
+}
+
 // A frictionless packing (prepared and tested at mu = 0): every grain slides
 // at every contact and is free to spin, a local mechanism each (docs/model.md
 // §8), which once ended the static method at its first increment ("a grain
@@ -509,6 +719,14 @@ TEST_F(Stages, CreepEpisodeInsideSrcEndsInEquilibriumAtTheHeldStress) {
   EXPECT_GT(crept, 0.002);
   EXPECT_GE(strains(rec.rows.back().l1, rec.rows.back().l2, ref).eps2, std::max(0.004, crept));
   EXPECT_EQ(rec.snapshots.front(), "creep_1");
+  // The episode's verdict (model.md §8) comes with its last row only.
+  ASSERT_EQ(rec.creep_types.size(), rec.creeps.size());
+  std::size_t judged = 0;
+  for (const ResponseType& t : rec.creep_types) judged += t.rearranged >= 0;
+  EXPECT_EQ(judged, 1u);
+  // SRC at gamma = 1e-3 keeps the network rearranging: it cannot carry the
+  // relaxation by itself (its stiffness is singular there), a rearrangement.
+  EXPECT_EQ(rec.creep_types.back().rearranged, 1);
 
   // Again from the same state, with a value inside the crept interval (skipped:
   // SRC never reaches it) and one beyond it: a second episode starts there
@@ -529,6 +747,59 @@ TEST_F(Stages, CreepEpisodeInsideSrcEndsInEquilibriumAtTheHeldStress) {
     second += e >= crept + 5e-4;
   }
   EXPECT_GT(second, 0u);
+}
+
+// A creep episode that the network carries by itself (type I only, docs/model.md
+// §8): from a packing at rest, out of balance by small forces on the grains
+// of its network (and nothing moving), the episode relaxes them at the held
+// stresses to the network's own static response, to 2%. Inside SRC
+// (gamma = 1e-4, eps_2 = 1e-4), the grains' and the cell's motion at the
+// start carry the sample on, several times beyond what the network gives:
+// a rearrangement.
+TEST_F(Stages, CreepEpisodeIsTypeIOnlyAtRestAndARearrangementInsideSrc) {
+  ASSERT_TRUE(ok_);
+  auto sys = at_rest();
+  ASSERT_TRUE(sys);
+  const Reference ref = reference(*sys);
+  const std::vector<std::uint8_t> rattlers =
+      state_rattlers(*sys, contact_data(*sys), wall_contact_data(*sys));
+  apply_random_forces(*sys, 1e-4, 7, 1, &rattlers);
+  sys->compute_forces();
+  StageSpec spec;
+  spec.kind = StageKind::creep;
+  spec.tol.force = 1e-7;
+  spec.tol.stress = 1e-7;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_FALSE(pr.no_equilibrium);
+  const ResponseType& t = rec.creep_types.back();
+  ASSERT_TRUE(t.carried);
+  EXPECT_EQ(t.rearranged, 0);
+  const Strains d = strains(rec.creeps.back().l1, rec.creeps.back().l2, ref);
+  const double scale = std::max(std::abs(t.eps_I[0]), std::abs(t.eps_I[1]));
+  ASSERT_GT(scale, 1e-10);
+  EXPECT_NEAR(d.eps1, t.eps_I[0], 0.02 * scale);
+  EXPECT_NEAR(d.eps2, t.eps_I[1], 0.02 * scale);
+
+  auto src = prepared();
+  StageSpec s2;
+  s2.kind = StageKind::src;
+  s2.gamma = 1e-4;
+  s2.eps2_max = 2e-4;
+  s2.creep_at = {1e-4};
+  s2.resume_after_creep = false;
+  const Reference ref2 = reference(*src);
+  Recorder r2;
+  StageProgress p2;
+  ASSERT_EQ(run(*src, s2, ref2, r2, p2), StageStatus::done);
+  const ResponseType& t2 = r2.creep_types.back();
+  ASSERT_TRUE(t2.carried);
+  EXPECT_EQ(t2.rearranged, 1);
+  const Measurements& a = r2.creeps.front();
+  const Measurements& b = r2.creeps.back();
+  const Strains ea = strains(a.l1, a.l2, ref2), eb = strains(b.l1, b.l2, ref2);
+  EXPECT_GT(std::abs(eb.eps2 - ea.eps2), 2.0 * std::abs(t2.eps_I[1]));
 }
 
 // The second regime: an episode that strains by more than max_strain_per_state
@@ -602,6 +873,68 @@ TEST_F(Stages, PerturbedStatesAreEquilibriaWithTheAppliedForces) {
   // final relaxation had to move the grains.
   EXPECT_GT(rec.state_steps.back(), 0u);
   EXPECT_GT(rec.state_steps[0], 0u);
+}
+
+// Type I only, or a rearrangement (docs/model.md §8), for perturbations: the
+// random forces on the grains of the network alone (rattler_forces = false),
+// f0 = 1e-4 aP at q = 0 on a packing at rest, each repeat to a tight
+// equilibrium: the dynamics gives the network's own static response to the
+// change of forces, to 2% (type I only). At f0 = 1e-3 most repeats are
+// still type I (within kRearrangedShare of it; the dynamics' overshoot
+// makes a few more contacts slip), a repeat may be a rearrangement. The same forces on every grain, rattlers
+// included: a rattler has nothing to balance its force, crosses its cage
+// and strikes the network, and the response is many times the network's (a
+// rearrangement), however small f0.
+TEST_F(Stages, PerturbationOfTheNetworkIsItsStaticResponseAndRattlersStrikeIt) {
+  ASSERT_TRUE(ok_);
+  StageSpec spec;
+  spec.kind = StageKind::perturb;
+  spec.repeats = 3;
+  spec.tol.force = 1e-7;
+  spec.tol.stress = 1e-7;
+  spec.rattler_forces = false;
+  // (at rest: the rattlers still moving in the prepared state would strike the network too)
+  auto quiet = at_rest();
+  ASSERT_TRUE(quiet);
+  const EngineState start = quiet->save();
+  for (double f0 : {1e-4, 1e-3}) {
+    auto sys = std::make_unique<System>(start, contact(), integration());
+    const Reference ref = reference(*sys);
+    spec.f0 = f0;
+    Recorder rec;
+    StageProgress pr;
+    ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+    ASSERT_EQ(rec.perturb_types.size(), 3u);
+    std::size_t type1 = 0;
+    for (std::size_t k = 0; k < 3; ++k) {
+      const ResponseType& t = rec.perturb_types[k];
+      const Strains& d = rec.increments[k];
+      ASSERT_TRUE(t.carried) << k;
+      const double scale = std::max(std::abs(t.eps_I[0]), std::abs(t.eps_I[1]));
+      ASSERT_GT(scale, f0 * 1e-6) << k;  // a response of order f0 / K_N, not noise
+      type1 += t.rearranged == 0;
+      if (f0 > 1e-4) continue;
+      EXPECT_EQ(t.rearranged, 0) << k;
+      EXPECT_NEAR(d.eps1, t.eps_I[0], 0.02 * scale) << k;
+      EXPECT_NEAR(d.eps2, t.eps_I[1], 0.02 * scale) << k;
+    }
+    EXPECT_GE(type1, 2u) << f0;
+  }
+
+  auto sys = std::make_unique<System>(start, contact(), integration());
+  const Reference ref = reference(*sys);
+  ASSERT_GT(measure(*sys, 1.0).x0, 0.05);  // the sample has rattlers
+  spec.f0 = 1e-4;
+  spec.repeats = 1;
+  spec.rattler_forces = true;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_EQ(rec.perturb_types.size(), 1u);
+  const ResponseType& t = rec.perturb_types[0];
+  EXPECT_EQ(t.rearranged, 1);
+  const double scale = std::max(std::abs(t.eps_I[0]), std::abs(t.eps_I[1]));
+  EXPECT_GT(std::max(std::abs(rec.increments[0].eps1), std::abs(rec.increments[0].eps2)), 5.0 * scale);
 }
 
 // Cauchy targets: the steps up to each check run in one call, so the stop

@@ -27,12 +27,12 @@ Strains strains(double l1, double l2, const Reference& ref) {
   return s;
 }
 
-bool network_response(const System& sys, const double dsigma[2], const Reference& ref,
-                      double (&deps)[3]) {
-  deps[0] = deps[1] = deps[2] = 0.0;
-  StaticNetwork net = static_network(sys);
-  const IncrementResult inc = static_increment(net, dsigma);
-  if (!inc.converged) return false;
+namespace {
+
+// The strains (relative to ref) of a static increment's solution on net, a
+// network of sys.
+void increment_strains(const System& sys, const StaticNetwork& net, const IncrementResult& inc,
+                       const Reference& ref, double (&deps)[3]) {
   const Cell& c = sys.cell();
   double dl[2] = {0.0, 0.0};
   for (int a = 0; a < 2; ++a) {
@@ -47,6 +47,20 @@ bool network_response(const System& sys, const double dsigma[2], const Reference
   deps[0] = -dl[0] / ref.l1;
   deps[1] = -dl[1] / ref.l2;
   deps[2] = -((l1 + dl[0]) * (l2 + dl[1]) - l1 * l2) / (ref.l1 * ref.l2);
+}
+
+}  // namespace
+
+bool network_response(const System& sys, const double dsigma[2], const Reference& ref,
+                      double (&deps)[3], const std::vector<double>* dforce, bool from_sticking) {
+  deps[0] = deps[1] = deps[2] = 0.0;
+  StaticNetwork net = static_network(sys);
+  if (from_sticking) {
+    for (StaticContact& c : net.contacts) c.sliding = false;  // (F_T stays where it is)
+  }
+  const IncrementResult inc = static_increment(net, dsigma, 20, false, nullptr, dforce);
+  if (!inc.converged) return false;
+  increment_strains(sys, net, inc, ref, deps);
   return std::isfinite(deps[0]) && std::isfinite(deps[1]);
 }
 
@@ -95,29 +109,54 @@ void clear_external_forces(System& sys) {
   std::fill(g.ext_fy.begin(), g.ext_fy.end(), 0.0);
 }
 
-void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uint64_t repeat) {
+std::vector<double> random_forces(const System& sys, double f0_ap, std::uint64_t seed,
+                                  std::uint64_t repeat, const std::vector<std::uint8_t>* skip) {
   // Distinct, well-mixed streams per (seed, repeat): a splitmix64 step.
   std::uint64_t z = seed * 0x9E3779B97F4A7C15ull + repeat;
   z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
   z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
   Random rng(z ^ (z >> 31));
-  Grains& g = sys.grains();
   const std::vector<std::uint32_t> idx = sys.index_of_id();
+  std::vector<double> f(2 * sys.grains().size(), 0.0);
   double mx = 0.0, my = 0.0;
+  std::size_t forced = 0;
   for (std::uint32_t k : idx) {
-    g.ext_fx[k] = rng.uniform(-f0_ap, f0_ap);
-    g.ext_fy[k] = rng.uniform(-f0_ap, f0_ap);
-    mx += g.ext_fx[k];
-    my += g.ext_fy[k];
+    // (drawn for every grain, so that the others get the same forces)
+    const double fx = rng.uniform(-f0_ap, f0_ap), fy = rng.uniform(-f0_ap, f0_ap);
+    if (skip && (*skip)[k]) continue;
+    f[2 * k] = fx;
+    f[2 * k + 1] = fy;
+    mx += fx;
+    my += fy;
+    ++forced;
   }
   // In a periodic cell nothing balances a net force: equilibrium needs a zero
   // resultant, so the mean is taken out (a shift of order f0 / sqrt(n)).
-  mx /= static_cast<double>(idx.size());
-  my /= static_cast<double>(idx.size());
+  mx /= static_cast<double>(std::max<std::size_t>(forced, 1));
+  my /= static_cast<double>(std::max<std::size_t>(forced, 1));
   for (std::uint32_t k : idx) {
-    g.ext_fx[k] -= mx;
-    g.ext_fy[k] -= my;
+    if (skip && (*skip)[k]) continue;
+    f[2 * k] -= mx;
+    f[2 * k + 1] -= my;
   }
+  return f;
+}
+
+void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uint64_t repeat,
+                         const std::vector<std::uint8_t>* skip) {
+  const std::vector<double> f = random_forces(sys, f0_ap, seed, repeat, skip);
+  Grains& g = sys.grains();
+  for (std::size_t k = 0; k < g.size(); ++k) {
+    g.ext_fx[k] = f[2 * k];
+    g.ext_fy[k] = f[2 * k + 1];
+  }
+}
+
+bool rearranged(const double d[3], const double pred[3], bool carried) {
+  if (!carried) return true;
+  const double scale = std::max(std::abs(pred[0]), std::abs(pred[1]));
+  const double off = std::max(std::abs(d[0] - pred[0]), std::abs(d[1] - pred[1]));
+  return off > kRearrangedShare * scale && off > kStrainNoise;
 }
 
 namespace {
@@ -216,7 +255,26 @@ class Runner {
   // before the dynamics carries it out.
   void predict_type1(double q_from, double q_to) {
     const double dsigma[2] = {0.0, s_.pressure * (q_to - q_from)};
-    pr_.type1_ok = network_response(sys_, dsigma, ref_, pr_.type1_next);
+    predict(dsigma, nullptr, false);
+  }
+  void predict(const double dsigma[2], const std::vector<double>* dforce, bool from_sticking) {
+    pr_.type1_ok = network_response(sys_, dsigma, ref_, pr_.type1_next, dforce, from_sticking);
+  }
+  // The strain since eps_state of the state just reached, as the exact
+  // equilibrium near it would have it: the state meets the criterion only
+  // to its tolerances (forces to 1e-4 aP, stresses to 1e-4), and what the
+  // network gives relaxing the rest is added, lest it pass for type II
+  // strain (it is a quarter of a SIC increment at dq = 1e-3, kappa = 1e5).
+  void settled_strain(double (&d)[3]) const {
+    const Strains e = eps();
+    d[0] = e.eps1 - pr_.eps_state[0];
+    d[1] = e.eps2 - pr_.eps_state[1];
+    d[2] = e.epsv - pr_.eps_state[2];
+    const double none[2] = {0.0, 0.0};
+    double rest[3];
+    if (network_response(sys_, none, ref_, rest)) {
+      for (int a = 0; a < 3; ++a) d[a] += rest[a];
+    }
   }
   // The strain of the state just reached (since eps_state) booked as type I,
   // the prediction where the network carried the increment, and type II, the
@@ -230,8 +288,27 @@ class Runner {
       pr_.eps_I[a] += one;
       pr_.eps_II[a] += d[a] - one;
     }
-    return types(dq_load);
+    StrainTypes t = types(dq_load);
+    double settled[3];
+    settled_strain(settled);
+    t.rearranged = rearranged(settled, pr_.type1_next, pr_.type1_ok) ? 1 : 0;
+    return t;
   }
+  // The prediction of the current network for the episode or repeat under
+  // way, with the verdict on the strain reached since eps_state (done) or
+  // none yet.
+  ResponseType response(bool done) const {
+    ResponseType r;
+    for (int a = 0; a < 3; ++a) r.eps_I[a] = pr_.type1_next[a];
+    r.carried = pr_.type1_ok;
+    if (done) {
+      double d[3];
+      settled_strain(d);
+      r.rearranged = rearranged(d, pr_.type1_next, pr_.type1_ok) ? 1 : 0;
+    }
+    return r;
+  }
+  void restart_static();
   // A static increment whose solve failed (a mode of the network that is not
   // local, statuses that do not settle) carried by the dynamics instead, at
   // the next target: if the strain stays within (1 + kRelaxShare) times the
@@ -398,7 +475,13 @@ void Runner::start_episode() {
   pr_.state_steps = 0;
   pr_.episode_t0 = sys_.time();
   store_eps(pr_.eps_state);
-  obs_.creep(mm, pr_.episode, 0.0);
+  // Type I: what the network gives at the held stresses, relaxing the grains'
+  // out-of-balance forces (docs/model.md §8). The load stops growing: the
+  // contacts that slid under it are taken as sticking, and the status checks
+  // make those slide again whose slip goes on.
+  const double none[2] = {0.0, 0.0};
+  predict(none, nullptr, true);
+  obs_.creep(mm, pr_.episode, 0.0, response(false));
 }
 
 // An episode ends in equilibrium (creep that stops), or flows: its strain since
@@ -406,13 +489,16 @@ void Runner::start_episode() {
 // under the held stresses, progress.no_equilibrium is set).
 Runner::Episode Runner::episode_check() {
   const double t = sys_.time() - pr_.episode_t0;
-  if (pr_.state_steps % s_.record_every == 0) obs_.creep(m(), pr_.episode, t);
-  if (pr_.state_steps % s_.check_every != 0) return Episode::going;
+  const bool check = pr_.state_steps % s_.check_every == 0;
   Measurements mm;
-  const bool balanced = equilibrium(mm);
-  const bool flows = flowing();
-  if (balanced || flows) {
-    if (pr_.state_steps % s_.record_every != 0) obs_.creep(mm, pr_.episode, t);
+  const bool balanced = check && equilibrium(mm);
+  const bool flows = check && flowing();
+  const bool last = balanced || flows;
+  if (pr_.state_steps % s_.record_every == 0 || last) {
+    obs_.creep(last ? mm : m(), pr_.episode, t, response(last));
+  }
+  if (!check) return Episode::going;
+  if (last) {
     pr_.in_state = false;
     if (flows && !balanced) {
       pr_.no_equilibrium = true;
@@ -490,6 +576,9 @@ StageStatus Runner::sic() {
         finish();
         return StageStatus::done;
       }
+      // (the controls of the state: stress control at its target, which the
+      // network's prediction needs; a sample file may bring its walls at rest)
+      set_sic_targets(sys_, s_, ref_, pr_.q_target);
       predict_type1(pr_.q_target, next);
       pr_.q_target = next;
       pr_.in_state = true;
@@ -511,12 +600,14 @@ StageStatus Runner::sic() {
       if (equilibrium(mm)) {
         const double q_before = pr_.state == 0 ? pr_.q_start
                                                : staircase_q(pr_.q_start, s_.dq, pr_.state);
-        obs_.state(mm, pr_.state_steps, pr_.q_target, book_types(pr_.q_target - q_before));
+        const StrainTypes t = book_types(pr_.q_target - q_before);
+        obs_.state(mm, pr_.state_steps, pr_.q_target, t);
         ++pr_.state;
         pr_.in_state = false;
         if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
           obs_.snapshot("state_" + std::to_string(pr_.state));
         }
+        if (s_.static_restarts && t.rearranged == 1) restart_static();
         obs_.progress(fraction(), mm);
       } else if (pr_.state_steps >= s_.max_steps_per_state) {
         // No equilibrium at this load: the stability range ends below q_target.
@@ -528,6 +619,61 @@ StageStatus Runner::sic() {
     }
     if (obs_.stop_requested()) return StageStatus::interrupted;
   }
+}
+
+// The static method restarted from the SIC state just reached (static_restarts,
+// docs/model.md §8): on the same system, whose state is saved before and
+// restored after, so that the SIC goes on exactly as without it. Its states
+// go to the observer's restart_state; nothing of it is checkpointed (it runs
+// between two stop polls, start to end).
+namespace {
+class RestartObserver final : public StageObserver {
+ public:
+  RestartObserver(StageObserver& to, std::uint64_t restart, std::uint64_t from)
+      : to_(to), restart_(restart), from_(from) {}
+  void series(const Measurements&) override {}
+  void state(const Measurements&, std::uint64_t, double, const StrainTypes&) override {}
+  void static_state(const Measurements& m, double q, const StaticStateInfo& info,
+                    const StrainTypes&) override {
+    to_.restart_state(m, restart_, from_, q, info);
+    last_q = q;
+    ++states;
+  }
+  void creep(const Measurements&, std::uint64_t, double, const ResponseType&) override {}
+  void perturb(const Measurements&, std::uint64_t, const Strains&, const Strains&, std::uint64_t,
+               const ResponseType&) override {}
+  void restart_state(const Measurements&, std::uint64_t, std::uint64_t, double,
+                     const StaticStateInfo&) override {}
+  void restart_end(std::uint64_t, std::uint64_t, double, std::size_t, const std::string&) override {}
+  void snapshot(const std::string&) override {}
+  void progress(double, const Measurements&) override {}
+  bool stop_requested() override { return false; }
+  double last_q = kNaN;
+  std::size_t states = 0;
+
+ private:
+  StageObserver& to_;
+  std::uint64_t restart_, from_;
+};
+}  // namespace
+
+void Runner::restart_static() {
+  const EngineState saved = sys_.save();
+  StageSpec st = s_;
+  st.kind = StageKind::static_method;
+  st.snapshot_every = 0;
+  st.static_restarts = false;
+  StageProgress p;
+  ++pr_.restarts;
+  RestartObserver to(obs_, pr_.restarts, pr_.state);
+  // From the state's Cauchy q (the static method's measure), in steps dq.
+  // (Between walls: the walls' stresses, which the static method holds.)
+  const Measurements now = m();
+  const double q0 = sys_.cell().walls ? now.sigma2_wall / now.sigma1_wall - 1.0 : now.q;
+  to.last_q = q0;
+  run_stage(sys_, st, name_, ref_, q0, p, to);
+  obs_.restart_end(pr_.restarts, pr_.state, to.last_q, to.states, p.range_end);
+  sys_.restore(saved);
 }
 
 StageStatus Runner::creep() {
@@ -562,7 +708,24 @@ StageStatus Runner::perturb() {
         return StageStatus::done;
       }
       if (pr_.state < s_.repeats) {
-        apply_random_forces(sys_, s_.f0 * s_.pressure, s_.seed, pr_.state + 1);
+        // Type I: the network's response to the change of forces (docs/model.md §8).
+        std::vector<std::uint8_t> rattlers;
+        if (!s_.rattler_forces) rattlers = state_rattlers(sys_, contact_data(sys_), wall_contact_data(sys_));
+        const std::vector<std::uint8_t>* skip = s_.rattler_forces ? nullptr : &rattlers;
+        const std::vector<double> f =
+            random_forces(sys_, s_.f0 * s_.pressure, s_.seed, pr_.state + 1, skip);
+        std::vector<double> df(f.size());
+        Grains& g = sys_.grains();
+        for (std::size_t k = 0; k < g.size(); ++k) {
+          df[2 * k] = f[2 * k] - g.ext_fx[k];
+          df[2 * k + 1] = f[2 * k + 1] - g.ext_fy[k];
+        }
+        const double none[2] = {0.0, 0.0};
+        predict(none, &df, false);
+        for (std::size_t k = 0; k < g.size(); ++k) {
+          g.ext_fx[k] = f[2 * k];
+          g.ext_fy[k] = f[2 * k + 1];
+        }
       } else {
         clear_external_forces(sys_);  // final relaxation without the forces
         pr_.relaxing = true;
@@ -588,7 +751,7 @@ StageStatus Runner::perturb() {
           const Strains tot{e.eps1 - pr_.eps_stage[0], e.eps2 - pr_.eps_stage[1],
                             e.epsv - pr_.eps_stage[2]};
           ++pr_.state;
-          obs_.perturb(mm, pr_.state, inc, tot, pr_.state_steps);
+          obs_.perturb(mm, pr_.state, inc, tot, pr_.state_steps, response(true));
           if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
             obs_.snapshot("repeat_" + std::to_string(pr_.state));
           }

@@ -95,6 +95,12 @@ struct StageSpec {
   // progress.no_equilibrium set (for creep: the regime of creep that goes on).
   double max_strain_per_state = 0.05;
   std::uint64_t snapshot_every = 0;   // states (sic) or repeats (perturb); 0: none
+  // sic: after every state reached by a rearrangement (StrainTypes::rearranged),
+  // the static method restarted from it, on a copy of the state, until its
+  // stability range ends (or q_max): the stability interval of that
+  // intermediate configuration (docs/model.md §8). The SIC goes on from the
+  // state itself, unchanged.
+  bool static_restarts = false;
   // static (docs/model.md §8; uses dq, q_max/q_min, snapshot_every, tol):
   // status iterations allowed per part, parts (status changes) per
   // increment, how status changes are followed, and whether the loss of
@@ -107,6 +113,11 @@ struct StageSpec {
   double f0 = 2.5e-3;                 // force components uniform in [-f0, f0] aP
   std::uint64_t repeats = 10;
   std::uint64_t seed = 1;
+  // Random forces on the rattlers too (every grain, model.md §7d); false: only
+  // on the grains of the network at the repeat's start. A force on a rattler
+  // has nothing to balance it: the rattler crosses its cage and strikes the
+  // network, which the network's own response does not include.
+  bool rattler_forces = true;
 
   // The last target q of a SIC or static staircase.
   double q_end() const { return dq > 0 ? q_max : q_min; }
@@ -168,6 +179,7 @@ struct StageProgress {
   // the network's trend against which a bridged increment is judged.
   std::vector<double> recent_deps2;
   static constexpr std::size_t kTrendIncrements = 5;
+  std::uint64_t restarts = 0;     // SIC: static restarts made (static_restarts)
   bool operator==(const StageProgress&) const = default;
 };
 
@@ -181,14 +193,44 @@ struct StrainTypes {
   double eps_II[3] = {0, 0, 0};
   double young = 0.0;
   double poisson = 0.0;
+  // Whether the state's increment involved a rearrangement (1) or stayed
+  // within the network's stability range (0, type I only); -1: not judged
+  // (the first static states have nothing to compare with). See rearranged().
+  int rearranged = -1;
 };
+
+// Of one perturbation repeat or creep episode (docs/model.md §8): the static
+// response of the network at its start to the same load (type I: d eps_1,
+// d eps_2, d eps_v; for a creep episode, the load is what the held stresses
+// and the grains' out-of-balance forces leave to relax), whether the network
+// carried it, and the verdict on the response the dynamics gave: 1 a
+// rearrangement, 0 type I only, -1 not known yet (an episode under way).
+struct ResponseType {
+  double eps_I[3] = {0, 0, 0};
+  bool carried = false;
+  int rearranged = -1;
+};
+
+// The verdict of docs/model.md §8 on a response d (d eps_1, d eps_2, d eps_v)
+// against the network's own prediction for the same load (pred, carried):
+// a rearrangement where the network could not carry the load, or where d
+// differs from pred, in the larger of the eps_1 and eps_2 components, by more
+// than kRearrangedShare of pred's larger component and by more than
+// kStrainNoise; type I only otherwise.
+inline constexpr double kRearrangedShare = 0.5;
+inline constexpr double kStrainNoise = 1e-9;
+bool rearranged(const double d[3], const double pred[3], bool carried);
 
 // The static response (d eps_1, d eps_2, d eps_v relative to ref) of the
 // system's contact network to the Cauchy stress increments dsigma, computed
 // without applying it; false where the network cannot carry it (the
 // increment's statuses do not settle, or its matrix is singular).
+// dforce: increments of external forces on the grains (static_increment), or
+// null. from_sticking: the status checks start from every grain-grain
+// contact elastic (at its current F_T) instead of from the state's statuses.
 bool network_response(const System& sys, const double dsigma[2], const Reference& ref,
-                      double (&deps)[3]);
+                      double (&deps)[3], const std::vector<double>* dforce = nullptr,
+                      bool from_sticking = false);
 
 // Diagnostics of one static increment, reported with its state.
 struct StaticStateInfo {
@@ -214,9 +256,19 @@ class StageObserver {
   // A state reached by the static method (steps = 0), with its diagnostics.
   virtual void static_state(const Measurements& m, double q_target, const StaticStateInfo& info,
                             const StrainTypes& types) = 0;
-  virtual void creep(const Measurements& m, std::uint64_t episode, double t_creep) = 0;
+  // A row of creep episode `episode` (time t_creep since its start); type:
+  // its network's prediction, with the verdict on the episode's last row.
+  virtual void creep(const Measurements& m, std::uint64_t episode, double t_creep,
+                     const ResponseType& type) = 0;
   virtual void perturb(const Measurements& m, std::uint64_t repeat, const Strains& increment,
-                       const Strains& since_stage, std::uint64_t steps) = 0;
+                       const Strains& since_stage, std::uint64_t steps, const ResponseType& type) = 0;
+  // SIC with static_restarts: a state of restart `restart` (1, 2, ...) of the
+  // static method from SIC state from_state; and the end of that restart (q
+  // of its last state, why its range ended: empty at q_max).
+  virtual void restart_state(const Measurements& m, std::uint64_t restart, std::uint64_t from_state,
+                             double q_target, const StaticStateInfo& info) = 0;
+  virtual void restart_end(std::uint64_t restart, std::uint64_t from_state, double q_last,
+                           std::size_t states, const std::string& range_end) = 0;
   // A snapshot moment; label names it ("eps2_0.01", "state_5", "end").
   virtual void snapshot(const std::string& label) = 0;
   // fraction of the stage done (0..1), with the quantity that drives it.
@@ -240,7 +292,13 @@ StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& nam
 // The forces of perturbation repeat r: components uniform in [-f0 P, f0 P],
 // drawn in stable-id order from a generator seeded by (seed, r), minus their
 // mean (a periodic cell has no equilibrium under a nonzero resultant).
-void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uint64_t repeat);
+// skip (by grain index; null: none): grains that get no force (the mean is
+// taken over the others); the others get the same forces as without it.
+void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uint64_t repeat,
+                         const std::vector<std::uint8_t>* skip = nullptr);
+// The same forces, (fx, fy) per grain index, without applying them.
+std::vector<double> random_forces(const System& sys, double f0_ap, std::uint64_t seed,
+                                  std::uint64_t repeat, const std::vector<std::uint8_t>* skip = nullptr);
 void clear_external_forces(System& sys);
 
 }  // namespace grains
