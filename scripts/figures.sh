@@ -1,7 +1,7 @@
 #!/bin/sh
 # The figures of the original studies (docs/model.md §10), see docs/reproduction.md.
 # Quick mode (default): smaller samples and ensembles, larger load steps, and
-# for some figures faster rates than the originals; about 40 minutes on the
+# for some figures faster rates than the originals; about an hour on the
 # 2-core machine. Full mode (--full): the sizes, rates and load steps of the
 # original studies (examples/paper/full/); about 10 hours on 2 cores, see
 # docs/reproduction.md for the expected time of each figure. Ensembles resume:

@@ -81,8 +81,9 @@ def main(argv):
                label="static method from the start")
         a.plot(np.r_[0.0, e_sic], np.r_[0.0, q_sic], "-", lw=1, color="tab:blue",
                label="SIC, dq = 1e-3 (dynamic, to equilibrium)")
-        a.plot(e_sic[rearr], q_sic[rearr], "o", ms=3, mfc="none", color="tab:blue",
-               label="SIC states reached by a rearrangement")
+        starts = sorted({int(float(r["from_state"])) - 1 for r in restarts})
+        a.plot(e_sic[starts], q_sic[starts], "o", ms=3, mfc="none", color="tab:green",
+               label="SIC states the static method restarts from")
         for k, rs in sorted(by_restart.items()):
             start = int(float(rs[0]["from_state"])) - 1
             e = np.r_[e_sic[start], column(rs, "eps2")]
@@ -94,8 +95,12 @@ def main(argv):
         a.set_xlabel(r"$\varepsilon_2$")
         a.set_ylabel(r"$q = \sigma_2/\sigma_1 - 1$")
         a.grid(alpha=0.3)
+    ax.set_xscale("log")
+    pos = e_sic[e_sic > 0]
+    if len(pos):
+        ax.set_xlim(0.5 * pos.min(), 2.0 * pos.max())
     ax.set_title("series A, 1024 disks: the SIC staircase")
-    ax.legend(loc="lower right", fontsize=7)
+    ax.legend(loc="upper left", fontsize=7)
     emax = 1.6 * max(e_st.max() if len(e_st) else 0.0, 1e-12)
     zoom.set_xlim(0.0, emax)
     zoom.set_ylim(0.0, 1.1 * max(q_sic.max() if len(q_sic) else 0.0, q1 or 0.0))
@@ -126,6 +131,27 @@ def main(argv):
         if near:
             text.append(f"q = {q}: eps_2 static {near[0][1]:.4e}, SIC {near[0][2]:.4e}, "
                         f"difference {100 * near[0][3]:.2f}%")
+    # Each restart against the SIC from its state to the next restart's state
+    # (the next jump): the ratio of their eps_2 since the restart's state, at
+    # the last SIC state before the next jump; restarts with >= 5 such states.
+    starts = sorted({int(float(r["from_state"])) for r in restarts})
+    ratios = []
+    for k, rs in sorted(by_restart.items()):
+        f = int(float(rs[0]["from_state"]))
+        nxt = min([x for x in starts if x > f], default=len(sic) + 1)
+        m = min(len(rs), len(sic) - f, nxt - f - 1)
+        if m >= 5:
+            de_st = float(rs[m - 1]["eps2"]) - e_sic[f - 1]
+            de_dy = e_sic[f + m - 1] - e_sic[f - 1]
+            if de_dy != 0.0:
+                ratios.append((f, q_sic[f - 1], m, de_st / de_dy))
+    if ratios:
+        rs_ = sorted(r[3] for r in ratios)
+        text.append(f"restarts followed by >= 5 SIC states before the next jump: {len(ratios)}; "
+                    f"their eps_2 up to it over the SIC's: median {rs_[len(rs_) // 2]:.2f}, "
+                    f"range {rs_[0]:.2f}-{rs_[-1]:.2f}")
+        for f, qf, m, r in ratios:
+            text.append(f"  restart from SIC state {f} (q = {qf:.3f}), {m} states: {r:.2f}")
     with open(os.path.splitext(argv[3])[0] + ".txt", "w") as f:
         f.write("\n".join(text) + "\n")
     print("\n".join(text))

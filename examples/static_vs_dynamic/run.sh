@@ -13,8 +13,8 @@
 # Writes OUT/prepared, OUT/sic, OUT/static (the usual outputs of grains),
 # OUT/static_vs_dynamic.png, and OUT/series_a/{prepared,sic,static} with
 # OUT/static_vs_dynamic_series_a.png and its comparison (.txt). Existing
-# outputs are replaced (--force). The series A half takes about 15 minutes
-# on one core.
+# outputs are replaced (--force). The series A half takes about 30 minutes
+# on one core (its SIC 25 minutes, with some 160 static restarts).
 set -eu
 here=$(cd "$(dirname "$0")" && pwd)
 out=${1:-results/static_vs_dynamic}

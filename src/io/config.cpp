@@ -333,6 +333,11 @@ const std::vector<StageKey>& stage_key_table() {
                 "after each state reached by a rearrangement, restart the static method from it "
                 "until its stability range ends: the stability intervals of the staircase "
                 "(restarts.csv); the SIC goes on unchanged"),
+      stage_key("restart_threshold", RealRule<C>{GRAINS_FIELD(C, restart_threshold), C::kRestartThreshold},
+                "sic", "",
+                "static restarts only after rearrangements whose strain beyond the network's "
+                "prediction is at least this many times the prediction (1: the state strained at "
+                "least twice what its network gives)"),
       stage_key("f0", RealRule<C>{GRAINS_FIELD(C, f0), C::kF0}, "perturb", "aP",
                 "random force components uniform in [-f0, f0]"),
       stage_key("repeats", IntRule<C>{GRAINS_INT_FIELD(C, repeats), C::kRepeats}, "perturb", "",

@@ -146,7 +146,7 @@ TEST_F(Run, InterruptedAndResumedRunsWriteTheSameBytes) {
   EXPECT_NE(states.find("steps_to_equilibrium,q_target,method,status_iterations,static_sliding,"
                         "to_sliding,to_elastic,opened,closed,substeps,corrections,imbalance,"
                         "negative_modes,min_pivot,frozen,held,relax_deps2,eps1_I,eps2_I,epsv_I,eps1_II,eps2_II,"
-                        "epsv_II,young,poisson\n"),
+                        "epsv_II,young,poisson,rearranged\n"),
             std::string::npos);
   EXPECT_FALSE(fs::exists(root_ / "ref" / "checkpoint.h5"));  // removed at the end
   const std::string summary = slurp(root_ / "ref" / "summary.json");

@@ -323,6 +323,7 @@ TEST_F(Stages, SicJudgesEachStateAndRestartsTheStaticMethodAfterRearrangements) 
   StageProgress pa;
   ASSERT_EQ(run(*a, spec, ref, ra, pa), StageStatus::done);
   spec.static_restarts = true;
+  spec.restart_threshold = 0.0;  // after every rearrangement
   auto b = prepared();
   Recorder rb;
   StageProgress pb;

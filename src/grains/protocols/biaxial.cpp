@@ -88,6 +88,7 @@ void StageSpec::validate(const std::string& name) const {
     check_range(kQ, q_end(), key(dq > 0 ? "q_max" : "q_min"));
     check_range(kSnapshotEvery, snapshot_every, key("snapshot_every"));
   }
+  if (kind == StageKind::sic) check_range(kRestartThreshold, restart_threshold, key("restart_threshold"));
   if (kind == StageKind::src || kind == StageKind::sic || kind == StageKind::creep) {
     check_range(kMaxStrainPerState, max_strain_per_state, key("max_strain_per_state"));
   }
@@ -292,6 +293,11 @@ class Runner {
     double settled[3];
     settled_strain(settled);
     t.rearranged = rearranged(settled, pr_.type1_next, pr_.type1_ok) ? 1 : 0;
+    const double scale = std::max(std::abs(pr_.type1_next[0]), std::abs(pr_.type1_next[1]));
+    const double off = std::max(std::abs(settled[0] - pr_.type1_next[0]),
+                                std::abs(settled[1] - pr_.type1_next[1]));
+    t.excess = !pr_.type1_ok ? std::numeric_limits<double>::infinity()
+                             : (scale > 0.0 ? off / scale : (off > 0.0 ? std::numeric_limits<double>::infinity() : 0.0));
     return t;
   }
   // The prediction of the current network for the episode or repeat under
@@ -607,7 +613,7 @@ StageStatus Runner::sic() {
         if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
           obs_.snapshot("state_" + std::to_string(pr_.state));
         }
-        if (s_.static_restarts && t.rearranged == 1) restart_static();
+        if (s_.static_restarts && t.rearranged == 1 && t.excess >= s_.restart_threshold) restart_static();
         obs_.progress(fraction(), mm);
       } else if (pr_.state_steps >= s_.max_steps_per_state) {
         // No equilibrium at this load: the stability range ends below q_target.

@@ -101,6 +101,10 @@ struct StageSpec {
   // intermediate configuration (docs/model.md §8). The SIC goes on from the
   // state itself, unchanged.
   bool static_restarts = false;
+  // Only after a rearrangement whose excess (StrainTypes::excess) is at least
+  // this: 1, the state strained at least twice as much as its network gives.
+  double restart_threshold = 1.0;
+  static constexpr RealRange kRestartThreshold = closed(0.0, 1e6);
   // static (docs/model.md §8; uses dq, q_max/q_min, snapshot_every, tol):
   // status iterations allowed per part, parts (status changes) per
   // increment, how status changes are followed, and whether the loss of
@@ -197,6 +201,10 @@ struct StrainTypes {
   // within the network's stability range (0, type I only); -1: not judged
   // (the first static states have nothing to compare with). See rearranged().
   int rearranged = -1;
+  // How far the state's strain went beyond the network's prediction: the
+  // larger |d eps_1|, |d eps_2| of the difference over that of the prediction
+  // (infinite where the network could not carry the increment).
+  double excess = 0.0;
 };
 
 // Of one perturbation repeat or creep episode (docs/model.md §8): the static
