@@ -1039,6 +1039,92 @@ TEST_F(WallStages, SrcDrivesTheTopWallAndHoldsTheLateralStress) {
 // controlled walls are unknowns; every state is an equilibrium at its target
 // by the wall stresses, and the first increment gives the SIC strain (to 3%:
 // the sample is prepared to the default 1e-4 only).
+// A single grain free to spin inside a stable packing (docs/model.md §8): a
+// rattler, made small enough to fit the emptiest corner of the box and put
+// there touching both frictionless walls with a negligible force (overlaps of
+// 1e-9 a), has no contact that can stick: its rotation is held (counted in
+// `held`) and the static stage goes on, five increments as the packing
+// without it, each within 1% of its strain.
+TEST_F(WallStages, GrainSpinningFreelyInACornerDoesNotEndTheStaticRange) {
+  ASSERT_TRUE(ok_);
+  ContactParams c = contact();
+  c.mu = 0.25;
+  System host(*engine_, c, integration());
+  EngineState st = *engine_;
+  const double lx = st.cell.length[0], ly = st.cell.length[1];
+  const std::size_t n = st.grains.size();
+  const auto x = [&](std::size_t k) { return st.grains.sx[k] * lx; };
+  const auto y = [&](std::size_t k) { return st.grains.sy[k] * ly; };
+  // The largest disk that fits each corner, touching both walls there.
+  double best_rho = 0.0, bx = 0.0, by = 0.0;
+  int best_sx = 1, best_sy = 1;
+  for (const int cx : {kLeft, kRight}) {
+    for (const int cy : {kBottom, kTop}) {
+      const double wx = st.cell.wall[cx].position, wy = st.cell.wall[cy].position;
+      const double sx = cx == kLeft ? 1.0 : -1.0, sy = cy == kBottom ? 1.0 : -1.0;
+      const auto fits = [&](double rho) {
+        for (std::size_t m = 0; m < n; ++m) {
+          const double dx = wx + sx * rho - x(m), dy = wy + sy * rho - y(m);
+          if (std::sqrt(dx * dx + dy * dy) < rho + st.grains.radius[m]) return false;
+        }
+        return true;
+      };
+      double lo = 0.0, hi = 1.0;
+      for (int it = 0; it < 60; ++it) (fits(0.5 * (lo + hi)) ? lo : hi) = 0.5 * (lo + hi);
+      if (lo > best_rho) {
+        best_rho = lo;
+        bx = wx;
+        by = wy;
+        best_sx = static_cast<int>(sx);
+        best_sy = static_cast<int>(sy);
+      }
+    }
+  }
+  ASSERT_GT(best_rho, 0.02);
+  const std::vector<std::uint8_t> rattler =
+      state_rattlers(host, contact_data(host), wall_contact_data(host));
+  std::size_t k = n;
+  for (std::size_t m = 0; m < n && k == n; ++m) {
+    if (rattler[m]) k = m;
+  }
+  ASSERT_LT(k, n) << "no rattler";
+  const double rho = 0.95 * best_rho, delta = 1e-9;
+  st.grains.radius[k] = rho;
+  st.grains.sx[k] = (bx + best_sx * (rho - delta)) / lx;
+  st.grains.sy[k] = (by + best_sy * (rho - delta)) / ly;
+  st.grains.ux[k] = st.grains.uy[k] = st.grains.omega[k] = 0.0;
+  st.force_rebuild = true;
+  System guest(st, c, integration());
+  guest.compute_forces();
+  const WallContactData wd = wall_contact_data(guest);
+  std::size_t touching = 0;
+  for (std::size_t w = 0; w < wd.grain.size(); ++w) touching += wd.grain[w] == k;
+  ASSERT_EQ(touching, 2u);  // the two walls, and nothing else
+  ASSERT_FALSE(state_rattlers(guest, contact_data(guest), wd)[k]);
+
+  const Reference ref{host.cell().box(0), host.cell().box(1)};
+  StageSpec spec;
+  spec.kind = StageKind::static_method;
+  spec.dq = 0.02;
+  spec.q_max = 0.1;
+  Recorder rh, rg;
+  StageProgress ph, pg;
+  ASSERT_EQ(run_stage(host, spec, "stage.1", ref, NAN, ph, rh), StageStatus::done);
+  ASSERT_TRUE(ph.range_end.empty()) << ph.range_end;
+  ASSERT_EQ(run_stage(guest, spec, "stage.1", ref, NAN, pg, rg), StageStatus::done);
+  EXPECT_TRUE(pg.range_end.empty()) << pg.range_end;
+  ASSERT_EQ(rg.states.size(), rh.states.size());
+  EXPECT_GT(rg.statics[0].step.held, rh.statics[0].step.held);  // its rotation held
+  double before_h = 0.0, before_g = 0.0;
+  for (std::size_t s = 0; s < rh.states.size(); ++s) {
+    const double eh = strains(rh.states[s].l1, rh.states[s].l2, ref).eps2;
+    const double eg = strains(rg.states[s].l1, rg.states[s].l2, ref).eps2;
+    EXPECT_NEAR(eg - before_g, eh - before_h, 0.01 * std::abs(eh - before_h)) << s;
+    before_h = eh;
+    before_g = eg;
+  }
+}
+
 TEST_F(WallStages, StaticStageBetweenWallsMatchesSic) {
   ASSERT_TRUE(ok_);
   ContactParams c = contact();
