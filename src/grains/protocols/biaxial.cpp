@@ -143,9 +143,7 @@ std::vector<double> random_forces(const System& sys, double f0_ap, std::uint64_t
   return f;
 }
 
-void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uint64_t repeat,
-                         const std::vector<std::uint8_t>* skip) {
-  const std::vector<double> f = random_forces(sys, f0_ap, seed, repeat, skip);
+void set_external_forces(System& sys, const std::vector<double>& f) {
   Grains& g = sys.grains();
   for (std::size_t k = 0; k < g.size(); ++k) {
     g.ext_fx[k] = f[2 * k];
@@ -153,11 +151,18 @@ void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uin
   }
 }
 
-bool rearranged(const double d[3], const double pred[3], bool carried) {
-  if (!carried) return true;
+void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uint64_t repeat,
+                         const std::vector<std::uint8_t>* skip) {
+  set_external_forces(sys, random_forces(sys, f0_ap, seed, repeat, skip));
+}
+
+Verdict judge(const double d[3], const double pred[3], bool carried) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (!carried) return {true, kInf};
   const double scale = std::max(std::abs(pred[0]), std::abs(pred[1]));
   const double off = std::max(std::abs(d[0] - pred[0]), std::abs(d[1] - pred[1]));
-  return off > kRearrangedShare * scale && off > kStrainNoise;
+  const double excess = scale > 0.0 ? off / scale : (off > 0.0 ? kInf : 0.0);
+  return {off > kRearrangedShare * scale && off > kStrainNoise, excess};
 }
 
 namespace {
@@ -279,8 +284,10 @@ class Runner {
   }
   // The strain of the state just reached (since eps_state) booked as type I,
   // the prediction where the network carried the increment, and type II, the
-  // rest (all of it where it did not); dq_load: the increment of q.
-  StrainTypes book_types(double dq_load) {
+  // rest (all of it where it did not); dq_load: the increment of q. settle:
+  // judge the settled strain (a dynamic state); false for a static state,
+  // which the stage has already relaxed and judged (kRelaxShare).
+  StrainTypes book_types(double dq_load, bool settle = true) {
     const Strains e = eps();
     const double d[3] = {e.eps1 - pr_.eps_state[0], e.eps2 - pr_.eps_state[1],
                          e.epsv - pr_.eps_state[2]};
@@ -290,14 +297,11 @@ class Runner {
       pr_.eps_II[a] += d[a] - one;
     }
     StrainTypes t = types(dq_load);
-    double settled[3];
-    settled_strain(settled);
-    t.rearranged = rearranged(settled, pr_.type1_next, pr_.type1_ok) ? 1 : 0;
-    const double scale = std::max(std::abs(pr_.type1_next[0]), std::abs(pr_.type1_next[1]));
-    const double off = std::max(std::abs(settled[0] - pr_.type1_next[0]),
-                                std::abs(settled[1] - pr_.type1_next[1]));
-    t.excess = !pr_.type1_ok ? std::numeric_limits<double>::infinity()
-                             : (scale > 0.0 ? off / scale : (off > 0.0 ? std::numeric_limits<double>::infinity() : 0.0));
+    double settled[3] = {d[0], d[1], d[2]};
+    if (settle) settled_strain(settled);
+    const Verdict v = judge(settled, pr_.type1_next, pr_.type1_ok);
+    t.rearranged = v.rearranged ? 1 : 0;
+    t.excess = v.excess;
     return t;
   }
   // The prediction of the current network for the episode or repeat under
@@ -310,7 +314,7 @@ class Runner {
     if (done) {
       double d[3];
       settled_strain(d);
-      r.rearranged = rearranged(d, pr_.type1_next, pr_.type1_ok) ? 1 : 0;
+      r.rearranged = judge(d, pr_.type1_next, pr_.type1_ok).rearranged ? 1 : 0;
     }
     return r;
   }
@@ -721,17 +725,14 @@ StageStatus Runner::perturb() {
         const std::vector<double> f =
             random_forces(sys_, s_.f0 * s_.pressure, s_.seed, pr_.state + 1, skip);
         std::vector<double> df(f.size());
-        Grains& g = sys_.grains();
+        const Grains& g = sys_.grains();
         for (std::size_t k = 0; k < g.size(); ++k) {
           df[2 * k] = f[2 * k] - g.ext_fx[k];
           df[2 * k + 1] = f[2 * k + 1] - g.ext_fy[k];
         }
         const double none[2] = {0.0, 0.0};
         predict(none, &df, false);
-        for (std::size_t k = 0; k < g.size(); ++k) {
-          g.ext_fx[k] = f[2 * k];
-          g.ext_fy[k] = f[2 * k + 1];
-        }
+        set_external_forces(sys_, f);
       } else {
         clear_external_forces(sys_);  // final relaxation without the forces
         pr_.relaxing = true;
@@ -882,7 +883,7 @@ StageStatus Runner::static_method() {
     // Type I: the network's own response; type II: what the relaxation added.
     pr_.type1_ok = true;
     for (int a = 0; a < 3; ++a) pr_.type1_next[a] = eps_static[a] - pr_.eps_state[a];
-    const StrainTypes state_types = book_types(next - pr_.q_target);
+    const StrainTypes state_types = book_types(next - pr_.q_target, false);
     pr_.q_target = next;
     pr_.last_deps2 = deps2;
     pr_.recent_deps2.push_back(deps2);

@@ -199,11 +199,10 @@ struct StrainTypes {
   double poisson = 0.0;
   // Whether the state's increment involved a rearrangement (1) or stayed
   // within the network's stability range (0, type I only); -1: not judged
-  // (the first static states have nothing to compare with). See rearranged().
+  // (the first static states have nothing to compare with). See judge().
   int rearranged = -1;
-  // How far the state's strain went beyond the network's prediction: the
-  // larger |d eps_1|, |d eps_2| of the difference over that of the prediction
-  // (infinite where the network could not carry the increment).
+  // How far the state's strain went beyond the network's prediction
+  // (Verdict::excess).
   double excess = 0.0;
 };
 
@@ -224,10 +223,15 @@ struct ResponseType {
 // a rearrangement where the network could not carry the load, or where d
 // differs from pred, in the larger of the eps_1 and eps_2 components, by more
 // than kRearrangedShare of pred's larger component and by more than
-// kStrainNoise; type I only otherwise.
+// kStrainNoise; type I only otherwise. excess: that difference over pred's
+// larger component (infinite where the network could not carry the load).
 inline constexpr double kRearrangedShare = 0.5;
 inline constexpr double kStrainNoise = 1e-9;
-bool rearranged(const double d[3], const double pred[3], bool carried);
+struct Verdict {
+  bool rearranged = false;
+  double excess = 0.0;
+};
+Verdict judge(const double d[3], const double pred[3], bool carried);
 
 // The static response (d eps_1, d eps_2, d eps_v relative to ref) of the
 // system's contact network to the Cauchy stress increments dsigma, computed
@@ -302,6 +306,8 @@ StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& nam
 // mean (a periodic cell has no equilibrium under a nonzero resultant).
 // skip (by grain index; null: none): grains that get no force (the mean is
 // taken over the others); the others get the same forces as without it.
+// set_external_forces: f = (fx, fy) per grain index on the grains.
+void set_external_forces(System& sys, const std::vector<double>& f);
 void apply_random_forces(System& sys, double f0_ap, std::uint64_t seed, std::uint64_t repeat,
                          const std::vector<std::uint8_t>* skip = nullptr);
 // The same forces, (fx, fy) per grain index, without applying them.
