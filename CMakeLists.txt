@@ -21,6 +21,13 @@ pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
+# SuiteSparse (Debian libsuitesparse-dev 5.x ships no CMake package): UMFPACK,
+# KLU and CHOLMOD for the static method's sparse solves.
+find_path(SUITESPARSE_INCLUDE_DIR umfpack.h PATH_SUFFIXES suitesparse REQUIRED)
+foreach(lib umfpack klu cholmod amd colamd btf suitesparseconfig)
+  find_library(SUITESPARSE_${lib}_LIBRARY ${lib} REQUIRED)
+  list(APPEND SUITESPARSE_LIBRARIES ${SUITESPARSE_${lib}_LIBRARY})
+endforeach()
 
 set(GRAINS_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wno-unknown-pragmas)
 set(GRAINS_OPT)
@@ -30,7 +37,7 @@ endif()
 # No -ffast-math: results must be bitwise reproducible and IEEE-exact in the tests.
 list(APPEND GRAINS_OPT -fno-math-errno)
 
-# Physics library: Eigen only (and OpenMP for the force loop).
+# Physics library: Eigen and SuiteSparse (and OpenMP for the force loop).
 add_library(grains_core
   src/grains/params.cpp
   src/grains/neighbor.cpp
@@ -44,7 +51,8 @@ add_library(grains_core
   src/grains/static/solver.cpp
 )
 target_include_directories(grains_core PUBLIC src)
-target_link_libraries(grains_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
+target_include_directories(grains_core SYSTEM PRIVATE ${SUITESPARSE_INCLUDE_DIR})
+target_link_libraries(grains_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE ${SUITESPARSE_LIBRARIES})
 target_compile_options(grains_core PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
 target_compile_definitions(grains_core PUBLIC GRAINS_VERSION="${PROJECT_VERSION}")
 if(GRAINS_HEAVY_CHECKS)
@@ -79,7 +87,7 @@ target_compile_definitions(bench_step PRIVATE GRAINS_SOURCE_DIR="${PROJECT_SOURC
 target_compile_options(bench_step PRIVATE ${GRAINS_OPT})
 
 add_executable(bench_static bench/bench_static.cpp)
-target_link_libraries(bench_static PRIVATE grains_core benchmark::benchmark)
+target_link_libraries(bench_static PRIVATE grains_io benchmark::benchmark)
 target_compile_options(bench_static PRIVATE ${GRAINS_OPT})
 
 enable_testing()

@@ -6,7 +6,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake ninja-build pkg-config git
-  libeigen3-dev libtomlplusplus-dev libcli11-dev libfmt-dev libhdf5-dev
+  libeigen3-dev libsuitesparse-dev libtomlplusplus-dev libcli11-dev libfmt-dev libhdf5-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy python3-matplotlib python3-h5py
   openmpi-bin

@@ -49,14 +49,7 @@ std::vector<std::uint8_t> rattlers_of(const StaticNetwork& net) {
   return find_rattlers(net.grains, ci, cj, &wall_degree);
 }
 
-// The kept unknowns and rows: the grains' (rattlers decoupled), minus the
-// translation of one grain; then the cell unknowns.
-struct Reduced {
-  std::vector<Eigen::Index> keep;  // net.dofs() entries: row/column kept, or -1
-  Eigen::Index m = 0, mg = 0;      // kept unknowns, of which grain unknowns
-  Eigen::SparseMatrix<double> K;   // dR/dq on them
-  std::size_t pinned = 0;          // the grain whose translation is held
-};
+}  // namespace
 
 Reduced reduced(const StaticNetwork& net) {
   Reduced red;
@@ -105,13 +98,14 @@ Reduced reduced(const StaticNetwork& net) {
   return red;
 }
 
-// Leaves out the rattlers (net.rattler) and their contacts.
 void remove_rattlers(StaticNetwork& net) {
   net.rattler = rattlers_of(net);
   const std::vector<std::uint8_t>& rattler = net.rattler;
   std::erase_if(net.contacts, [&](const StaticContact& c) { return rattler[c.i] || rattler[c.j]; });
   std::erase_if(net.wall_contacts, [&](const StaticWallContact& c) { return rattler[c.k] != 0; });
 }
+
+namespace {
 
 // The Coulomb checks of one contact (pair or wall) after a solve, from its
 // elastic trial force at the end of the increment, F_T,ref − K_T slip (F_T,ref

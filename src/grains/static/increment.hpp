@@ -41,6 +41,22 @@ struct IncrementResult {
   std::string message;
 };
 
+// Leaves out the rattlers of net (net.rattler: grains that carry no force) and
+// their contacts.
+void remove_rattlers(StaticNetwork& net);
+
+// The linear system of an increment on net (rattlers removed): the kept
+// unknowns and rows, the grains' (a rattler's decoupled: a diagonal entry),
+// less the translation of one grain in a periodic cell, then the cell (or
+// wall) unknowns.
+struct Reduced {
+  std::vector<Eigen::Index> keep;  // net.dofs() entries: row/column kept, or -1
+  Eigen::Index m = 0, mg = 0;      // kept unknowns, of which grain unknowns
+  Eigen::SparseMatrix<double> K;   // dR/dq on them
+  std::size_t pinned = 0;          // the grain whose translation is held
+};
+Reduced reduced(const StaticNetwork& net);
+
 // Whether the symmetric part of the stiffness (−dR/dq) on the admissible
 // modes (rattlers and their contacts left out, the rigid translation
 // removed; the cell unknowns included) is positive definite: counted from the

@@ -4,40 +4,124 @@
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include "grains/static/solver.hpp"
 
+#include <algorithm>
+#include <vector>
+
 #include <Eigen/Dense>
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/SparseLU>
 #include <Eigen/OrderingMethods>
+#include <Eigen/KLUSupport>
+#include <Eigen/UmfPackSupport>
+#include <unsupported/Eigen/IterativeSolvers>
 
 namespace grains {
+namespace {
+constexpr int kRestart = 60;  // > max_iterations: no restart in practice
+}  // namespace
 
 // (A third of the fill and of the time of SparseLU's own column ordering with
 // partial pivoting.)
+const char* to_string(SparseBackend b) {
+  switch (b) {
+    case SparseBackend::sparse_lu: return "sparse_lu";
+    case SparseBackend::umfpack: return "umfpack";
+    case SparseBackend::klu: return "klu";
+  }
+  return "?";
+}
+
+SparseBackend default_sparse_backend() { return SparseBackend::sparse_lu; }
+
 struct PermutedLU::Impl {
+  // The pattern analyzed last (outer and inner indices): a matrix with the
+  // same pattern is factorized with the same ordering and symbolic analysis.
+  std::vector<int> outer, inner;
+  bool analyzed = false;
+  // sparse_lu
   Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> perm;
   Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::NaturalOrdering<int>> lu;
+  // umfpack, klu
+  Eigen::UmfPackLU<Eigen::SparseMatrix<double>> umfpack;
+  Eigen::KLU<Eigen::SparseMatrix<double>> klu;
+
+  bool same_pattern(const Eigen::SparseMatrix<double>& A) const {
+    const auto n = static_cast<std::size_t>(A.outerSize()), nz = static_cast<std::size_t>(A.nonZeros());
+    return analyzed && outer.size() == n + 1 && inner.size() == nz &&
+           std::equal(outer.begin(), outer.end(), A.outerIndexPtr()) &&
+           std::equal(inner.begin(), inner.end(), A.innerIndexPtr());
+  }
+  void keep_pattern(const Eigen::SparseMatrix<double>& A) {
+    outer.assign(A.outerIndexPtr(), A.outerIndexPtr() + A.outerSize() + 1);
+    inner.assign(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros());
+    analyzed = true;
+  }
 };
 
-PermutedLU::PermutedLU() = default;
+PermutedLU::PermutedLU(SparseBackend backend) : backend_(backend), impl_(std::make_unique<Impl>()) {}
 PermutedLU::~PermutedLU() = default;
 
-bool PermutedLU::compute(const Eigen::SparseMatrix<double>& A) {
-  impl_ = std::make_unique<Impl>();
-  impl_->lu.setPivotThreshold(0.01);
-  Eigen::AMDOrdering<int> amd;
-  amd(A, impl_->perm);
-  const Eigen::SparseMatrix<double> PA = impl_->perm.transpose() * A * impl_->perm;
-  impl_->lu.compute(PA);
-  return impl_->lu.info() == Eigen::Success;
+bool PermutedLU::compute(const Eigen::SparseMatrix<double>& matrix) {
+  Impl& f = *impl_;
+  const bool reuse = f.same_pattern(matrix);
+  Eigen::SparseMatrix<double> compressed;
+  const Eigen::SparseMatrix<double>* a = &matrix;
+  if (!matrix.isCompressed()) {
+    compressed = matrix;
+    compressed.makeCompressed();
+    a = &compressed;
+  }
+  const Eigen::SparseMatrix<double>& A = *a;
+  switch (backend_) {
+    case SparseBackend::sparse_lu: {
+      if (!reuse) {
+        f.lu.setPivotThreshold(0.01);
+        Eigen::AMDOrdering<int> amd;
+        amd(A, f.perm);
+      }
+      const Eigen::SparseMatrix<double> PA = f.perm.transpose() * A * f.perm;
+      if (!reuse) f.lu.analyzePattern(PA);
+      f.lu.factorize(PA);
+      if (!reuse) f.keep_pattern(A);
+      return f.lu.info() == Eigen::Success;
+    }
+    case SparseBackend::umfpack:
+      if (!reuse) {
+        // (No iterative refinement in its solves: the callers refine, GMRES.)
+        f.umfpack.umfpackControl()[UMFPACK_IRSTEP] = 0;
+        f.umfpack.analyzePattern(A);
+        if (f.umfpack.info() != Eigen::Success) return f.analyzed = false;
+        f.keep_pattern(A);
+      }
+      f.umfpack.factorize(A);
+      return f.umfpack.info() == Eigen::Success;
+    case SparseBackend::klu:
+      if (!reuse) {
+        f.klu.analyzePattern(A);
+        if (f.klu.info() != Eigen::Success) return f.analyzed = false;
+        f.keep_pattern(A);
+      }
+      f.klu.factorize(A);
+      return f.klu.info() == Eigen::Success;
+  }
+  return false;
 }
 
 Eigen::VectorXd PermutedLU::solve(const Eigen::VectorXd& b) const {
-  const Eigen::VectorXd pb = impl_->perm.transpose() * b;
-  const Eigen::VectorXd y = impl_->lu.solve(pb);
-  return impl_->perm * y;
+  switch (backend_) {
+    case SparseBackend::sparse_lu: {
+      const Eigen::VectorXd pb = impl_->perm.transpose() * b;
+      const Eigen::VectorXd y = impl_->lu.solve(pb);
+      return impl_->perm * y;
+    }
+    case SparseBackend::umfpack: return impl_->umfpack.solve(b);
+    case SparseBackend::klu: return impl_->klu.solve(b);
+  }
+  return b;
 }
 
 struct StaticSolver::Impl {
+  explicit Impl(SparseBackend b) : lu(b) {}
   bool valid = false;
   Eigen::Index m = 0, mg = 0;
   std::size_t layout = 0;
@@ -70,9 +154,11 @@ struct Reference {
 
 }  // namespace
 
-StaticSolver::StaticSolver() : impl_(std::make_unique<Impl>()) {}
+StaticSolver::StaticSolver(SparseBackend backend)
+    : backend_(backend), impl_(std::make_unique<Impl>(backend)) {}
 StaticSolver::~StaticSolver() = default;
 void StaticSolver::reset() { impl_->valid = false; }
+SparseBackend StaticSolver::backend() const { return backend_; }
 
 bool StaticSolver::Impl::factorize(const Eigen::SparseMatrix<double>& K, Eigen::Index grain_block) {
   valid = false;
@@ -115,7 +201,11 @@ StaticSolver::Result StaticSolver::solve(const Eigen::SparseMatrix<double>& K, E
                                          Eigen::VectorXd& x) {
   Impl& s = *impl_;
   if (s.valid && K.rows() == s.m && mg == s.mg && layout == s.layout) {
-    Eigen::BiCGSTAB<Eigen::SparseMatrix<double>, Reference> it;
+    // GMRES (restarted after kRestart iterations; one preconditioner
+    // application per iteration, half of BiCGSTAB's, and in these systems
+    // also fewer iterations: 9 and 10 against 11 and 18 on the bench).
+    Eigen::GMRES<Eigen::SparseMatrix<double>, Reference> it;
+    it.set_restart(kRestart);
     it.preconditioner().impl = &s;
     it.setTolerance(tolerance);
     it.setMaxIterations(max_iterations);

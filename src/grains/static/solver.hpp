@@ -9,7 +9,7 @@
 // low). Within a load step the matrix changes little
 // from solve to solve (a status change is a rank-one change of a contact's
 // rows, the geometry moves by a strain of 1e-6), so after one factorization
-// the next systems are solved by BiCGSTAB preconditioned with it: a few
+// the next systems are solved by GMRES preconditioned with it: a few
 // back-substitutions instead of a factorization (5 ms against 300 ms for
 // 5600 grains). When the iterations do not converge within max_iterations, or
 // the size of the system changes, the solver factorizes the current matrix.
@@ -20,12 +20,25 @@
 
 namespace grains {
 
-// The direct factorization of the solves below: A = P L U Pᵀ, a symmetric
-// fill-reducing permutation (AMD on A + Aᵀ), then LU with a preference for
-// the diagonal (the matrices are nearly symmetric, their diagonal dominant).
+// The sparse direct solvers of the grain block (docs/performance.md, "The
+// static method", compares them on the bench networks):
+//   sparse_lu  Eigen's SparseLU after a symmetric AMD permutation (AMD on
+//              A + Aᵀ, then LU with a preference for the diagonal: the
+//              matrices are nearly symmetric, their diagonal dominant);
+//   umfpack    SuiteSparse UMFPACK (multifrontal LU, its own ordering);
+//   klu        SuiteSparse KLU (BTF, AMD, left-looking LU).
+enum class SparseBackend { sparse_lu, umfpack, klu };
+const char* to_string(SparseBackend b);
+// The backend a solver uses unless told otherwise (the fastest measured).
+SparseBackend default_sparse_backend();
+
+// The direct factorization of the solves below. A matrix with the pattern of
+// the one factorized before (a status change keeps it; an opened or closed
+// contact, a rattler or a held grain changes it) reuses its ordering and
+// symbolic analysis: only the numerical factorization is made again.
 class PermutedLU {
  public:
-  PermutedLU();
+  explicit PermutedLU(SparseBackend backend = default_sparse_backend());
   ~PermutedLU();
   PermutedLU(const PermutedLU&) = delete;
   PermutedLU& operator=(const PermutedLU&) = delete;
@@ -35,12 +48,13 @@ class PermutedLU {
   struct Impl;
 
  private:
+  SparseBackend backend_;
   std::unique_ptr<Impl> impl_;
 };
 
 class StaticSolver {
  public:
-  StaticSolver();
+  explicit StaticSolver(SparseBackend backend = default_sparse_backend());
   ~StaticSolver();
   StaticSolver(const StaticSolver&) = delete;
   StaticSolver& operator=(const StaticSolver&) = delete;
@@ -53,6 +67,8 @@ class StaticSolver {
   // Forget the factorization (the next solve factorizes).
   void reset();
 
+  SparseBackend backend() const;
+
   // Diagnostics, summed over the solver's life.
   std::size_t factorizations = 0, iterative_solves = 0, krylov_iterations = 0;
   int max_iterations = 40;
@@ -64,6 +80,7 @@ class StaticSolver {
   struct Impl;
 
  private:
+  SparseBackend backend_;
   std::unique_ptr<Impl> impl_;
 };
 
