@@ -101,10 +101,10 @@ class Runner final : public StageObserver {
 
   // StageObserver
   void series(const Measurements& m) override { tables_.series(stage_number(), m, run_.ref); }
-  void state(const Measurements& m, std::uint64_t steps, double q_target,
-             const StrainTypes& types) override {
+  void state(const Measurements& m, std::uint64_t steps, double q_target, const StrainTypes& types,
+             bool static_failed) override {
     ++run_.states_written;
-    tables_.state(stage_number(), m, run_.ref, steps, q_target, types);
+    tables_.state(stage_number(), m, run_.ref, steps, q_target, types, static_failed);
   }
   void static_state(const Measurements& m, double q_target, const StaticStateInfo& i,
                     const StrainTypes& types) override {

@@ -134,21 +134,26 @@ void put_types(std::vector<double>& last, const StrainTypes& t) {
 }  // namespace
 
 void RunTables::state(std::size_t stage, const Measurements& m, const Reference& ref,
-                      std::uint64_t steps, double q_target, const StrainTypes& types) {
+                      std::uint64_t steps, double q_target, const StrainTypes& types,
+                      bool static_failed) {
   std::vector<double> last(kStateColumns.size(), 0.0);
   last[0] = d(steps);
-  last[1] = q_target;  // method 0: dynamic
+  last[1] = q_target;
+  last[2] = static_failed ? 4.0 : 0.0;  // dynamic (4: after a failed hybrid static try)
   put_types(last, types);
   states_->row(stage_row(walls_, {d(stage)}, m, ref, last));
 }
 
 void RunTables::static_state(std::size_t stage, const Measurements& m, const Reference& ref,
                              double q_target, const StaticStateInfo& i, const StrainTypes& types) {
-  std::vector<double> last = {d(i.relax_steps), q_target, i.bridged ? 2.0 : 1.0, d(i.step.iterations),
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  // (A hybrid SIC state: no stability check; method 3.)
+  const double negative = i.hybrid ? nan : d(i.stability.negative), pivot = i.hybrid ? nan : i.stability.min_pivot;
+  std::vector<double> last = {d(i.relax_steps), q_target, i.hybrid ? 3.0 : i.bridged ? 2.0 : 1.0, d(i.step.iterations),
                               d(i.step.sliding), d(i.step.to_sliding), d(i.step.to_elastic),
                               d(i.step.opened), d(i.step.closed), d(i.step.substeps),
-                              d(i.step.corrections), i.step.imbalance, d(i.stability.negative),
-                              i.stability.min_pivot, d(i.step.frozen), d(i.step.held), i.relax_deps2};
+                              d(i.step.corrections), i.step.imbalance, negative,
+                              pivot, d(i.step.frozen), d(i.step.held), i.relax_deps2};
   last.resize(kStateColumns.size(), 0.0);
   put_types(last, types);
   states_->row(stage_row(walls_, {d(stage)}, m, ref, last));

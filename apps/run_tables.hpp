@@ -43,7 +43,7 @@ class RunTables {
   // One row for each event of a stage; stage counts from 1.
   void series(std::size_t stage, const Measurements& m, const Reference& ref);
   void state(std::size_t stage, const Measurements& m, const Reference& ref, std::uint64_t steps,
-             double q_target, const StrainTypes& types);
+             double q_target, const StrainTypes& types, bool static_failed);
   void static_state(std::size_t stage, const Measurements& m, const Reference& ref, double q_target,
                     const StaticStateInfo& info, const StrainTypes& types);
   void creep(std::size_t stage, const Measurements& m, const Reference& ref, std::uint64_t episode,

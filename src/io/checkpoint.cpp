@@ -158,6 +158,7 @@ const std::vector<Entry>& checkpoint_fields() {
        true},
       {"pr_type1_ok", GRAINS_INT(run.progress.type1_ok), true},
       {"pr_restarts", GRAINS_INT(run.progress.restarts), true},
+      {"pr_static_failed", GRAINS_INT(run.progress.static_failed), true},
       {"pr_strain_types",
        RealPack{{GRAINS_REAL(run.progress.type1_next[0]), GRAINS_REAL(run.progress.type1_next[1]),
                  GRAINS_REAL(run.progress.type1_next[2]), GRAINS_REAL(run.progress.eps_I[0]),

@@ -307,6 +307,12 @@ const std::vector<StageKey>& stage_key_table() {
       stage_key("stress_measure", EnumRule<C>{GRAINS_ENUM_FIELD(C, stress_measure)}, "sic", "",
                 "stresses controlled as force / current face length (cauchy) or / initial face "
                 "length (nominal)"),
+      stage_key("method", EnumRule<C>{GRAINS_ENUM_FIELD(C, method)}, "sic perturb", "",
+                "how each state (SIC) or repeat (perturb) is reached: dynamic, by the equations "
+                "of motion; hybrid, by a static load step on the contact network first, kept "
+                "where the network carries the increment (its statuses settle, the state passes "
+                "the criterion after a polish straining it by less than half as much), else "
+                "dynamically"),
       stage_key("max_strain_per_state",
                 RealRule<C>{GRAINS_FIELD(C, max_strain_per_state), C::kMaxStrainPerState},
                 "src sic creep", "",

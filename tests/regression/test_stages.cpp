@@ -30,7 +30,9 @@ struct Recorder : StageObserver {
   std::uint64_t stop_after = 0;  // > 0: ask to stop after that many polls
   std::uint64_t polls = 0;
   void series(const Measurements& m) override { rows.push_back(m); }
-  void state(const Measurements& m, std::uint64_t steps, double q, const StrainTypes& t) override {
+  void state(const Measurements& m, std::uint64_t steps, double q, const StrainTypes& t,
+             bool static_failed) override {
+    failed_tries += static_failed;
     types.push_back(t);
     states.push_back(m);
     state_steps.push_back(steps);
@@ -45,6 +47,7 @@ struct Recorder : StageObserver {
     statics.push_back(i);
   }
   std::vector<StaticStateInfo> statics;
+  std::size_t failed_tries = 0;  // hybrid states whose static try failed
   std::vector<StrainTypes> types;
   void creep(const Measurements& m, std::uint64_t, double, const ResponseType& t) override {
     creeps.push_back(m);
@@ -361,6 +364,136 @@ TEST_F(Stages, SicJudgesEachStateAndRestartsTheStaticMethodAfterRearrangements) 
     }
   }
   EXPECT_GE(compared, 1u);
+}
+
+// method = "hybrid" (docs/model.md §7c). Where the network carries every
+// increment, the static method gives the quasistatic path of the network;
+// the dynamics adds what its overshoot makes slide at each step, which
+// depends on the cell mass (8% of eps_2 at q = 0.4 between cell masses of
+// 0.01 and 0.1 times the grains' on this 200-disk sample, at dq = 0.01 as at
+// dq = 0.0025). The hybrid states lie below the dynamic ones by less than
+// that spread (2% and 10% below at q = 0.4) and within 1% of them over the
+// first states, every one an equilibrium at its target reached without
+// dynamic steps.
+TEST_F(Stages, HybridSicStatesLieWithinTheDynamicSensitivityToTheCellMass) {
+  ASSERT_TRUE(ok_);
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = 0.01;
+  spec.q_max = 0.4;
+  spec.tol.force = spec.tol.torque = spec.tol.stress = 1e-6;
+  const auto dynamic = [&](double cell_mass, Recorder& rec) {
+    auto sys = prepared();
+    double total = 0.0;
+    for (double m : sys->grains().mass) total += m;
+    sys->cell().mass = cell_mass * total;
+    StageProgress pr;
+    ASSERT_EQ(run(*sys, spec, reference(*sys), rec, pr), StageStatus::done);
+  };
+  Recorder light, heavy;
+  dynamic(0.01, light);  // (the default cell mass)
+  dynamic(0.1, heavy);
+  spec.method = StateMethod::hybrid;
+  auto b = prepared();
+  const Reference ref = reference(*b);
+  Recorder rb;
+  StageProgress pb;
+  ASSERT_EQ(run(*b, spec, ref, rb, pb), StageStatus::done);
+  ASSERT_EQ(rb.states.size(), 40u);
+  ASSERT_EQ(light.states.size(), rb.states.size());
+  ASSERT_EQ(heavy.states.size(), rb.states.size());
+  EXPECT_EQ(rb.failed_tries, 0u);
+  ASSERT_EQ(rb.statics.size(), rb.states.size());
+  const auto eps2 = [&](const Measurements& m) { return strains(m.l1, m.l2, ref).eps2; };
+  // The dynamics' own sensitivity to the cell mass: the largest relative
+  // difference between the two cell masses over the range.
+  double spread = 0.0;
+  for (std::size_t k = 0; k < rb.states.size(); ++k) {
+    spread = std::max(spread, std::abs(eps2(light.states[k]) - eps2(heavy.states[k])) / eps2(rb.states[k]));
+  }
+  EXPECT_GT(spread, 0.05);  // the dynamics does depend on the cell mass here
+  std::uint64_t polish = 0;
+  for (std::size_t k = 0; k < rb.states.size(); ++k) {
+    EXPECT_TRUE(rb.statics[k].hybrid) << k;
+    polish += rb.statics[k].relax_steps;
+    EXPECT_TRUE(is_equilibrium(rb.states[k], spec.tol)) << k << ": " << describe_equilibrium(rb.states[k], spec.tol);
+    EXPECT_NEAR(rb.states[k].q, rb.targets[k], 1e-6) << k;
+    EXPECT_EQ(rb.types[k].rearranged, 0) << k;
+    const double e = eps2(rb.states[k]), lo = std::min(eps2(light.states[k]), eps2(heavy.states[k])),
+                 hi = std::max(eps2(light.states[k]), eps2(heavy.states[k]));
+    if (k < 5) EXPECT_NEAR(e, eps2(light.states[k]), 0.01 * e) << k;
+    // Not above the dynamic states (their overshoot adds slip), and below
+    // them by less than the dynamics' own spread.
+    EXPECT_LE(e, hi + 0.01 * e) << k;
+    EXPECT_GE(e, lo - (spread + 0.01) * e) << k;
+  }
+  // A few polishing steps at most: against 5e5 dynamic ones.
+  EXPECT_EQ(b->steps() - prepared()->steps(), polish);
+  EXPECT_LT(polish, 2000u);
+}
+
+// Where the network cannot carry an increment (a rearrangement), a hybrid
+// state is reached dynamically from the state before, as by method =
+// "dynamic"; every state is an equilibrium at its target either way.
+TEST_F(Stages, HybridSicFallsBackToTheDynamicsWhereTheNetworkRearranges) {
+  ASSERT_TRUE(ok_);
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = 0.05;
+  spec.q_max = 0.9;
+  spec.tol.force = spec.tol.torque = spec.tol.stress = 1e-6;
+  spec.method = StateMethod::hybrid;
+  auto b = prepared();
+  const Reference ref = reference(*b);
+  Recorder rb;
+  StageProgress pb;
+  ASSERT_EQ(run(*b, spec, ref, rb, pb), StageStatus::done);
+  ASSERT_FALSE(pb.no_equilibrium);
+  ASSERT_EQ(rb.states.size(), 18u);
+  std::size_t statically = 0, rearranged = 0;
+  for (const StaticStateInfo& i : rb.statics) statically += i.hybrid;
+  EXPECT_EQ(statically + rb.failed_tries, rb.states.size());
+  EXPECT_GE(statically, 3u);
+  EXPECT_GE(rb.failed_tries, 3u);  // this sample rearranges within q <= 0.9
+  for (std::size_t k = 0; k < rb.states.size(); ++k) {
+    EXPECT_TRUE(is_equilibrium(rb.states[k], spec.tol)) << k << ": " << describe_equilibrium(rb.states[k], spec.tol);
+    EXPECT_NEAR(rb.states[k].q, rb.targets[k], 1e-5) << k;
+    rearranged += rb.types[k].rearranged == 1;
+  }
+  EXPECT_GE(rearranged, 3u);
+}
+
+// A hybrid SIC run that is interrupted (between states, and in the dynamic
+// fallback's steps) and resumed gives the same states bit for bit.
+TEST_F(Stages, InterruptedHybridSicContinuesWithTheSameStates) {
+  ASSERT_TRUE(ok_);
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.dq = 0.05;
+  spec.q_max = 0.5;
+  spec.method = StateMethod::hybrid;
+  auto a = prepared();
+  const Reference ref = reference(*a);
+  Recorder ra;
+  StageProgress pa;
+  ASSERT_EQ(run(*a, spec, ref, ra, pa), StageStatus::done);
+  Recorder rb;
+  rb.stop_after = 3;
+  StageProgress pb;
+  int interruptions = 0;
+  std::unique_ptr<System> cur = prepared();
+  while (run(*cur, spec, ref, rb, pb) == StageStatus::interrupted) {
+    ++interruptions;
+    cur = std::make_unique<System>(cur->save(), contact(), integration());
+  }
+  EXPECT_GT(interruptions, 3);
+  ASSERT_EQ(ra.states.size(), rb.states.size());
+  EXPECT_EQ(ra.failed_tries, rb.failed_tries);
+  for (std::size_t k = 0; k < ra.states.size(); ++k) {
+    EXPECT_EQ(ra.states[k].l1, rb.states[k].l1) << k;
+    EXPECT_EQ(ra.states[k].l2, rb.states[k].l2) << k;
+  }
+  EXPECT_EQ(a->grains().sx, cur->grains().sx);
 }
 
 TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {
@@ -886,6 +1019,57 @@ TEST_F(Stages, PerturbedStatesAreEquilibriaWithTheAppliedForces) {
 // included: a rattler has nothing to balance its force, crosses its cage
 // and strikes the network, and the response is many times the network's (a
 // rearrangement), however small f0.
+// method = "hybrid" for perturbation repeats: forces on the network alone are
+// carried statically (the same increments as the dynamics gives, to 2%);
+// forces on the rattlers are not (they strike the network): those repeats
+// are reached dynamically, and judged rearrangements as with "dynamic".
+TEST_F(Stages, HybridPerturbationIsTheStaticResponseUnlessRattlersStrike) {
+  ASSERT_TRUE(ok_);
+  StageSpec spec;
+  spec.kind = StageKind::perturb;
+  spec.repeats = 2;
+  spec.f0 = 1e-4;
+  spec.tol.force = 1e-7;
+  spec.tol.stress = 1e-7;
+  spec.rattler_forces = false;
+  auto quiet = at_rest();
+  ASSERT_TRUE(quiet);
+  const EngineState start = quiet->save();
+  const Reference ref = reference(*quiet);
+  const auto perturb = [&](StateMethod method, bool rattlers, Recorder& rec) {
+    auto sys = std::make_unique<System>(start, contact(), integration());
+    spec.method = method;
+    spec.rattler_forces = rattlers;
+    StageProgress pr;
+    EXPECT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+    return sys->steps() - start.steps;
+  };
+  Recorder dyn, hyb;
+  const std::uint64_t dyn_steps = perturb(StateMethod::dynamic, false, dyn);
+  const std::uint64_t hyb_steps = perturb(StateMethod::hybrid, false, hyb);
+  ASSERT_EQ(hyb.increments.size(), 2u);
+  ASSERT_EQ(dyn.increments.size(), 2u);
+  std::size_t statically = 0;
+  for (const StaticStateInfo& i : hyb.statics) statically += i.hybrid;
+  EXPECT_EQ(statically, 2u);
+  for (std::size_t k = 0; k < 2; ++k) {
+    const double scale = std::max(std::abs(dyn.increments[k].eps1), std::abs(dyn.increments[k].eps2));
+    ASSERT_GT(scale, 1e-10) << k;
+    EXPECT_NEAR(hyb.increments[k].eps1, dyn.increments[k].eps1, 0.02 * scale) << k;
+    EXPECT_NEAR(hyb.increments[k].eps2, dyn.increments[k].eps2, 0.02 * scale) << k;
+    EXPECT_EQ(hyb.perturb_types[k].rearranged, 0) << k;
+    EXPECT_TRUE(is_equilibrium(hyb.perturbs[k], spec.tol)) << k;
+  }
+  EXPECT_LT(hyb_steps, dyn_steps / 2);  // (the final relaxation stays dynamic)
+  Recorder struck;
+  spec.repeats = 1;
+  perturb(StateMethod::hybrid, true, struck);
+  ASSERT_EQ(struck.perturb_types.size(), 1u);
+  EXPECT_EQ(struck.failed_tries, 1u);
+  EXPECT_TRUE(is_equilibrium(struck.perturbs[0], spec.tol));
+  EXPECT_EQ(struck.perturb_types[0].rearranged, 1);
+}
+
 TEST_F(Stages, PerturbationOfTheNetworkIsItsStaticResponseAndRattlersStrikeIt) {
   ASSERT_TRUE(ok_);
   StageSpec spec;

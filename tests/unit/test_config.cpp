@@ -419,7 +419,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 30u + 32u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 30u + 33u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
@@ -526,7 +526,8 @@ TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
       {"static", "require_positive", "1"},     {"static", "status_changes", "\"exact\""},
       {"sic", "criterion", "\"series_b\""},   {"sic", "tol_f2", "0"},
       {"sic", "tol_ec", "1.5"},                {"creep", "tol_cell_rate", "-1e-6"},
-      {"sic", "static_restarts", "0"},         {"sic", "restart_threshold", "-1"},         {"perturb", "rattler_forces", "\"no\""},
+      {"sic", "static_restarts", "0"},         {"sic", "restart_threshold", "-1"},
+      {"perturb", "rattler_forces", "\"no\""},   {"sic", "method", "\"static\""},
   };
   std::set<std::string> covered;
   for (const Case& c : cases) {

@@ -214,15 +214,20 @@ void hold_stresses(System& sys, StageProgress& pr, const Measurements& m) {
 
 // Cauchy targets of a SIC state: sigma_1 = P, sigma_2 = P (1 + q) in the chosen
 // measure; nominal stresses refer to the faces of the reference cell.
-void set_sic_targets(System& sys, const StageSpec& s, const Reference& ref, double q) {
-  Cell& c = sys.cell();
-  double s1 = s.pressure, s2 = s.pressure * (1.0 + q);
+void sic_targets(const System& sys, const StageSpec& s, const Reference& ref, double q, double (&out)[2]) {
+  const Cell& c = sys.cell();
+  out[0] = s.pressure;
+  out[1] = s.pressure * (1.0 + q);
   if (s.stress_measure == StressMeasure::nominal) {
-    s1 *= ref.l2 / c.box(1);  // force on the face normal to axis 0, over L_2^0
-    s2 *= ref.l1 / c.box(0);
+    out[0] *= ref.l2 / c.box(1);  // force on the face normal to axis 0, over L_2^0
+    out[1] *= ref.l1 / c.box(0);
   }
-  c.hold_stress(0, s1);
-  c.hold_stress(1, s2);
+}
+void set_sic_targets(System& sys, const StageSpec& s, const Reference& ref, double q) {
+  double t[2];
+  sic_targets(sys, s, ref, q, t);
+  sys.cell().hold_stress(0, t[0]);
+  sys.cell().hold_stress(1, t[1]);
 }
 
 double measured_q(const Measurements& m, const StageSpec& s, const Reference& ref) {
@@ -319,6 +324,8 @@ class Runner {
     return r;
   }
   void restart_static();
+  bool static_try(double next, const std::vector<double>* dforce, const std::vector<double>* forces,
+                  StaticStateInfo& info, Measurements& mm);
   // A static increment whose solve failed (a mode of the network that is not
   // local, statuses that do not settle) carried by the dynamics instead, at
   // the next target: if the strain stays within (1 + kRelaxShare) times the
@@ -514,7 +521,7 @@ Runner::Episode Runner::episode_check() {
       pr_.no_equilibrium = true;
       return Episode::flowing;
     }
-    obs_.state(mm, pr_.state_steps, kNaN, no_types());
+    obs_.state(mm, pr_.state_steps, kNaN, no_types(), false);
     obs_.snapshot("creep_" + std::to_string(pr_.episode));
     return Episode::equilibrium;
   }
@@ -589,11 +596,32 @@ StageStatus Runner::sic() {
       // (the controls of the state: stress control at its target, which the
       // network's prediction needs; a sample file may bring its walls at rest)
       set_sic_targets(sys_, s_, ref_, pr_.q_target);
+      store_eps(pr_.eps_state);
+      pr_.static_failed = false;
+      if (s_.method == StateMethod::hybrid) {
+        StaticStateInfo info;
+        Measurements mm;
+        if (static_try(next, nullptr, nullptr, info, mm)) {
+          // Reached by the static method: booked at once (its strain is the
+          // network's: type I, the prediction).
+          const double q_before = pr_.q_target;
+          pr_.q_target = next;
+          const StrainTypes t = book_types(next - q_before, false);
+          obs_.static_state(mm, pr_.q_target, info, t);
+          ++pr_.state;
+          if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
+            obs_.snapshot("state_" + std::to_string(pr_.state));
+          }
+          obs_.progress(fraction(), mm);
+          if (obs_.stop_requested()) return StageStatus::interrupted;
+          continue;
+        }
+        pr_.static_failed = true;
+      }
       predict_type1(pr_.q_target, next);
       pr_.q_target = next;
       pr_.in_state = true;
       pr_.state_steps = 0;
-      store_eps(pr_.eps_state);
     }
     set_sic_targets(sys_, s_, ref_, pr_.q_target);  // nominal: follows the faces
     // Cauchy targets stay as set: the steps up to the next check in one call.
@@ -611,7 +639,7 @@ StageStatus Runner::sic() {
         const double q_before = pr_.state == 0 ? pr_.q_start
                                                : staircase_q(pr_.q_start, s_.dq, pr_.state);
         const StrainTypes t = book_types(pr_.q_target - q_before);
-        obs_.state(mm, pr_.state_steps, pr_.q_target, t);
+        obs_.state(mm, pr_.state_steps, pr_.q_target, t, pr_.static_failed);
         ++pr_.state;
         pr_.in_state = false;
         if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
@@ -631,6 +659,94 @@ StageStatus Runner::sic() {
   }
 }
 
+// StateMethod::hybrid: the SIC state at target `next` (from the equilibrium
+// state at pr_.q_target, eps_state stored) by a static load step on the
+// state's network (statuses iterated; nominal stresses: corrected until the
+// targets match the faces the step moved, at most kNominalPasses load steps);
+// with dforce (a perturbation repeat: next is NaN), the state under the
+// increments dforce of the external forces at the held stresses, the
+// external forces then set to `forces` (those on rattlers, which the network
+// cannot carry, are left to the polish),
+// then, where the state reached misses the equilibrium criterion, dynamic
+// steps at the target (the polish). The state is kept if the statuses settle
+// and it passes the criterion with a polish that strains it, in eps_1 and
+// eps_2, by at most kRelaxShare of the static strain (or kStrainNoise): the
+// network carried the increment. Else the system is restored to the state
+// before (false) and the caller reaches the state dynamically. A fresh solver
+// each state: the solves do not depend on the states before, so that a
+// resumed run gives the same bits.
+bool Runner::static_try(double next, const std::vector<double>* dforce, const std::vector<double>* forces,
+                        StaticStateInfo& info, Measurements& mm) {
+  constexpr int kNominalPasses = 3;
+  const bool sic = !dforce;
+  const EngineState before = sys_.save();
+  const auto give_up = [&] {
+    sys_.restore(before);
+    if (sic) set_sic_targets(sys_, s_, ref_, pr_.q_target);
+    return false;
+  };
+  StaticSolver solver;
+  IncrementResult& total = info.step;
+  for (int pass = 0; pass < (sic ? kNominalPasses : 1); ++pass) {
+    double dsigma[2] = {0.0, 0.0};
+    if (sic) {
+      double want[2];
+      sic_targets(sys_, s_, ref_, next, want);
+      const Cell& c = sys_.cell();
+      dsigma[0] = want[0] - c.target_of(0);
+      dsigma[1] = want[1] - c.target_of(1);
+      if (pass > 0 && std::max(std::abs(dsigma[0]), std::abs(dsigma[1])) <= 1e-12 * s_.pressure) break;
+    }
+    const IncrementResult inc = static_load_step(sys_, dsigma, {}, &solver, dforce);
+    total.iterations += inc.iterations;
+    total.to_sliding += inc.to_sliding;
+    total.to_elastic += inc.to_elastic;
+    total.opened += inc.opened;
+    total.closed += inc.closed;
+    total.frozen += inc.frozen;
+    total.held += inc.held;
+    total.substeps += inc.substeps;
+    total.corrections += inc.corrections;
+    total.sliding = inc.sliding;
+    total.imbalance = inc.imbalance;
+    if (!inc.converged) return give_up();
+  }
+  if (sic) set_sic_targets(sys_, s_, ref_, next);
+  if (forces) {
+    set_external_forces(sys_, *forces);
+    sys_.compute_forces();
+  }
+  const Strains at_static = eps();
+  const double d_static[2] = {at_static.eps1 - pr_.eps_state[0], at_static.eps2 - pr_.eps_state[1]};
+  const double bound = std::max(kRelaxShare * std::max(std::abs(d_static[0]), std::abs(d_static[1])), kStrainNoise);
+  std::uint64_t polish = 0;
+  bool eq = equilibrium(mm);
+  sys_.cell().velocity[0] = sys_.cell().velocity[1] = 0.0;
+  while (!eq && polish < s_.max_steps_per_state) {
+    if (sic && s_.stress_measure == StressMeasure::nominal) set_sic_targets(sys_, s_, ref_, next);
+    sys_.step();
+    ++polish;
+    if (polish % s_.check_every != 0) continue;
+    check_stable(sys_);
+    const Strains e = eps();
+    if (std::abs(e.eps1 - at_static.eps1) > bound || std::abs(e.eps2 - at_static.eps2) > bound) {
+      return give_up();  // the state the network reached moves on: a rearrangement
+    }
+    eq = equilibrium(mm);
+  }
+  if (!eq) return give_up();
+  const Strains e = eps();
+  info.hybrid = true;
+  info.relax_steps = polish;
+  info.relax_deps2 = e.eps2 - at_static.eps2;
+  pr_.steps += polish;
+  pr_.type1_ok = true;
+  pr_.type1_next[0] = d_static[0];
+  pr_.type1_next[1] = d_static[1];
+  pr_.type1_next[2] = at_static.epsv - pr_.eps_state[2];
+  return true;
+}
+
 // The static method restarted from the SIC state just reached (static_restarts,
 // docs/model.md §8): on the same system, whose state is saved before and
 // restored after, so that the SIC goes on exactly as without it. Its states
@@ -642,7 +758,7 @@ class RestartObserver final : public StageObserver {
   RestartObserver(StageObserver& to, std::uint64_t restart, std::uint64_t from)
       : to_(to), restart_(restart), from_(from) {}
   void series(const Measurements&) override {}
-  void state(const Measurements&, std::uint64_t, double, const StrainTypes&) override {}
+  void state(const Measurements&, std::uint64_t, double, const StrainTypes&, bool) override {}
   void static_state(const Measurements& m, double q, const StaticStateInfo& info,
                     const StrainTypes&) override {
     to_.restart_state(m, restart_, from_, q, info);
@@ -730,12 +846,34 @@ StageStatus Runner::perturb() {
           df[2 * k] = f[2 * k] - g.ext_fx[k];
           df[2 * k + 1] = f[2 * k + 1] - g.ext_fy[k];
         }
+        store_eps(pr_.eps_state);
+        pr_.static_failed = false;
+        if (s_.method == StateMethod::hybrid) {
+          StaticStateInfo info;
+          Measurements mm;
+          if (static_try(kNaN, &df, &f, info, mm)) {
+            obs_.static_state(mm, kNaN, info, no_types());
+            const Strains e = eps();
+            const Strains inc{e.eps1 - pr_.eps_state[0], e.eps2 - pr_.eps_state[1], e.epsv - pr_.eps_state[2]};
+            const Strains tot{e.eps1 - pr_.eps_stage[0], e.eps2 - pr_.eps_stage[1], e.epsv - pr_.eps_stage[2]};
+            ++pr_.state;
+            obs_.perturb(mm, pr_.state, inc, tot, info.relax_steps, response(true));
+            if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
+              obs_.snapshot("repeat_" + std::to_string(pr_.state));
+            }
+            obs_.progress(fraction(), mm);
+            if (obs_.stop_requested()) return StageStatus::interrupted;
+            continue;
+          }
+          pr_.static_failed = true;
+        }
         const double none[2] = {0.0, 0.0};
         predict(none, &df, false);
         set_external_forces(sys_, f);
       } else {
         clear_external_forces(sys_);  // final relaxation without the forces
         pr_.relaxing = true;
+        pr_.static_failed = false;
       }
       sys_.compute_forces();
       store_eps(pr_.eps_state);
@@ -750,7 +888,7 @@ StageStatus Runner::perturb() {
       Measurements mm;
       if (equilibrium(mm)) {
         pr_.in_state = false;
-        obs_.state(mm, pr_.state_steps, kNaN, no_types());
+        obs_.state(mm, pr_.state_steps, kNaN, no_types(), pr_.static_failed);
         if (!pr_.relaxing) {
           const Strains e = eps();
           const Strains inc{e.eps1 - pr_.eps_state[0], e.eps2 - pr_.eps_state[1],

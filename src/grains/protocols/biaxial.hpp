@@ -55,6 +55,20 @@ struct EnumNames<StatusChanges> {
       {{StatusChanges::events, "events"}, {StatusChanges::iterate, "iterate"}}};
 };
 
+// How a SIC state (and a perturbation repeat) is reached (docs/model.md §7c):
+// dynamic, by the equations of motion from the state before; hybrid, by a
+// static load step on the state's contact network first, kept if its
+// statuses settle and the state it reaches passes the equilibrium criterion
+// after at most a short dynamic polish that strains it by less than half the
+// static strain; otherwise the state before is restored and reached
+// dynamically as with dynamic.
+enum class StateMethod { dynamic, hybrid };
+template <>
+struct EnumNames<StateMethod> {
+  static constexpr std::array<std::pair<StateMethod, std::string_view>, 2> values{
+      {{StateMethod::dynamic, "dynamic"}, {StateMethod::hybrid, "hybrid"}}};
+};
+
 struct Reference {
   double l1 = 1.0, l2 = 1.0;  // L_1^0, L_2^0
   bool operator==(const Reference&) const = default;
@@ -90,6 +104,7 @@ struct StageSpec {
   double q_max = 0.5;                 // last target of a loading stage (dq > 0)
   double q_min = 0.0;                 // last target of an unloading stage (dq < 0)
   StressMeasure stress_measure = StressMeasure::cauchy;
+  StateMethod method = StateMethod::dynamic;  // sic, perturb
   // A SIC state or a creep episode whose strain increment exceeds this is
   // flowing: the sample fails under that load, and the stage ends with
   // progress.no_equilibrium set (for creep: the regime of creep that goes on).
@@ -184,6 +199,8 @@ struct StageProgress {
   std::vector<double> recent_deps2;
   static constexpr std::size_t kTrendIncrements = 5;
   std::uint64_t restarts = 0;     // SIC: static restarts made (static_restarts)
+  // hybrid: the current state's static try failed (it is reached dynamically)
+  bool static_failed = false;
   bool operator==(const StageProgress&) const = default;
 };
 
@@ -253,6 +270,9 @@ struct StaticStateInfo {
   // network's trend (a failure that was local after all: docs/model.md §8).
   bool bridged = false;
   Stability stability;            // of the symmetric part of the stiffness at the state
+  // A SIC state (or perturbation repeat) of method = "hybrid" reached by the
+  // static method (relax_steps: the dynamic polish).
+  bool hybrid = false;
 };
 
 // What a stage reports; the driver writes files. Measurements carry the cell
@@ -262,10 +282,12 @@ class StageObserver {
   virtual ~StageObserver() = default;
   virtual void series(const Measurements& m) = 0;
   // An equilibrium state: end of a SIC step, a creep episode or a perturbation
-  // repeat; steps = steps it took; target q for SIC (NaN otherwise).
+  // repeat; steps = steps it took; target q for SIC (NaN otherwise);
+  // static_failed: a hybrid state whose static try failed (reached dynamically).
   virtual void state(const Measurements& m, std::uint64_t steps, double q_target,
-                     const StrainTypes& types) = 0;
-  // A state reached by the static method (steps = 0), with its diagnostics.
+                     const StrainTypes& types, bool static_failed) = 0;
+  // A state reached by the static method (steps = 0; info.hybrid: a hybrid
+  // SIC state, its dynamic polish in info.relax_steps), with its diagnostics.
   virtual void static_state(const Measurements& m, double q_target, const StaticStateInfo& info,
                             const StrainTypes& types) = 0;
   // A row of creep episode `episode` (time t_creep since its start); type:
