@@ -75,26 +75,47 @@ Reduced reduced(const StaticNetwork& net) {
   for (std::size_t d = 3 * net.grains; d < dim; ++d) red.keep[d] = m++;
   red.m = m;
   const Eigen::SparseMatrix<double> J = force_jacobian(net);
-  std::vector<Eigen::Triplet<double>> t;
-  t.reserve(static_cast<std::size_t>(J.nonZeros()) + 3 * net.grains);
+  // J's columns and rows filtered in place (keep is increasing, so each
+  // column stays sorted), held columns and rows left out; rattlers and held
+  // unknowns get a decoupled row (a diagonal entry, a zero right-hand side:
+  // load_vector), added to what J has there.
+  std::vector<int> outer(static_cast<std::size_t>(m) + 1, 0), inner;
+  std::vector<double> value;
+  inner.reserve(static_cast<std::size_t>(J.nonZeros()) + 3 * net.grains);
+  value.reserve(inner.capacity());
   for (Eigen::Index col = 0; col < J.outerSize(); ++col) {
-    if (net.is_held(static_cast<std::size_t>(col))) continue;
-    for (Eigen::SparseMatrix<double>::InnerIterator e(J, col); e; ++e) {
-      const Eigen::Index r = red.keep[e.row()], c = red.keep[e.col()];
-      if (r >= 0 && c >= 0 && !net.is_held(static_cast<std::size_t>(e.row()))) t.emplace_back(r, c, e.value());
+    const Eigen::Index c = red.keep[col];
+    if (c < 0) continue;
+    const std::size_t d = static_cast<std::size_t>(col);
+    const bool held = net.is_held(d);
+    const bool decoupled =
+        d < 3 * net.grains && (held || (!net.rattler.empty() && net.rattler[d / 3]));
+    bool diagonal_done = !decoupled;
+    const auto put_diagonal = [&] {
+      inner.push_back(static_cast<int>(c));
+      value.push_back(-net.kn);
+      diagonal_done = true;
+    };
+    if (!held) {
+      for (Eigen::SparseMatrix<double>::InnerIterator e(J, col); e; ++e) {
+        const Eigen::Index r = red.keep[e.row()];
+        if (r < 0 || net.is_held(static_cast<std::size_t>(e.row()))) continue;
+        if (!diagonal_done && r > c) put_diagonal();
+        if (!diagonal_done && r == c) {
+          inner.push_back(static_cast<int>(r));
+          value.push_back(e.value() + -net.kn);
+          diagonal_done = true;
+          continue;
+        }
+        inner.push_back(static_cast<int>(r));
+        value.push_back(e.value());
+      }
     }
+    if (!diagonal_done) put_diagonal();
+    outer[static_cast<std::size_t>(c) + 1] = static_cast<int>(inner.size());
   }
-  // Rattlers and held unknowns: decoupled rows (a diagonal entry, a zero
-  // right-hand side: load_vector).
-  for (std::size_t k = 0; k < net.grains; ++k) {
-    const bool rattler = !net.rattler.empty() && net.rattler[k];
-    for (int a = 0; a < 3; ++a) {
-      if ((rattler || net.is_held(3 * k + a)) && red.keep[3 * k + a] >= 0)
-        t.emplace_back(red.keep[3 * k + a], red.keep[3 * k + a], -net.kn);
-    }
-  }
-  red.K.resize(m, m);
-  red.K.setFromTriplets(t.begin(), t.end());
+  red.K = Eigen::Map<const Eigen::SparseMatrix<double>>(m, m, static_cast<Eigen::Index>(inner.size()),
+                                                        outer.data(), inner.data(), value.data());
   return red;
 }
 

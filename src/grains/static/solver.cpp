@@ -33,6 +33,38 @@ const char* to_string(SparseBackend b) {
 
 SparseBackend default_sparse_backend() { return SparseBackend::sparse_lu; }
 
+namespace {
+// Pᵀ A P for a permutation P (the same matrix as Eigen's product, without its
+// row-major temporary): column j of the result is column p(j) of A, its rows
+// renumbered by p⁻¹ and sorted.
+Eigen::SparseMatrix<double> symmetric_permutation(
+    const Eigen::SparseMatrix<double>& A, const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int>& P) {
+  const Eigen::Index n = A.cols();
+  const auto& p = P.indices();
+  std::vector<int> inv(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) inv[static_cast<std::size_t>(p(i))] = static_cast<int>(i);
+  std::vector<std::pair<int, double>> column;
+  std::vector<int> outer(static_cast<std::size_t>(n) + 1, 0), inner;
+  std::vector<double> value;
+  inner.reserve(static_cast<std::size_t>(A.nonZeros()));
+  value.reserve(static_cast<std::size_t>(A.nonZeros()));
+  for (Eigen::Index j = 0; j < n; ++j) {
+    column.clear();
+    for (Eigen::SparseMatrix<double>::InnerIterator e(A, p(j)); e; ++e) {
+      column.emplace_back(inv[static_cast<std::size_t>(e.row())], e.value());
+    }
+    std::sort(column.begin(), column.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (const auto& [r, v] : column) {
+      inner.push_back(r);
+      value.push_back(v);
+    }
+    outer[static_cast<std::size_t>(j) + 1] = static_cast<int>(inner.size());
+  }
+  return Eigen::Map<const Eigen::SparseMatrix<double>>(n, n, static_cast<Eigen::Index>(inner.size()),
+                                                       outer.data(), inner.data(), value.data());
+}
+}  // namespace
+
 struct PermutedLU::Impl {
   // The pattern analyzed last (outer and inner indices): a matrix with the
   // same pattern is factorized with the same ordering and symbolic analysis.
@@ -79,7 +111,7 @@ bool PermutedLU::compute(const Eigen::SparseMatrix<double>& matrix) {
         Eigen::AMDOrdering<int> amd;
         amd(A, f.perm);
       }
-      const Eigen::SparseMatrix<double> PA = f.perm.transpose() * A * f.perm;
+      const Eigen::SparseMatrix<double> PA = symmetric_permutation(A, f.perm);
       if (!reuse) f.lu.analyzePattern(PA);
       f.lu.factorize(PA);
       if (!reuse) f.keep_pattern(A);
