@@ -326,6 +326,19 @@ class Runner {
   void restart_static();
   bool static_try(double next, const std::vector<double>* dforce, const std::vector<double>* forces,
                   StaticStateInfo& info, Measurements& mm);
+  // A perturbation repeat reached (in steps dynamic steps): its strains, the
+  // verdict, the snapshot and progress.
+  void book_repeat(const Measurements& mm, std::uint64_t steps) {
+    const Strains e = eps();
+    const Strains inc{e.eps1 - pr_.eps_state[0], e.eps2 - pr_.eps_state[1], e.epsv - pr_.eps_state[2]};
+    const Strains tot{e.eps1 - pr_.eps_stage[0], e.eps2 - pr_.eps_stage[1], e.epsv - pr_.eps_stage[2]};
+    ++pr_.state;
+    obs_.perturb(mm, pr_.state, inc, tot, steps, response(true));
+    if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
+      obs_.snapshot("repeat_" + std::to_string(pr_.state));
+    }
+    obs_.progress(fraction(), mm);
+  }
   // A static increment whose solve failed (a mode of the network that is not
   // local, statuses that do not settle) carried by the dynamics instead, at
   // the next target: if the strain stays within (1 + kRelaxShare) times the
@@ -698,13 +711,7 @@ bool Runner::static_try(double next, const std::vector<double>* dforce, const st
       if (pass > 0 && std::max(std::abs(dsigma[0]), std::abs(dsigma[1])) <= 1e-12 * s_.pressure) break;
     }
     const IncrementResult inc = static_load_step(sys_, dsigma, {}, &solver, dforce);
-    total.iterations += inc.iterations;
-    total.to_sliding += inc.to_sliding;
-    total.to_elastic += inc.to_elastic;
-    total.opened += inc.opened;
-    total.closed += inc.closed;
-    total.frozen += inc.frozen;
-    total.held += inc.held;
+    total.add_counts(inc);
     total.substeps += inc.substeps;
     total.corrections += inc.corrections;
     total.sliding = inc.sliding;
@@ -853,15 +860,7 @@ StageStatus Runner::perturb() {
           Measurements mm;
           if (static_try(kNaN, &df, &f, info, mm)) {
             obs_.static_state(mm, kNaN, info, no_types());
-            const Strains e = eps();
-            const Strains inc{e.eps1 - pr_.eps_state[0], e.eps2 - pr_.eps_state[1], e.epsv - pr_.eps_state[2]};
-            const Strains tot{e.eps1 - pr_.eps_stage[0], e.eps2 - pr_.eps_stage[1], e.epsv - pr_.eps_stage[2]};
-            ++pr_.state;
-            obs_.perturb(mm, pr_.state, inc, tot, info.relax_steps, response(true));
-            if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
-              obs_.snapshot("repeat_" + std::to_string(pr_.state));
-            }
-            obs_.progress(fraction(), mm);
+            book_repeat(mm, info.relax_steps);
             if (obs_.stop_requested()) return StageStatus::interrupted;
             continue;
           }
@@ -889,19 +888,7 @@ StageStatus Runner::perturb() {
       if (equilibrium(mm)) {
         pr_.in_state = false;
         obs_.state(mm, pr_.state_steps, kNaN, no_types(), pr_.static_failed);
-        if (!pr_.relaxing) {
-          const Strains e = eps();
-          const Strains inc{e.eps1 - pr_.eps_state[0], e.eps2 - pr_.eps_state[1],
-                            e.epsv - pr_.eps_state[2]};
-          const Strains tot{e.eps1 - pr_.eps_stage[0], e.eps2 - pr_.eps_stage[1],
-                            e.epsv - pr_.eps_stage[2]};
-          ++pr_.state;
-          obs_.perturb(mm, pr_.state, inc, tot, pr_.state_steps, response(true));
-          if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
-            obs_.snapshot("repeat_" + std::to_string(pr_.state));
-          }
-          obs_.progress(fraction(), mm);
-        }
+        if (!pr_.relaxing) book_repeat(mm, pr_.state_steps);
         continue;  // the next repeat starts before any further step
       }
       if (pr_.state_steps >= s_.max_steps_per_state) {

@@ -782,13 +782,7 @@ IncrementResult static_load_step(System& sys, const double delta_sigma[2],
     }
     IncrementResult part =
         static_increment(net, ds, opt.max_iterations, opt.events, &solver, forces ? &df : nullptr);
-    total.iterations += part.iterations;
-    total.to_sliding += part.to_sliding;
-    total.to_elastic += part.to_elastic;
-    total.opened += part.opened;
-    total.closed += part.closed;
-    total.frozen += part.frozen;
-    total.held += part.held;
+    total.add_counts(part);
     if (!part.converged) {
       // Iterated statuses that do not settle: try half as much (a load step
       // cut into parts of at least 1/1024), unless the matrix is singular.

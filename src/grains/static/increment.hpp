@@ -39,6 +39,16 @@ struct IncrementResult {
   int corrections = 0;          // of them, increments at constant load (static_load_step)
   double imbalance = 0.0;       // left at the end, relative (static_load_step)
   std::string message;
+  // Adds the counts of another increment (solves, status changes, frozen, held).
+  void add_counts(const IncrementResult& o) {
+    iterations += o.iterations;
+    to_sliding += o.to_sliding;
+    to_elastic += o.to_elastic;
+    opened += o.opened;
+    closed += o.closed;
+    frozen += o.frozen;
+    held += o.held;
+  }
 };
 
 // Leaves out the rattlers of net (net.rattler: grains that carry no force) and
