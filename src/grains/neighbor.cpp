@@ -223,6 +223,7 @@ void System::rebuild_neighbors() {
   drift_bound_[0] = drift_bound_[1] = 0.0;
   force_rebuild_ = false;
   ++rebuilds_;
+  if (cell_.walls) scan_wall_candidates();
 }
 
 void System::derive_pair_data() {

@@ -412,6 +412,7 @@ void System::grain_step(Drift& drift, bool& rebuilt) {
   // next barrier, and all threads take the same branch.
   const Drift dr = drift_after_kick();
   if (omp_get_thread_num() == 0) drift = dr;
+  bool now_rebuilt = false;
   if (force_rebuild_ || needs_rebuild(dr.max_disp)) {
     barrier_.wait(nt);
     if (omp_get_thread_num() == 0) {
@@ -421,8 +422,11 @@ void System::grain_step(Drift& drift, bool& rebuilt) {
       rebuilt = true;
     }
     barrier_.wait(nt);
+    now_rebuilt = true;
   }
-  evaluate_forces();  // ends with the second half kick of every grain
+  // (every thread decides alike, from what no thread writes before the forces)
+  const bool candidates = cell_.walls && wall_candidates_hold(now_rebuilt ? 0.0 : dr.max_disp);
+  evaluate_forces(candidates);  // ends with the second half kick of every grain
 }
 
 void System::close_step(const Drift& drift, bool rebuilt) {
@@ -530,19 +534,19 @@ void System::kick_drift() {
 // domain is stored and added by j's domain after a barrier, again in pair order.
 // So grain k's force is ext + (pairs of its domain's rows, in pair order) +
 // (pairs of other domains' rows, in pair order) for any number of threads.
-void System::evaluate_forces() {
+void System::evaluate_forces(bool wall_candidates) {
   switch (contact_.lever_arm) {
     case LeverArm::radius:
-      evaluate_forces_impl<LeverArm::radius>();
+      evaluate_forces_impl<LeverArm::radius>(wall_candidates);
       break;
     case LeverArm::contact_point:
-      evaluate_forces_impl<LeverArm::contact_point>();
+      evaluate_forces_impl<LeverArm::contact_point>(wall_candidates);
       break;
   }
 }
 
 template <LeverArm Lever>
-void System::evaluate_forces_impl() {
+void System::evaluate_forces_impl(bool wall_candidates) {
   const double l0 = cell_.length[0], l1 = cell_.length[1];
   // Affine velocity gradients D = diag(L'/L) at the half step and predicted.
   const double dh0 = cell_.velocity[0] / l0, dh1 = cell_.velocity[1] / l1;
@@ -673,7 +677,7 @@ void System::evaluate_forces_impl() {
       const std::size_t hi = std::min(g_end, lo + kRowBlock);
       if (cell_.walls) {
         const std::size_t b = lo / kRowBlock;
-        wall_contacts<Lever>(lo, hi, block_wall_.data() + 4 * b, block_wall_flags_[b]);
+        wall_contacts<Lever>(lo, hi, block_wall_.data() + 4 * b, block_wall_flags_[b], wall_candidates);
       }
       Kinetic kin;
       for (std::size_t k = lo; k < hi; ++k) closing_kick(k, fx[k], fy[k], tq[k], kin);
@@ -688,14 +692,24 @@ void System::evaluate_forces_impl() {
 // goes through the kernel, touching or not (apart, it keeps only the viscous
 // share of the contact boundary, as a pair apart does).
 template <LeverArm Lever>
-void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, unsigned& flags) {
+void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, unsigned& flags,
+                           bool candidates) {
   const double kn = contact_.kn, kt = contact_.kt, mu = contact_.wall_mu, dt = dt_;
   const double zeta2 = 2.0 * contact_.zeta;
   double f[4] = {0.0, 0.0, 0.0, 0.0};
   unsigned fl = 0;
-  for (std::size_t k = lo; k < hi; ++k) {
+  // The pairs (grain k, wall w) in grain order, then wall order: all of them,
+  // or the block's candidates (the others out of reach: they add nothing, and
+  // their wall_ft is 0 since they were last in reach).
+  const std::size_t b = lo / kRowBlock;
+  const std::size_t c_begin = candidates ? wall_cand_start_[b] : 0, c_end = candidates ? wall_cand_start_[b + 1] : 0;
+  const std::size_t count = candidates ? c_end - c_begin : 4 * (hi - lo);
+  for (std::size_t c = 0; c < count; ++c) {
+    const std::uint32_t code = candidates ? wall_cand_[c_begin + c] : static_cast<std::uint32_t>(4 * lo + c);
+    const std::size_t k = code / 4;
+    const int w = static_cast<int>(code % 4);
     const double r = g_.radius[k];
-    for (int w = 0; w < 4; ++w) {
+    {
       const Wall& wl = cell_.wall[w];
       const double d = wall_distance(cell_, w, g_.sx[k], g_.sy[k]);
       double& ft = g_.wall_ft[w][k];
@@ -707,9 +721,9 @@ void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, uns
       const Vec2 nw = wall_normal(w);
       const Vec2 dvh = relative_to_wall(w, {g_.ux[k], g_.uy[k]}, wl.velocity);
       const Vec2 dvp = relative_to_wall(w, {g_.vpx[k], g_.vpy[k]}, wl.vpred);
-      const double c = zeta2 * std::sqrt(kn * g_.mass[k]);
+      const double visc = zeta2 * std::sqrt(kn * g_.mass[k]);
       const PairForce pf =
-          wall_force<Lever, true>(nw, d, r, dvh, dvp, g_.omega[k], kn, kt, mu, c, dt, ft);
+          wall_force<Lever, true>(nw, d, r, dvh, dvp, g_.omega[k], kn, kt, mu, visc, dt, ft);
       const double fn = pf.fn_el + pf.fn_v;
       const Vec2 force = fn * nw + pf.ft * perp(nw);
       g_.torque[k] -= pf.lj * pf.ft;
@@ -719,8 +733,56 @@ void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, uns
       f[w] += fn;
     }
   }
+#if defined(GRAINS_HEAVY_CHECKS)
+  // Every pair left out is out of the kernel's reach.
+  for (std::size_t k = lo; candidates && k < hi; ++k) {
+    for (int w = 0; w < 4; ++w) {
+      const std::uint32_t code = static_cast<std::uint32_t>(4 * k + static_cast<std::size_t>(w));
+      if (std::binary_search(wall_cand_.begin() + c_begin, wall_cand_.begin() + c_end, code)) continue;
+      const double d = wall_distance(cell_, w, g_.sx[k], g_.sy[k]);
+      GRAINS_ASSERT(d > g_.radius[k] + 0.5 * dt * (std::abs(g_.vpx[k]) + std::abs(g_.vpy[k]) +
+                                                   std::abs(cell_.wall[w].vpred)));
+      GRAINS_ASSERT(g_.wall_ft[w][k] == 0.0);
+    }
+  }
+#endif
   for (int w = 0; w < 4; ++w) wall_sum[w] = f[w];
   flags = fl;
+}
+
+void System::scan_wall_candidates() {
+  const std::size_t n = g_.size(), blocks = (n + kRowBlock - 1) / kRowBlock;
+  wall_cand_.clear();
+  wall_cand_start_.assign(blocks + 1, 0);
+  const double skin = integ_.skin;
+  for (std::size_t b = 0; b < blocks; ++b) {
+    for (std::size_t k = b * kRowBlock; k < std::min(n, (b + 1) * kRowBlock); ++k) {
+      for (int w = 0; w < 4; ++w) {
+        if (wall_distance(cell_, w, g_.sx[k], g_.sy[k]) <= g_.radius[k] + skin) {
+          wall_cand_.push_back(static_cast<std::uint32_t>(4 * k + static_cast<std::size_t>(w)));
+        }
+      }
+    }
+    wall_cand_start_[b + 1] = static_cast<std::uint32_t>(wall_cand_.size());
+  }
+  for (int w = 0; w < 4; ++w) wall_cand_position_[w] = cell_.wall[w].position;
+  wall_cand_valid_ = true;
+}
+
+// A pair left out at the scan was farther than R + skin apart; since then the
+// grain has moved by at most max_disp (the drift bound since the neighbour
+// build, which is the scan) and the wall by |position - position at the
+// scan|; the kernel takes a pair within R + dt/2 (|v_x| + |v_y| + |v_wall|)
+// (predicted velocities: bounded here by twice the half-step maximum).
+bool System::wall_candidates_hold(double max_disp) const {
+  if (!wall_cand_valid_) return false;
+  double umax = 0.0, reach = 0.0;
+  for (double u : block_umax_) umax = std::max(umax, u);
+  for (int w = 0; w < 4; ++w) {
+    const Wall& wl = cell_.wall[w];
+    reach = std::max(reach, std::abs(wl.position - wall_cand_position_[w]) + dt_ * (2.0 * umax + std::abs(wl.vpred)));
+  }
+  return max_disp + reach < integ_.skin;
 }
 
 // Contact stress and flags from the block sums, in block order (serial).

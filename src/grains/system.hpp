@@ -155,9 +155,11 @@ class System {
   void check_list_against_brute_force() const;
 #endif
   void sort_grains(const std::vector<std::uint32_t>& order);
-  void evaluate_forces();
+  // wall_candidates: the grain-wall pairs of the last scan stand for all
+  // (wall_candidates_hold); false: every grain against every wall.
+  void evaluate_forces(bool wall_candidates = false);
   template <LeverArm Lever>
-  void evaluate_forces_impl();
+  void evaluate_forces_impl(bool wall_candidates);
   void build_domains();
   void derive_pair_data();
   void set_mass_properties();  // damping, domains and block arrays from the pair list
@@ -170,7 +172,15 @@ class System {
   void integrate_cell(bool second_half_kick);
   void integrate_walls(bool second_half_kick);
   template <LeverArm Lever>
-  void wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, unsigned& flags);
+  void wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, unsigned& flags, bool candidates);
+  // The grain-wall pairs within R + skin of each other (walls only), by row
+  // block, scanned at each rebuild of the neighbour list; they stand for all
+  // pairs while no pair outside them can have come within reach of the kernel
+  // (wall_candidates_hold: the grains' drift since the scan, the walls', and
+  // a step's motion, below the skin). The same forces bit for bit: a pair out
+  // of reach adds nothing.
+  void scan_wall_candidates();
+  bool wall_candidates_hold(double max_disp) const;
 
   Grains g_;
   Cell cell_;
@@ -196,6 +206,10 @@ class System {
   std::vector<unsigned> block_flags_;
   std::vector<double> block_umax_;  // per force domain, from kick_drift
   std::vector<double> block_kinetic_;  // per row block (xx, yy, xy, finiteness probe)
+  std::vector<std::uint32_t> wall_cand_;        // 4 k + w, by row block, sorted
+  std::vector<std::uint32_t> wall_cand_start_;  // block b: [start[b], start[b + 1])
+  bool wall_cand_valid_ = false;
+  double wall_cand_position_[4] = {0.0, 0.0, 0.0, 0.0};  // the walls at the scan
   std::vector<double> block_wall_;     // per row block: normal force on each wall
   std::vector<unsigned> block_wall_flags_;
   std::vector<Carry> carry_;
