@@ -82,7 +82,7 @@ def main():
     lines.append("")
     lines.append("## Ensemble means at given q (samples that reached it), against the sample-to-sample scatter")
     lines.append("")
-    lines.append("| q | samples | eps_2 dynamic (mean ± r.m.s.) | eps_2 hybrid | difference / r.m.s. | eps_v dynamic | eps_v hybrid | difference / r.m.s. |")
+    lines.append("| q | samples | eps_2 dynamic (mean ± r.m.s.) | eps_2 hybrid | difference / pooled r.m.s. | eps_v dynamic | eps_v hybrid | difference / pooled r.m.s. |")
     lines.append("| --- | --- | --- | --- | --- | --- | --- | --- |")
     qs = sorted({round(r["q_target"], 9) for a, b in per.values() for r in a})
     curve = {"q": [], "d2": [], "d2s": [], "h2": [], "h2s": [], "dv": [], "dvs": [], "hv": [], "hvs": []}
@@ -105,8 +105,11 @@ def main():
         h_v, t_v = mean_std(hv)
         for key, val in zip(curve, (q, m2, s2, h2, t2, mv, sv, h_v, t_v)):
             curve[key].append(val)
-        r2 = abs(h2 - m2) / s2 if s2 > 0 else math.nan
-        rv = abs(h_v - mv) / sv if sv > 0 else math.nan
+        # (against the pooled sample-to-sample r.m.s. of both methods)
+        p2 = math.sqrt(0.5 * (s2 * s2 + t2 * t2))
+        pv = math.sqrt(0.5 * (sv * sv + t_v * t_v))
+        r2 = abs(h2 - m2) / p2 if p2 > 0 else math.nan
+        rv = abs(h_v - mv) / pv if pv > 0 else math.nan
         if q >= 0.02:
             worst = max(worst, r2 if r2 == r2 else 0.0, rv if rv == rv else 0.0)
         n_q = len(qs)
@@ -114,7 +117,7 @@ def main():
         if qs.index(q) % step == 0 or q == qs[-1]:
             lines.append(f"| {q:.3f} | {len(da)} | {m2:.4e} ± {s2:.1e} | {h2:.4e} ± {t2:.1e} | {r2:.2f} | {mv:.4e} ± {sv:.1e} | {h_v:.4e} ± {t_v:.1e} | {rv:.2f} |")
     lines.append("")
-    lines.append(f"Largest |mean difference| / r.m.s. over all q >= 0.02 with two or more samples: {worst:.2f}")
+    lines.append(f"Largest |mean difference| / pooled r.m.s. over all q >= 0.02 with two or more samples: {worst:.2f}")
     last_d = mean_std([a[-1]["q_target"] for a, b in per.values()])
     last_h = mean_std([b[-1]["q_target"] for a, b in per.values()])
     lines.append(f"Last state reached (q): dynamic {last_d[0]:.3f} ± {last_d[1]:.3f}, hybrid {last_h[0]:.3f} ± {last_h[1]:.3f}")

@@ -682,7 +682,8 @@ StageStatus Runner::sic() {
 // cannot carry, are left to the polish),
 // then, where the state reached misses the equilibrium criterion, dynamic
 // steps at the target (the polish). The state is kept if the statuses settle
-// and it passes the criterion with a polish that strains it, in eps_1 and
+// and it passes the criterion with a polish (at most kPolishChecks checks)
+// that strains it, in eps_1 and
 // eps_2, by at most kRelaxShare of the static strain (or kStrainNoise): the
 // network carried the increment. Else the system is restored to the state
 // before (false) and the caller reaches the state dynamically. A fresh solver
@@ -726,10 +727,16 @@ bool Runner::static_try(double next, const std::vector<double>* dforce, const st
   const Strains at_static = eps();
   const double d_static[2] = {at_static.eps1 - pr_.eps_state[0], at_static.eps2 - pr_.eps_state[1]};
   const double bound = std::max(kRelaxShare * std::max(std::abs(d_static[0]), std::abs(d_static[1])), kStrainNoise);
+  // The polish gets at most kPolishChecks equilibrium checks: a state the
+  // network carried settles within a few (at most 32 checks of 100 steps in
+  // 3600 hybrid states of series A); one that does not is rearranging,
+  // however slowly, and is reached dynamically from the state before.
+  constexpr std::uint64_t kPolishChecks = 100;
+  const std::uint64_t budget = std::min(s_.max_steps_per_state, kPolishChecks * s_.check_every);
   std::uint64_t polish = 0;
   bool eq = equilibrium(mm);
   sys_.cell().velocity[0] = sys_.cell().velocity[1] = 0.0;
-  while (!eq && polish < s_.max_steps_per_state) {
+  while (!eq && polish < budget) {
     if (sic && s_.stress_measure == StressMeasure::nominal) set_sic_targets(sys_, s_, ref_, next);
     sys_.step();
     ++polish;
