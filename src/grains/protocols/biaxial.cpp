@@ -728,8 +728,8 @@ bool Runner::static_try(double next, const std::vector<double>* dforce, const st
   const double d_static[2] = {at_static.eps1 - pr_.eps_state[0], at_static.eps2 - pr_.eps_state[1]};
   const double bound = std::max(kRelaxShare * std::max(std::abs(d_static[0]), std::abs(d_static[1])), kStrainNoise);
   // The polish gets at most kPolishChecks equilibrium checks: a state the
-  // network carried settles within a few (at most 32 checks of 100 steps in
-  // 3600 hybrid states of series A); one that does not is rearranging,
+  // network carried settles within a few (at most 32 checks of 100 steps for
+  // the 3769 static states of four series A samples); one that does not is rearranging,
   // however slowly, and is reached dynamically from the state before.
   constexpr std::uint64_t kPolishChecks = 100;
   const std::uint64_t budget = std::min(s_.max_steps_per_state, kPolishChecks * s_.check_every);
