@@ -196,12 +196,21 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     return wall_distance(cell, w, g.sx[k], g.sy[k]);
   };
   const auto wall_overlap = [&](std::size_t k, int w) { return g.radius[k] - distance(k, w); };
+  // The overlapping pairs of a pass, found once (branch, length, overlap).
+  struct Overlap {
+    std::uint32_t i, j;
+    Vec2 r;
+    double d, h;
+  };
+  std::vector<Overlap> overlaps;
   for (int pass = 0; pass < passes; ++pass) {
     ci.clear();
     cj.clear();
-    for_each_overlap([&](std::uint32_t i, std::uint32_t j, Vec2, double, double) {
+    overlaps.clear();
+    for_each_overlap([&](std::uint32_t i, std::uint32_t j, Vec2 r, double d, double h) {
       ci.push_back(i);
       cj.push_back(j);
+      overlaps.push_back({i, j, r, d, h});
     });
     // A grain once being settled stays so (pushed off one grain onto two, it
     // is not held by them: it is caught in a cage that the next passes may
@@ -223,8 +232,8 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     std::fill(dx.begin(), dx.end(), 0.0);
     std::fill(dy.begin(), dy.end(), 0.0);
     std::fill(count.begin(), count.end(), 0u);
-    for_each_overlap([&](std::uint32_t i, std::uint32_t j, Vec2 r, double d, double h) {
-      if (!settling[i] && !settling[j]) return;
+    for (const auto& [i, j, r, d, h] : overlaps) {
+      if (!settling[i] && !settling[j]) continue;
       // Just beyond touching: the pair is a gap afterwards.
       const double push = h * (1.0 + 1e-6);
       const Vec2 n = (1.0 / d) * r;
@@ -240,7 +249,7 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
         ++count[j];
       }
       moved = moved || h > 1e-12 * (g.radius[i] + g.radius[j]);  // (not within rounding)
-    });
+    }
     for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
       if (!settling[k]) continue;
       for (int w = 0; w < 4; ++w) {
