@@ -709,29 +709,27 @@ void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, uns
     const std::size_t k = code / 4;
     const int w = static_cast<int>(code % 4);
     const double r = g_.radius[k];
-    {
-      const Wall& wl = cell_.wall[w];
-      const double d = wall_distance(cell_, w, g_.sx[k], g_.sy[k]);
-      double& ft = g_.wall_ft[w][k];
-      // Far from the wall (the usual case): nothing, not even a velocity load.
-      if (d > r + 0.5 * dt * (std::abs(g_.vpx[k]) + std::abs(g_.vpy[k]) + std::abs(wl.vpred))) {
-        ft = 0.0;
-        continue;
-      }
-      const Vec2 nw = wall_normal(w);
-      const Vec2 dvh = relative_to_wall(w, {g_.ux[k], g_.uy[k]}, wl.velocity);
-      const Vec2 dvp = relative_to_wall(w, {g_.vpx[k], g_.vpy[k]}, wl.vpred);
-      const double visc = zeta2 * std::sqrt(kn * g_.mass[k]);
-      const PairForce pf =
-          wall_force<Lever, true>(nw, d, r, dvh, dvp, g_.omega[k], kn, kt, mu, visc, dt, ft);
-      const double fn = pf.fn_el + pf.fn_v;
-      const Vec2 force = fn * nw + pf.ft * perp(nw);
-      g_.torque[k] -= pf.lj * pf.ft;
-      if (pf.h > integ_.max_overlap * r) fl |= kFlagOverlap;
-      g_.fx[k] += force.x;
-      g_.fy[k] += force.y;
-      f[w] += fn;
+    const Wall& wl = cell_.wall[w];
+    const double d = wall_distance(cell_, w, g_.sx[k], g_.sy[k]);
+    double& ft = g_.wall_ft[w][k];
+    // Far from the wall (the usual case): nothing, not even a velocity load.
+    if (d > r + 0.5 * dt * (std::abs(g_.vpx[k]) + std::abs(g_.vpy[k]) + std::abs(wl.vpred))) {
+      ft = 0.0;
+      continue;
     }
+    const Vec2 nw = wall_normal(w);
+    const Vec2 dvh = relative_to_wall(w, {g_.ux[k], g_.uy[k]}, wl.velocity);
+    const Vec2 dvp = relative_to_wall(w, {g_.vpx[k], g_.vpy[k]}, wl.vpred);
+    const double visc = zeta2 * std::sqrt(kn * g_.mass[k]);
+    const PairForce pf =
+        wall_force<Lever, true>(nw, d, r, dvh, dvp, g_.omega[k], kn, kt, mu, visc, dt, ft);
+    const double fn = pf.fn_el + pf.fn_v;
+    const Vec2 force = fn * nw + pf.ft * perp(nw);
+    g_.torque[k] -= pf.lj * pf.ft;
+    if (pf.h > integ_.max_overlap * r) fl |= kFlagOverlap;
+    g_.fx[k] += force.x;
+    g_.fy[k] += force.y;
+    f[w] += fn;
   }
 #if defined(GRAINS_HEAVY_CHECKS)
   // Every pair left out is out of the kernel's reach.

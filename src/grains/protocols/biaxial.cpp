@@ -334,10 +334,14 @@ class Runner {
     const Strains tot{e.eps1 - pr_.eps_stage[0], e.eps2 - pr_.eps_stage[1], e.epsv - pr_.eps_stage[2]};
     ++pr_.state;
     obs_.perturb(mm, pr_.state, inc, tot, steps, response(true));
-    if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
-      obs_.snapshot("repeat_" + std::to_string(pr_.state));
-    }
+    snapshot_if_due("repeat_");
     obs_.progress(fraction(), mm);
+  }
+  // The snapshot of state or repeat pr_.state, every snapshot_every of them.
+  void snapshot_if_due(const char* prefix) {
+    if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
+      obs_.snapshot(prefix + std::to_string(pr_.state));
+    }
   }
   // A static increment whose solve failed (a mode of the network that is not
   // local, statuses that do not settle) carried by the dynamics instead, at
@@ -622,9 +626,7 @@ StageStatus Runner::sic() {
           const StrainTypes t = book_types(next - q_before, false);
           obs_.static_state(mm, pr_.q_target, info, t);
           ++pr_.state;
-          if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
-            obs_.snapshot("state_" + std::to_string(pr_.state));
-          }
+          snapshot_if_due("state_");
           obs_.progress(fraction(), mm);
           if (obs_.stop_requested()) return StageStatus::interrupted;
           continue;
@@ -655,9 +657,7 @@ StageStatus Runner::sic() {
         obs_.state(mm, pr_.state_steps, pr_.q_target, t, pr_.static_failed);
         ++pr_.state;
         pr_.in_state = false;
-        if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
-          obs_.snapshot("state_" + std::to_string(pr_.state));
-        }
+        snapshot_if_due("state_");
         if (s_.static_restarts && t.rearranged == 1 && t.excess >= s_.restart_threshold) restart_static();
         obs_.progress(fraction(), mm);
       } else if (pr_.state_steps >= s_.max_steps_per_state) {
@@ -683,9 +683,8 @@ StageStatus Runner::sic() {
 // then, where the state reached misses the equilibrium criterion, dynamic
 // steps at the target (the polish). The state is kept if the statuses settle
 // and it passes the criterion with a polish (at most kPolishChecks checks)
-// that strains it, in eps_1 and
-// eps_2, by at most kRelaxShare of the static strain (or kStrainNoise): the
-// network carried the increment. Else the system is restored to the state
+// that strains it, in eps_1 and eps_2, by at most kRelaxShare of the static
+// strain (or kStrainNoise): the network carried the increment. Else the system is restored to the state
 // before (false) and the caller reaches the state dynamically. A fresh solver
 // each state: the solves do not depend on the states before, so that a
 // resumed run gives the same bits.
@@ -695,8 +694,7 @@ bool Runner::static_try(double next, const std::vector<double>* dforce, const st
   const bool sic = !dforce;
   const EngineState before = sys_.save();
   const auto give_up = [&] {
-    sys_.restore(before);
-    if (sic) set_sic_targets(sys_, s_, ref_, pr_.q_target);
+    sys_.restore(before);  // (its controls too: the targets at pr_.q_target)
     return false;
   };
   StaticSolver solver;
@@ -729,8 +727,9 @@ bool Runner::static_try(double next, const std::vector<double>* dforce, const st
   const double bound = std::max(kRelaxShare * std::max(std::abs(d_static[0]), std::abs(d_static[1])), kStrainNoise);
   // The polish gets at most kPolishChecks equilibrium checks: a state the
   // network carried settles within a few (at most 32 checks of 100 steps for
-  // the 3769 static states of four series A samples); one that does not is rearranging,
-  // however slowly, and is reached dynamically from the state before.
+  // the 3769 static states of four series A samples); one that does not is
+  // rearranging, however slowly, and is reached dynamically from the state
+  // before.
   constexpr std::uint64_t kPolishChecks = 100;
   const std::uint64_t budget = std::min(s_.max_steps_per_state, kPolishChecks * s_.check_every);
   std::uint64_t polish = 0;
@@ -1030,9 +1029,7 @@ StageStatus Runner::static_method() {
     info.stability = stab;
     obs_.static_state(mm, pr_.q_target, info, state_types);
     obs_.series(mm);
-    if (s_.snapshot_every > 0 && pr_.state % s_.snapshot_every == 0) {
-      obs_.snapshot("state_" + std::to_string(pr_.state));
-    }
+    snapshot_if_due("state_");
     obs_.progress(fraction(), mm);
     if (obs_.stop_requested()) return StageStatus::interrupted;
   }

@@ -20,8 +20,6 @@ namespace {
 constexpr int kRestart = 60;  // > max_iterations: no restart in practice
 }  // namespace
 
-// (A third of the fill and of the time of SparseLU's own column ordering with
-// partial pivoting.)
 const char* to_string(SparseBackend b) {
   switch (b) {
     case SparseBackend::sparse_lu: return "sparse_lu";
@@ -106,6 +104,8 @@ bool PermutedLU::compute(const Eigen::SparseMatrix<double>& matrix) {
   const Eigen::SparseMatrix<double>& A = *a;
   switch (backend_) {
     case SparseBackend::sparse_lu: {
+      // (A third of the fill and of the time of SparseLU's own column
+      // ordering with partial pivoting.)
       if (!reuse) {
         f.lu.setPivotThreshold(0.01);
         Eigen::AMDOrdering<int> amd;
@@ -186,11 +186,9 @@ struct Reference {
 
 }  // namespace
 
-StaticSolver::StaticSolver(SparseBackend backend)
-    : backend_(backend), impl_(std::make_unique<Impl>(backend)) {}
+StaticSolver::StaticSolver(SparseBackend backend) : impl_(std::make_unique<Impl>(backend)) {}
 StaticSolver::~StaticSolver() = default;
 void StaticSolver::reset() { impl_->valid = false; }
-SparseBackend StaticSolver::backend() const { return backend_; }
 
 bool StaticSolver::Impl::factorize(const Eigen::SparseMatrix<double>& K, Eigen::Index grain_block) {
   valid = false;

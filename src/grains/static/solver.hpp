@@ -20,8 +20,8 @@
 
 namespace grains {
 
-// The sparse direct solvers of the grain block (docs/performance.md, "The
-// static method", compares them on the bench networks):
+// The sparse direct solvers of the grain block (docs/performance.md, "Sparse
+// solvers side by side", compares them on the bench networks):
 //   sparse_lu  Eigen's SparseLU after a symmetric AMD permutation (AMD on
 //              A + Aᵀ, then LU with a preference for the diagonal: the
 //              matrices are nearly symmetric, their diagonal dominant);
@@ -67,8 +67,6 @@ class StaticSolver {
   // Forget the factorization (the next solve factorizes).
   void reset();
 
-  SparseBackend backend() const;
-
   // Diagnostics, summed over the solver's life.
   std::size_t factorizations = 0, iterative_solves = 0, krylov_iterations = 0;
   int max_iterations = 40;
@@ -80,7 +78,6 @@ class StaticSolver {
   struct Impl;
 
  private:
-  SparseBackend backend_;
   std::unique_ptr<Impl> impl_;
 };
 
