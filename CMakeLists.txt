@@ -54,6 +54,15 @@ target_include_directories(grains_core PUBLIC src)
 target_include_directories(grains_core SYSTEM PRIVATE ${SUITESPARSE_INCLUDE_DIR})
 target_link_libraries(grains_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX PRIVATE ${SUITESPARSE_LIBRARIES})
 target_compile_options(grains_core PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
+# The time step: no floating-point traps (none is enabled, nothing reads the
+# flags), so that the compiler may compute the division of the contact
+# boundary's share on both sides of its select: the pair loop's branch-free
+# kernel then vectorizes with AVX2 as well, not only where AVX-512's masks
+# stand in (docs/performance.md, "The pair loop on AVX2"). Every value stays
+# the same (the same tables byte for byte). Not for the other files: there
+# the compiler then arranges some of the static method's arithmetic
+# otherwise, and its last digits move.
+set_source_files_properties(src/grains/system.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)
 target_compile_definitions(grains_core PUBLIC GRAINS_VERSION="${PROJECT_VERSION}")
 if(GRAINS_HEAVY_CHECKS)
   target_compile_definitions(grains_core PUBLIC GRAINS_HEAVY_CHECKS=1)

@@ -83,6 +83,18 @@ if(GRAINS_SYSTEM_PYTHON)
   set_tests_properties(python.render PROPERTIES TIMEOUT 300)
 endif()
 
+# The pair loop vectorizes (GCC's report; tests/build/pair_loop_vectorized.sh),
+# compiled with the build's own options for system.cpp.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set(GRAINS_SYSTEM_CPP_FLAGS -O3 -DNDEBUG ${GRAINS_OPT} -fno-trapping-math ${OpenMP_CXX_FLAGS} -std=c++20
+      "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>")
+  add_test(NAME build.pair_loop_vectorized
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/build/pair_loop_vectorized.sh ${PROJECT_SOURCE_DIR}
+                   ${CMAKE_CXX_COMPILER} ${GRAINS_SYSTEM_CPP_FLAGS}
+           COMMAND_EXPAND_LISTS)
+  set_tests_properties(build.pair_loop_vectorized PROPERTIES TIMEOUT 300)
+endif()
+
 # The repository on its own: a clone into an empty folder builds and runs a
 # short study (tests/standalone/clone_build.sh; skipped outside a git checkout).
 find_program(GRAINS_GIT NAMES git)

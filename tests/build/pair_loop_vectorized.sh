@@ -1,0 +1,31 @@
+#!/bin/sh
+# The pair loop of the force stage (system.cpp, the loop after its
+# `#pragma GCC ivdep`) must be vectorized by the compiler: it was written
+# without branches for that, and it silently stays scalar when something in
+# the kernel stops the compiler's if-conversion (docs/performance.md, "The
+# pair loop on AVX2": a division that could trap did, on AVX2 machines, for
+# three days). Compiles system.cpp as the build does and reads GCC's
+# vectorization report.
+#
+#   pair_loop_vectorized.sh SOURCE_DIR CXX FLAG...
+set -eu
+src=$1
+cxx=$2
+shift 2
+file=$src/src/grains/system.cpp
+line=$(grep -n '#pragma GCC ivdep' "$file" | head -1 | cut -d: -f1)
+if [ -z "$line" ]; then
+  echo "no '#pragma GCC ivdep' in $file: the pair loop is not marked" >&2
+  exit 1
+fi
+line=$((line + 1))
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+"$cxx" "$@" -I"$src/src" -fopt-info-vec-all="$tmp/vec.txt" -c "$file" -o "$tmp/system.o"
+if grep -q "system.cpp:$line:[0-9]*: optimized: loop vectorized" "$tmp/vec.txt"; then
+  grep "system.cpp:$line:[0-9]*: optimized: loop vectorized" "$tmp/vec.txt" | head -1
+  exit 0
+fi
+echo "the pair loop (system.cpp:$line) is not vectorized with: $cxx $*" >&2
+grep "system.cpp:$line:" "$tmp/vec.txt" | sort | uniq | head -20 >&2
+exit 1
