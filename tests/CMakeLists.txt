@@ -84,8 +84,10 @@ if(GRAINS_SYSTEM_PYTHON)
 endif()
 
 # The pair loop vectorizes (GCC's report; tests/build/pair_loop_vectorized.sh),
-# compiled with the build's own options for system.cpp.
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+# compiled with the build's own options for system.cpp. With GRAINS_NATIVE
+# (the default) only: for the baseline x86-64 (SSE2, no gathers) GCC 12
+# leaves the loop scalar.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND GRAINS_NATIVE)
   set(GRAINS_SYSTEM_CPP_FLAGS -O3 -DNDEBUG ${GRAINS_OPT} -fno-trapping-math ${OpenMP_CXX_FLAGS} -std=c++20
       "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>")
   add_test(NAME build.pair_loop_vectorized
