@@ -84,17 +84,17 @@ if(GRAINS_SYSTEM_PYTHON)
 endif()
 
 # The pair loop vectorizes (GCC's report; tests/build/pair_loop_vectorized.sh),
-# compiled with the build's own options for system.cpp. With GRAINS_NATIVE
-# (the default) only: for the baseline x86-64 (SSE2, no gathers) GCC 12
-# leaves the loop scalar.
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND GRAINS_NATIVE)
+# compiled with the build's own options for system.cpp; skipped for a target
+# without AVX2 (the baseline x86-64 of -DGRAINS_NATIVE=OFF: no gathers, and
+# GCC 12 leaves the loop scalar).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   set(GRAINS_SYSTEM_CPP_FLAGS -O3 -DNDEBUG ${GRAINS_OPT} -fno-trapping-math ${OpenMP_CXX_FLAGS} -std=c++20
       "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>")
   add_test(NAME build.pair_loop_vectorized
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/build/pair_loop_vectorized.sh ${PROJECT_SOURCE_DIR}
                    ${CMAKE_CXX_COMPILER} ${GRAINS_SYSTEM_CPP_FLAGS}
            COMMAND_EXPAND_LISTS)
-  set_tests_properties(build.pair_loop_vectorized PROPERTIES TIMEOUT 300)
+  set_tests_properties(build.pair_loop_vectorized PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
 endif()
 
 # The repository on its own: a clone into an empty folder builds and runs a

@@ -21,6 +21,12 @@ fi
 line=$((line + 1))
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
+# Gathers need AVX2 (or AVX-512): without, GCC 12 leaves the loop scalar
+# (the baseline x86-64, SSE2). Skipped there (77).
+if ! echo | "$cxx" "$@" -dM -E -x c++ - | grep -q '__AVX2__'; then
+  echo "the target has no AVX2: the pair loop is not expected to vectorize; skipped"
+  exit 77
+fi
 "$cxx" "$@" -I"$src/src" -fopt-info-vec-all="$tmp/vec.txt" -c "$file" -o "$tmp/system.o"
 if grep -q "system.cpp:$line:[0-9]*: optimized: loop vectorized" "$tmp/vec.txt"; then
   grep "system.cpp:$line:[0-9]*: optimized: loop vectorized" "$tmp/vec.txt" | head -1
