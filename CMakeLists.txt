@@ -33,6 +33,9 @@ set(GRAINS_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wno-unknown-pragmas)
 set(GRAINS_OPT)
 if(GRAINS_NATIVE)
   list(APPEND GRAINS_OPT -march=native)
+else()
+  message(STATUS "grains: GRAINS_NATIVE=OFF: for the baseline x86-64 the force loop stays scalar "
+                 "(no gathers before AVX2): about a quarter slower on one thread (docs/performance.md, \"The pair loop on AVX2\")")
 endif()
 # No -ffast-math: results must be bitwise reproducible and IEEE-exact in the tests.
 list(APPEND GRAINS_OPT -fno-math-errno)
