@@ -65,7 +65,9 @@ target_compile_options(grains_core PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
 # the same (the same tables byte for byte). Not for the other files: there
 # the compiler then arranges some of the static method's arithmetic
 # otherwise, and its last digits move.
-set_source_files_properties(src/grains/system.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)
+# (tests/CMakeLists.txt compiles it again with the same, for the check.)
+set(GRAINS_STEP_OPT -fno-trapping-math)
+set_source_files_properties(src/grains/system.cpp PROPERTIES COMPILE_OPTIONS "${GRAINS_STEP_OPT}")
 target_compile_definitions(grains_core PUBLIC GRAINS_VERSION="${PROJECT_VERSION}")
 if(GRAINS_HEAVY_CHECKS)
   target_compile_definitions(grains_core PUBLIC GRAINS_HEAVY_CHECKS=1)

@@ -88,7 +88,7 @@ endif()
 # without AVX2 (the baseline x86-64 of -DGRAINS_NATIVE=OFF: no gathers, and
 # GCC 12 leaves the loop scalar).
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  set(GRAINS_SYSTEM_CPP_FLAGS -O3 -DNDEBUG ${GRAINS_OPT} -fno-trapping-math ${OpenMP_CXX_FLAGS} -std=c++20
+  set(GRAINS_SYSTEM_CPP_FLAGS -O3 -DNDEBUG ${GRAINS_OPT} ${GRAINS_STEP_OPT} ${OpenMP_CXX_FLAGS} -std=c++20
       "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>")
   add_test(NAME build.pair_loop_vectorized
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/build/pair_loop_vectorized.sh ${PROJECT_SOURCE_DIR}

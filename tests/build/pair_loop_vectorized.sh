@@ -28,8 +28,9 @@ if ! echo | "$cxx" "$@" -dM -E -x c++ - | grep -q '__AVX2__'; then
   exit 77
 fi
 "$cxx" "$@" -I"$src/src" -fopt-info-vec-all="$tmp/vec.txt" -c "$file" -o "$tmp/system.o"
-if grep -q "system.cpp:$line:[0-9]*: optimized: loop vectorized" "$tmp/vec.txt"; then
-  grep "system.cpp:$line:[0-9]*: optimized: loop vectorized" "$tmp/vec.txt" | head -1
+hit=$(grep "system.cpp:$line:[0-9]*: optimized: loop vectorized" "$tmp/vec.txt" | head -1)
+if [ -n "$hit" ]; then
+  echo "$hit"
   exit 0
 fi
 echo "the pair loop (system.cpp:$line) is not vectorized with: $cxx $*" >&2
