@@ -425,7 +425,7 @@ void System::grain_step(Drift& drift, bool& rebuilt) {
     now_rebuilt = true;
   }
   // (every thread decides alike, from what no thread writes before the forces)
-  const bool candidates = cell_.walls && wall_candidates_hold(now_rebuilt ? 0.0 : dr.max_disp);
+  const bool candidates = cell_.walls && wall_candidates_hold(now_rebuilt ? 0.0 : dr.max_disp, dr.umax);
   evaluate_forces(candidates);  // ends with the second half kick of every grain
 }
 
@@ -445,6 +445,7 @@ System::Drift System::drift_after_kick() const {
   double umax = 0.0;
   Drift dr;
   for (double u : block_umax_) umax = std::max(umax, u);
+  dr.umax = umax;
   for (int a = 0; a < 2; ++a) dr.bound[a] = drift_bound_[a] + dt_ * umax / mid_length_[a];
   dr.max_disp = std::hypot(cell_.length[0] * dr.bound[0], cell_.length[1] * dr.bound[1]);
   return dr;
@@ -771,11 +772,10 @@ void System::scan_wall_candidates() {
 // grain has moved by at most max_disp (the drift bound since the neighbour
 // build, which is the scan) and the wall by |position - position at the
 // scan|; the kernel takes a pair within R + dt/2 (|v_x| + |v_y| + |v_wall|)
-// (predicted velocities: bounded here by twice the half-step maximum).
-bool System::wall_candidates_hold(double max_disp) const {
+// (predicted velocities: bounded here by twice the half-step maximum umax).
+bool System::wall_candidates_hold(double max_disp, double umax) const {
   if (!wall_cand_valid_) return false;
-  double umax = 0.0, reach = 0.0;
-  for (double u : block_umax_) umax = std::max(umax, u);
+  double reach = 0.0;
   for (int w = 0; w < 4; ++w) {
     const Wall& wl = cell_.wall[w];
     reach = std::max(reach, std::abs(wl.position - wall_cand_position_[w]) + dt_ * (2.0 * umax + std::abs(wl.vpred)));

@@ -141,6 +141,7 @@ class System {
   bool needs_rebuild() const { return needs_rebuild(max_disp_); }
   struct Drift {
     double bound[2] = {0.0, 0.0}, max_disp = 0.0;
+    double umax = 0.0;  // the largest half-step speed of the kick
   };
   Drift drift_after_kick() const;
   void commit(const Drift& dr);
@@ -180,7 +181,7 @@ class System {
   // a step's motion, below the skin). The same forces bit for bit: a pair out
   // of reach adds nothing.
   void scan_wall_candidates();
-  bool wall_candidates_hold(double max_disp) const;
+  bool wall_candidates_hold(double max_disp, double umax) const;
 
   Grains g_;
   Cell cell_;
