@@ -44,8 +44,8 @@ int prepare(const PrepareOptions& o) {
   const auto t0 = Clock::now();
   const std::size_t n = sys.grains().size();
   if (!o.quiet) {
-    std::fprintf(stderr, "grains prepare: %zu disks, dt = %.4g, %d thread(s), output %s\n", n,
-                 sys.dt(), sys.threads(), out.string().c_str());
+    std::fprintf(stderr, "%s", fmt::format("grains prepare: {} disks, dt = {}, {} thread(s), output {}\n", n,
+                                           sys.dt(), sys.threads(), out.string()).c_str());
   }
   std::uint64_t steps0 = sys.steps();
   PreparationResult res;
@@ -79,6 +79,7 @@ int prepare(const PrepareOptions& o) {
   summary.set("steps", res.steps)
       .set("wall_seconds", wall)
       .set("n", static_cast<std::int64_t>(n))
+      .set("dt", sys.dt())
       .set("equilibrium", res.equilibrium)
       .set("seed", static_cast<std::int64_t>(study.sample.seed))
       .set("version", GRAINS_VERSION);

@@ -306,7 +306,7 @@ int Runner::prepare() {
     io::check_memory(s, given_->size());
     sys_ = std::make_unique<System>(*given_, io::contact_params(s), io::integration_params(s));
     given_.reset();
-    say(fmt::format("{} disks from {}, dt = {:.4g}, {} thread(s)", sys_->grains().size(),
+    say(fmt::format("{} disks from {}, dt = {}, {} thread(s)", sys_->grains().size(),
                     s.sample.from, sys_->dt(), sys_->threads()));
     return 0;
   }
@@ -315,7 +315,7 @@ int Runner::prepare() {
     const SampleState gas = io::study_sample(s);
     sys_ = std::make_unique<System>(gas, io::contact_params(s, s.preparation.mu_prep),
                                     io::integration_params(s));
-    say(fmt::format("preparation of {} disks, dt = {:.4g}, {} thread(s), output {}",
+    say(fmt::format("preparation of {} disks, dt = {}, {} thread(s), output {}",
                     sys_->grains().size(), sys_->dt(), sys_->threads(), out_.string()));
     tables_.open_preparation();
   }
@@ -443,6 +443,7 @@ void Runner::write_summary(const std::string& error) {
   summary.set("eps1", e.eps1).set("eps2", e.eps2).set("epsv", e.epsv);
   summary.set("n", static_cast<std::int64_t>(sys_->grains().size()))
       .set("kappa", study_.contact.kappa)
+      .set("dt", sys_->dt())
       .set("steps", sys_->steps())
       .set("wall_seconds", run_.wall_seconds + seconds_since(t0_))
       .set("seed", static_cast<std::int64_t>(study_.sample.seed))
@@ -547,8 +548,11 @@ int Runner::resume() {
   io::Checkpoint cp = io::read_checkpoint(out_ / "checkpoint.h5");
   log_.open(true);
   run_ = std::move(cp.run);
-  // The friction in force comes from the state (mu_prep while preparing).
-  sys_ = std::make_unique<System>(cp.engine, io::contact_params(study_), io::integration_params(study_));
+  // The friction in force comes from the state (mu_prep while preparing), the
+  // damping from the progress (zeta_prep until the test's law is set).
+  ContactParams contact = io::contact_params(study_);
+  if (run_.preparing && !run_.prep.test_mu) contact.zeta = study_.preparation.zeta_prep;
+  sys_ = std::make_unique<System>(cp.engine, contact, io::integration_params(study_));
   if (run_.preparing) {
     // Stopped inside the preparation: it goes on from its progress.
     const auto it = run_.table_bytes.find("preparation.csv");

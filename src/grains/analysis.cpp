@@ -68,9 +68,9 @@ WallContactData wall_contact_data(const System& sys) {
       wd.fn_el.push_back(fn_el);
       wd.fn_v.push_back(-c * vn);
       wd.ft.push_back(ft);
-      // Sliding: where the kernel's projection (coulomb_projection) put F_T, on
+      // Sliding: where the kernel's projection (coulomb_slides) put F_T, on
       // its cone; a frictionless wall's contacts are always there (F_T = 0),
-      // as a frictionless pair's are flagged whenever they move.
+      // as a frictionless pair's are (docs/model.md §3).
       wd.sliding.push_back(std::abs(ft) >= coulomb_limit(mu, fn_el));
     }
   }

@@ -71,14 +71,17 @@ struct PairForce {
 // projection is never selected).
 inline double coulomb_limit(double mu, double fn_el) { return mu * fn_el; }
 
-// The one projection and its "sliding" rule: a trial F_T beyond the cone
-// slides, and is set to +-mu F_N^el; the contact is sliding exactly when the
-// projection was applied, whatever mu: a frictionless contact (mu = 0) slides
-// whenever its trial is not 0 (its F_T is then +-0). Pairs and walls alike.
+// The one projection and its "sliding" rule: a trial F_T on or beyond the
+// cone slides, and is set to +-mu F_N^el; the contact is sliding exactly when
+// the projection was applied, whatever mu: a frictionless contact (mu = 0)
+// always slides (its F_T is +-0), at rest too, as the measurements and the
+// static method count it (docs/model.md §3). Pairs and walls alike. (On the
+// cone the projection gives the trial's own value: >= and > give the same
+// forces; only the flag of a trial exactly on the cone differs.)
 // (Two functions, not one returning a struct: a struct with a bool is not
 // broken up into registers inside the force loop, which then stays scalar.)
 inline bool coulomb_slides(double trial, double mu, double fn_el) {
-  return std::abs(trial) > coulomb_limit(mu, fn_el);
+  return std::abs(trial) >= coulomb_limit(mu, fn_el);
 }
 inline double coulomb_projection(double trial, double mu, double fn_el) {
   return coulomb_slides(trial, mu, fn_el) ? std::copysign(coulomb_limit(mu, fn_el), trial) : trial;

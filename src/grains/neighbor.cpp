@@ -236,16 +236,27 @@ void System::derive_pair_data() {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
       pl.ri[p] = g_.radius[i];
       pl.rj[p] = g_.radius[pl.j[p]];
-      const double mi = g_.mass[i], mj = g_.mass[pl.j[p]];
-      pl.damp[p] = 2.0 * contact_.zeta * std::sqrt(contact_.kn * mi * mj / (mi + mj));
     }
   }
+  set_pair_damping();
   build_domains();
   const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;
   block_kinetic_.assign(4 * nrb, 0.0);
   block_wall_.assign(4 * nrb, 0.0);
   block_wall_flags_.assign(nrb, 0u);
   block_umax_.assign(domains_.count(), 0.0);  // per domain
+}
+
+// 2 zeta sqrt(K_N m_i m_j / (m_i + m_j)) of every listed pair (docs/model.md §3).
+void System::set_pair_damping() {
+  PairList& pl = pairs_;
+  pl.damp.resize(pl.size());
+  for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
+    for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+      const double mi = g_.mass[i], mj = g_.mass[pl.j[p]];
+      pl.damp[p] = 2.0 * contact_.zeta * std::sqrt(contact_.kn * mi * mj / (mi + mj));
+    }
+  }
 }
 
 // Force-stage domains (system.cpp, evaluate_forces): contiguous grain ranges,

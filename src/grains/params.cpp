@@ -18,7 +18,7 @@ void ContactParams::validate() const {
 }
 
 void IntegrationParams::validate() const {
-  require(std::isfinite(dt) && dt >= 0.0, "integration.dt", dt, ">= 0 (0: from dt_factor)");
+  check_range(kDt, dt, "integration.dt");
   check_range(kDtFactor, dt_factor, "integration.dt_factor");
   check_range(kSkin, skin, "integration.skin");
   check_range(kThreads, threads, "integration.threads");

@@ -39,7 +39,7 @@ struct ContactParams {
 };
 
 struct IntegrationParams {
-  double dt = 0.0;          // time step; 0: dt_factor * T_c (docs/model.md §4)
+  double dt = 0.0;          // exact time step; 0: dt_factor * T_c (docs/model.md §4)
   double dt_factor = 0.02;  // dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N))
   double skin = 0.1;        // Verlet skin, in units of a
   int threads = 0;          // OpenMP threads; 0: all cores
@@ -59,6 +59,7 @@ struct IntegrationParams {
   int domain_grains = 256;
   // Domain boundaries fall on row blocks of System::kRowBlock = 64 grains.
   static constexpr int kMinDomainGrains = 64;
+  static constexpr RealRange kDt = closed(0.0, 1e3);  // 0: from dt_factor; at most T_c (System)
   static constexpr RealRange kDtFactor = open_closed(0.0, 1.0);
   static constexpr IntRange kThreads{0, 1024};
   static constexpr RealRange kSkin = open_closed(0.0, 1.0);

@@ -103,7 +103,12 @@ System::System(const SampleState& sample, const ContactParams& contact,
     }
   }
   threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();
-  dt_ = integ_.dt > 0.0 ? integ_.dt : integ_.dt_factor * contact_period(contact_.kn, min_mass);
+  const double tc = contact_period(contact_.kn, min_mass);
+  // An exact dt is bound as dt_factor is: at most the contact period.
+  require(integ_.dt <= tc, "integration.dt", integ_.dt,
+          "at most the contact period T_c = " + format_value(tc) +
+              " of the two lightest grains (0: dt = integration.dt_factor * T_c)");
+  dt_ = integ_.dt > 0.0 ? integ_.dt : integ_.dt_factor * tc;
   time_ = sample.time;
   steps_ = sample.steps;
   for (std::size_t c = 0; c < sample.contact_i.size(); ++c) {
@@ -212,6 +217,12 @@ void System::set_pair_forces(const std::vector<double>& ft) {
 void System::set_mu(double mu) {
   require(mu >= 0.0 && std::isfinite(mu), "contact.mu", mu, ">= 0");
   contact_.mu = mu;
+}
+
+void System::set_zeta(double zeta) {
+  check_range(ContactParams::kZeta, zeta, "contact.zeta");
+  contact_.zeta = zeta;
+  set_pair_damping();
 }
 
 void System::set_contact(const ContactParams& c) {

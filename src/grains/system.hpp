@@ -108,6 +108,10 @@ class System {
   void set_mu(double mu);
   // Damping coefficients depend on zeta and K_N: recomputed at the next rebuild.
   void set_contact(const ContactParams& c);
+  // Change the normal damping (e.g. the preparation's zeta -> the test's): the
+  // listed pairs' coefficients are recomputed at once, the list is kept (no
+  // rebuild, so nothing else of the step changes).
+  void set_zeta(double zeta);
   void invalidate_neighbors() { force_rebuild_ = true; }
   // Replaces the tangential force of every listed pair (ft.size() == pairs().size()),
   // e.g. after a static increment; the list is kept.
@@ -163,6 +167,7 @@ class System {
   void evaluate_forces_impl(bool wall_candidates);
   void build_domains();
   void derive_pair_data();
+  void set_pair_damping();
   void set_mass_properties();  // damping, domains and block arrays from the pair list
   struct Kinetic {  // partial sums of m u_a u_b of a block of grains
     double xx = 0.0, yy = 0.0, xy = 0.0, probe = 0.0;

@@ -183,6 +183,8 @@ const std::vector<Key<Study>>& study_key_table() {
 
       {"integration", "dt_factor", RealRule<S>{GRAINS_FIELD(S, integration.dt_factor), IP::kDtFactor},
        "", "dt = dt_factor * T_c, T_c = 2 pi sqrt(m_min / (2 K_N))"},
+      {"integration", "dt", RealRule<S>{GRAINS_FIELD(S, integration.dt), IP::kDt}, "tau",
+       "exact time step; 0: dt = dt_factor * T_c. At most T_c"},
       {"integration", "threads", IntRule<S>{GRAINS_INT_FIELD(S, integration.threads), IP::kThreads},
        "", "OpenMP threads, 0: all cores"},
       {"integration", "skin", RealRule<S>{GRAINS_FIELD(S, integration.skin), IP::kSkin}, "a",
@@ -200,6 +202,8 @@ const std::vector<Key<Study>>& study_key_table() {
 
       {"preparation", "mu", RealRule<S>{GRAINS_FIELD(S, preparation.mu_prep), PP::kMu}, "",
        "friction during the compression"},
+      {"preparation", "zeta", RealRule<S>{GRAINS_FIELD(S, preparation.zeta_prep), PP::kZeta}, "",
+       "normal damping during the compression, fraction of critical (absent: contact.zeta)"},
       {"preparation", "phi_gas", RealRule<S>{GRAINS_FIELD(S, sample.phi_gas), kGasSolidFraction}, "",
        "solid fraction of the initial gas"},
       {"preparation", "pressure", RealRule<S>{GRAINS_FIELD(S, preparation.pressure), PP::kPressure},
@@ -288,10 +292,17 @@ const std::vector<StageKey>& stage_key_table() {
                 "equilibrium (f2_ec): translational kinetic energy per grain e_c"),
       stage_key("tol_cell_rate", RealRule<C>{GRAINS_FIELD(C, tol.cell_rate), kTol}, "all", "1/tau",
                 "equilibrium: strain rate |dL/dt|/L of each stress-controlled side or wall"),
+      stage_key("lateral", EnumRule<C>{GRAINS_ENUM_FIELD(C, lateral)}, "src sic creep perturb static",
+                "",
+                "axis 1: stress (sigma_1 = P; creep, perturb: the stress it has), fixed (L_1 at "
+                "rest: oedometric), rate (src: L_1 driven at gamma1)"),
       stage_key("gamma", RealRule<C>{GRAINS_FIELD(C, gamma), C::kGamma}, "src", "",
-                "inertia parameter: strain rate d eps_2/dt times sqrt(m/P)"),
+                "inertia parameter: strain rate |d eps_2/dt| times sqrt(m/P)"),
+      stage_key("gamma1", RealRule<C>{GRAINS_FIELD(C, gamma1), C::kGamma1}, "src", "",
+                "lateral = rate: strain rate d eps_1/dt times sqrt(m/P); negative: extension"),
       stage_key("eps2_max", RealRule<C>{GRAINS_FIELD(C, eps2_max), C::kStrain}, "src", "",
-                "the stage ends when eps_2 reaches this value"),
+                "the stage ends when eps_2 reaches this value (below the starting eps_2: by "
+                "extension)"),
       stage_key("creep_at", ListRule<C>{GRAINS_FIELD(C, creep_at), C::kStrain}, "src", "",
                 "eps_2 values where a creep episode starts"),
       stage_key("resume_after_creep", BoolRule<C>{GRAINS_FIELD(C, resume_after_creep)}, "src", "",
@@ -739,6 +750,10 @@ void read_study(const toml::table& doc, Study& s) {
       fail(fmt::format("[{}] must be a table, got {} = {}", name.str(), name.str(),
                        node_text(node)));
   }
+  // A key the file leaves out that follows another key: preparation.zeta is
+  // contact.zeta unless given (files written before it existed prepared so).
+  const toml::table* prep = doc.get_as<toml::table>("preparation");
+  const bool prep_zeta_given = prep && prep->get("zeta");
   for (const auto& section : study_sections()) {
     const toml::table* table = doc.get_as<toml::table>(section.name);
     if (!table) continue;
@@ -750,6 +765,7 @@ void read_study(const toml::table& doc, Study& s) {
       if (const toml::node* node = table->get(key.name)) read_key(key, *node, s);
     }
   }
+  if (!prep_zeta_given) s.preparation.zeta_prep = s.contact.zeta;
 }
 
 template <class Owner>

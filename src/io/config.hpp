@@ -54,9 +54,10 @@ struct ContactConfig {
   bool operator==(const ContactConfig&) const = default;
 };
 
-// One study file. Two library fields are not keys and keep their defaults
-// here: each stage's pressure and the preparation's mu_test, which
-// io/study_params.hpp sets from preparation.pressure and contact.mu.
+// One study file. Three library fields are not keys and keep their defaults
+// here: each stage's pressure and the preparation's mu_test and zeta_test,
+// which io/study_params.hpp sets from preparation.pressure, contact.mu and
+// contact.zeta.
 struct Study {
   SampleConfig sample;
   ContactConfig contact;

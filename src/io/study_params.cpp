@@ -28,6 +28,7 @@ IntegrationParams integration_params(const Study& s) { return s.integration; }
 PreparationParams preparation_params(const Study& s) {
   PreparationParams pp = s.preparation;
   pp.mu_test = s.contact.mu;
+  pp.zeta_test = s.contact.zeta;
   pp.validate();
   return pp;
 }
@@ -107,6 +108,7 @@ const ModelAttribute kReals[] = {
     {"wall_mu", [](Study& s) { return &s.contact.wall_mu; }},
     {"pressure", [](Study& s) { return &s.preparation.pressure; }},
     {"mu_prep", [](Study& s) { return &s.preparation.mu_prep; }},
+    {"zeta_prep", [](Study& s) { return &s.preparation.zeta_prep; }},
     {"dt_factor", [](Study& s) { return &s.integration.dt_factor; }},
 };
 
@@ -142,6 +144,9 @@ Study model_from_attributes(const Attributes& a) {
     if (const std::int64_t* i = std::get_if<std::int64_t>(&it->second)) s.sample.seed = *i;
   }
   s.preparation.mu_test = s.contact.mu;
+  s.preparation.zeta_test = s.contact.zeta;
+  // A file written before the attribute existed was prepared with contact.zeta.
+  if (a.find("zeta_prep") == a.end()) s.preparation.zeta_prep = s.contact.zeta;
   return s;
 }
 

@@ -18,6 +18,7 @@
 #include <cstdio>
 #include <numbers>
 
+#include "grains/core/error.hpp"
 #include "physics_helpers.hpp"
 
 namespace grains {
@@ -180,6 +181,41 @@ TEST(Damping, LightDiskCagedByHeavyOnesComesToRest) {
   for (double m : sys.grains().mass) mass += m;
   EXPECT_LT(std::abs(sys.grains().ux[light] - p.px / mass), 1e-12);
   EXPECT_LT(std::abs(sys.grains().fx[light]), 1e-9 * early);
+}
+
+}  // namespace
+}  // namespace grains
+
+namespace grains {
+namespace {
+
+// integration.dt: an exact time step, used as written bit for bit (not
+// dt_factor's), up to T_c included; above T_c refused, naming the key and T_c.
+TEST(TimeStep, ExactTimeStepIsUsedAsWrittenAndBoundedByTheContactPeriod) {
+  SampleState s;
+  s.lx = s.ly = kSide;
+  s.resize(2);
+  s.x = {5.0, 6.0};
+  s.y = {5.0, 5.0};
+  s.radius = {0.5, 0.5};
+  const double tc = contact_period(kKn, disk_mass(0.5));
+  IntegrationParams ip = test::serial_integration(0.02);
+  ip.dt = 0.02 * tc + 1e-9;
+  const System exact(s, test::contact_params(kKn, kKn, 0.0, 0.5), ip);
+  EXPECT_EQ(exact.dt(), 0.02 * tc + 1e-9);
+  ip.dt = 0.0;
+  EXPECT_EQ(System(s, test::contact_params(kKn, kKn, 0.0, 0.5), ip).dt(), 0.02 * tc);
+  ip.dt = tc;
+  EXPECT_EQ(System(s, test::contact_params(kKn, kKn, 0.0, 0.5), ip).dt(), tc);
+  ip.dt = std::nextafter(tc, 1.0);
+  try {
+    System bad(s, test::contact_params(kKn, kKn, 0.0, 0.5), ip);
+    ADD_FAILURE() << "dt above T_c accepted";
+  } catch (const ParameterError& e) {
+    const std::string msg = e.what();
+    EXPECT_EQ(msg.rfind("integration.dt = ", 0), 0u) << msg;
+    EXPECT_NE(msg.find("at most the contact period T_c = " + format_value(tc)), std::string::npos) << msg;
+  }
 }
 
 }  // namespace

@@ -20,20 +20,24 @@ namespace {
 constexpr double kKn = 1e4, kKt = 7e3, kC = 30.0, kDt = 1e-3;
 
 TEST(ContactPieces, CoulombProjectionIsTheConditionOfTheModel) {
-  // |F_T| <= mu F_N^el is kept (the cone is closed), beyond it F_T = +-mu F_N^el.
+  // |F_T| <= mu F_N^el is kept (the cone is closed), beyond it F_T = +-mu F_N^el;
+  // on the cone the force is kept and the contact slides (docs/model.md §3).
   EXPECT_EQ(coulomb_projection(0.3, 0.5, 1.0), 0.3);
   EXPECT_FALSE(coulomb_slides(0.3, 0.5, 1.0));
   EXPECT_EQ(coulomb_projection(0.5, 0.5, 1.0), 0.5);
-  EXPECT_FALSE(coulomb_slides(0.5, 0.5, 1.0));
+  EXPECT_TRUE(coulomb_slides(0.5, 0.5, 1.0));
+  EXPECT_FALSE(coulomb_slides(std::nextafter(0.5, 0.0), 0.5, 1.0));
   EXPECT_EQ(coulomb_projection(0.7, 0.5, 1.0), 0.5);
   EXPECT_TRUE(coulomb_slides(0.7, 0.5, 1.0));
   EXPECT_EQ(coulomb_projection(-0.7, 0.5, 1.0), -0.5);
   EXPECT_TRUE(coulomb_slides(-0.7, 0.5, 1.0));
-  // Frictionless: every tangential increment is projected away, and slides.
+  // Frictionless: every tangential increment is projected away, and every
+  // contact slides, at rest too (its F_T = 0 is on the cone F_T = 0).
   EXPECT_EQ(coulomb_projection(1e-9, 0.0, 1.0), 0.0);
   EXPECT_TRUE(coulomb_slides(1e-9, 0.0, 1.0));
   EXPECT_TRUE(coulomb_slides(-1e-9, 0.0, 1.0));
-  EXPECT_FALSE(coulomb_slides(0.0, 0.0, 1.0));  // no increment: nothing projected
+  EXPECT_TRUE(coulomb_slides(0.0, 0.0, 1.0));
+  EXPECT_EQ(coulomb_projection(0.0, 0.0, 1.0), 0.0);
   EXPECT_EQ(coulomb_limit(0.5, 3.0), 1.5);
 }
 

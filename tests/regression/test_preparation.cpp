@@ -157,6 +157,47 @@ TEST(Preparation, LowerTestFrictionRestoresEquilibrium) {
   }
 }
 
+// preparation.zeta: the compression runs with zeta_prep, the test's zeta is
+// set with mu_test. Prepared at zeta_prep = 1 for tests at zeta = 0, the
+// sample is the bits of a preparation at zeta = 1 throughout (mu_test >
+// mu_prep: it ends at the first equilibrium), and the system leaves it with
+// the pairs' damping 0; prepared at zeta = 0.5 it is another sample.
+TEST(Preparation, OwnDampingThenTheTestsDamping) {
+  IntegrationParams ip;
+  ip.threads = 1;
+  const SampleState gas = make_gas(150, 0.2, 5);
+  const auto run = [&](double zeta_system, double zeta_prep, double zeta_test) {
+    ContactParams c;
+    c.kn = c.kt = 1e4;
+    c.zeta = zeta_system;
+    auto sys = std::make_unique<System>(gas, c, ip);
+    PreparationParams pp;
+    pp.mu_prep = 0.15;
+    pp.mu_test = 0.5;
+    pp.zeta_prep = zeta_prep;
+    pp.zeta_test = zeta_test;
+    pp.max_steps = 3'000'000;
+    EXPECT_TRUE(prepare_isotropic(*sys, pp).equilibrium);
+    return sys;
+  };
+  const auto damped = run(1.0, 1.0, 1.0);
+  const auto split = run(0.0, 1.0, 0.0);
+  EXPECT_EQ(split->grains().sx, damped->grains().sx);
+  EXPECT_EQ(split->grains().uy, damped->grains().uy);
+  EXPECT_EQ(split->steps(), damped->steps());
+  EXPECT_EQ(split->contact().zeta, 0.0);
+  EXPECT_EQ(damped->contact().zeta, 1.0);
+  ASSERT_GT(split->pairs().size(), 150u);
+  for (double d : split->pairs().damp) EXPECT_EQ(d, 0.0);
+  double damp_sum = 0.0;
+  for (double d : damped->pairs().damp) damp_sum += d;
+  EXPECT_GT(damp_sum, 0.0);
+  const auto half = run(1.0, 0.5, 1.0);
+  EXPECT_NE(half->steps(), damped->steps());
+  EXPECT_NE(half->grains().sx, damped->grains().sx);
+  EXPECT_EQ(half->contact().zeta, 1.0);
+}
+
 // Stopped every 7th poll and rebuilt from save() each time, as a resumed run
 // does: the same records, steps and final bits as without stops (with the
 // switch to a lower mu_test on the way, so that some stops fall after it).

@@ -39,6 +39,8 @@ seed = 4
 threads = 2
 [preparation]
 record_every = 1000
+# Damped less than the tests: a resume inside the preparation must take its zeta.
+zeta = 0.7
 [[stage]]
 kind = "sic"
 dq = 0.1

@@ -191,6 +191,140 @@ TEST_F(Stages, SrcHoldsLateralStressAndDrivesAxialStrainExactly) {
   EXPECT_EQ(rec.snapshots.back(), "end");
 }
 
+// Oedometric SRC (lateral = "fixed"): L_1 never moves (bit for bit), eps_2
+// follows the rate exactly, and sigma_1 rises with sigma_2 (the lateral
+// stress of a confined compression); then an extension back (eps2_max below
+// the start): eps_2 goes down at the same rate, the snapshots met from the
+// largest value down, and the stresses fall.
+TEST_F(Stages, OedometricSrcHoldsL1AndReversesByExtension) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec load;
+  load.kind = StageKind::src;
+  load.lateral = LateralControl::fixed;
+  load.gamma = 1e-4;
+  load.eps2_max = 0.002;
+  load.record_every = 500;
+  Recorder rec;
+  StageProgress pr;
+  const double t0 = sys->time();
+  ASSERT_EQ(run(*sys, load, ref, rec, pr), StageStatus::done);
+  ASSERT_GT(rec.rows.size(), 20u);
+  double rate_err = 0.0;
+  for (const Measurements& m : rec.rows) {
+    EXPECT_EQ(m.l1, ref.l1);
+    rate_err = std::max(rate_err, std::abs(strains(m.l1, m.l2, ref).eps2 - load.gamma * (m.time - t0)));
+  }
+  EXPECT_LT(rate_err, 1e-10);
+  const Measurements top = rec.rows.back();
+  EXPECT_GT(top.sigma1, 1.05);             // confined: the lateral stress grows
+  EXPECT_GT(top.sigma2, top.sigma1 + 0.05);  // and less than the axial one
+  EXPECT_EQ(sys->cell().control[0], AxisControl::strain);
+
+  StageSpec back = load;
+  back.eps2_max = 0.0005;
+  back.snapshot_at = {0.0008, 0.0015};
+  Recorder rec2;
+  StageProgress pr2;
+  const double t1 = sys->time();
+  const double e1 = strains(sys->cell().length[0], sys->cell().length[1], ref).eps2;
+  ASSERT_EQ(run(*sys, back, ref, rec2, pr2), StageStatus::done);
+  const Strains end = strains(rec2.rows.back().l1, rec2.rows.back().l2, ref);
+  EXPECT_LE(end.eps2, back.eps2_max);
+  EXPECT_GT(end.eps2, back.eps2_max - 1e-6);
+  for (const Measurements& m : rec2.rows) {
+    EXPECT_EQ(m.l1, ref.l1);
+    EXPECT_NEAR(strains(m.l1, m.l2, ref).eps2, e1 - back.gamma * (m.time - t1), 1e-10);
+  }
+  ASSERT_EQ(rec2.snapshots.size(), 3u);
+  EXPECT_EQ(rec2.snapshots[0], "eps2_0.0015");
+  EXPECT_EQ(rec2.snapshots[1], "eps2_0.0008");
+  EXPECT_EQ(rec2.snapshots[2], "end");
+  EXPECT_LT(rec2.rows.back().sigma2, top.sigma2 - 0.1);
+}
+
+// lateral = "rate": axis 1 strain controlled too, L_1' = -gamma1 L_1^0 / tau
+// (here gamma1 = -gamma: extended as axis 2 is shortened, the area kept to
+// first order); lateral = "rate" is refused outside SRC, naming the key.
+TEST_F(Stages, SrcWithBothAxesStrainControlled) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::src;
+  spec.lateral = LateralControl::rate;
+  spec.gamma = 1e-4;
+  spec.gamma1 = -1e-4;
+  spec.eps2_max = 0.001;
+  spec.record_every = 500;
+  Recorder rec;
+  StageProgress pr;
+  const double t0 = sys->time();
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  for (const Measurements& m : rec.rows) {
+    const Strains e = strains(m.l1, m.l2, ref);
+    EXPECT_NEAR(e.eps1, spec.gamma1 * (m.time - t0), 1e-10);
+    EXPECT_NEAR(e.epsv, e.eps1 + e.eps2 - e.eps1 * e.eps2, 1e-15);
+    EXPECT_LT(std::abs(e.epsv), 2e-6);  // eps_1 eps_2 only
+  }
+  StageSpec sic;
+  sic.kind = StageKind::sic;
+  sic.lateral = LateralControl::rate;
+  try {
+    sic.validate("stage.3");
+    ADD_FAILURE() << "lateral = rate accepted in a sic stage";
+  } catch (const ParameterError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "stage.3.lateral = \"rate\": must be \"stress\" or \"fixed\" in a stage of kind \"sic\" "
+              "(\"rate\": src only)");
+  }
+}
+
+// Oedometric SIC (lateral = "fixed"): sigma_2 = P (1 + q) stepped with L_1 at
+// rest; every state an equilibrium with eps_1 = 0 exactly, the measured
+// sigma_2 on its target, sigma_1 free (it rises); the static stage on the
+// same path and sample reaches the same first state (the network's
+// response with one cell unknown).
+TEST_F(Stages, OedometricSicStepsSigma2WithL1AtRest) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::sic;
+  spec.lateral = LateralControl::fixed;
+  spec.dq = 0.05;
+  spec.q_max = 0.15;
+  spec.tol.force = spec.tol.torque = 1e-6;
+  spec.tol.stress = 1e-6;
+  Recorder rec;
+  StageProgress pr;
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_EQ(rec.states.size(), 3u);
+  for (std::size_t k = 0; k < 3; ++k) {
+    const Measurements& m = rec.states[k];
+    EXPECT_TRUE(is_equilibrium(m, spec.tol)) << k;
+    EXPECT_EQ(m.l1, ref.l1);
+    EXPECT_NEAR(m.sigma2, 1.0 + rec.targets[k], 1e-5) << k;
+    EXPECT_GT(m.sigma1, 1.0 + 1e-3);
+    EXPECT_LT(m.sigma1, m.sigma2);
+  }
+  auto st = prepared();
+  StageSpec stat = spec;
+  stat.kind = StageKind::static_method;
+  stat.q_max = 0.05;
+  Recorder rs;
+  StageProgress ps;
+  ASSERT_EQ(run(*st, stat, ref, rs, ps), StageStatus::done);
+  ASSERT_EQ(rs.states.size(), 1u) << ps.range_end;
+  EXPECT_EQ(rs.states[0].l1, ref.l1);
+  const double d_dyn = strains(rec.states[0].l1, rec.states[0].l2, ref).eps2;
+  const double d_st = strains(rs.states[0].l1, rs.states[0].l2, ref).eps2;
+  ASSERT_GT(d_dyn, 1e-6);
+  EXPECT_NEAR(d_st, d_dyn, 0.02 * d_dyn);
+  EXPECT_NEAR(rs.states[0].sigma1, rec.states[0].sigma1, 1e-3);
+}
+
 TEST_F(Stages, SicStatesAreEquilibriaAtTheirTargetsAndUnloadingLowersQ) {
   ASSERT_TRUE(ok_);
   auto sys = prepared();

@@ -235,16 +235,22 @@ TEST(Measure, SlidingFractionCountsContactsAtTheCoulombLimit) {
   EXPECT_EQ(kept, 7u);
 }
 
-TEST(Measure, FrictionlessContactsWithHistoryAllSlide) {
-  // mu = 0: every contact with a non-zero history is projected to 0 and counts as
-  // sliding; contacts without history need no projection.
+TEST(Measure, FrictionlessContactsAllSlide) {
+  // mu = 0: the cone is F_T = 0 and every contact is on it (docs/model.md §3):
+  // those with a history are projected to 0, those without (at rest, trial 0)
+  // are there already; all 72 slide, X_s = 1, as the static method counts
+  // them (no tangential stiffness) and as a frictionless wall's contacts do.
   const SampleState s = lattice_with_history();
   System sys(s, contact(1000.0, 0.0), serial());
   const Measurements m = measure(sys);
-  EXPECT_EQ(m.sliding, 12u);
-  EXPECT_DOUBLE_EQ(m.xs, 12.0 / 72.0);
+  EXPECT_EQ(m.contacts, 72u);
+  EXPECT_EQ(m.sliding, 72u);
+  EXPECT_EQ(m.xs, 1.0);
   for (double ft : sys.export_state().contact_ft) EXPECT_EQ(ft, 0.0);
   EXPECT_EQ(m.torque_max, 0.0);
+  // mu > 0 at rest without history: inside the cone, not sliding.
+  System rough(square_lattice(), contact(1000.0, 0.4), serial());
+  EXPECT_EQ(measure(rough).sliding, 0u);
 }
 
 TEST(Measure, KineticEnergyPerGrainOfAGas) {

@@ -15,6 +15,7 @@
 
 #include "common/test_helpers.hpp"
 #include "io/config.hpp"
+#include "io/study_params.hpp"
 #include "io/sweep.hpp"
 
 namespace grains::io {
@@ -154,6 +155,36 @@ record_every = 500
   EXPECT_EQ(s.preparation.max_steps, 1000000);
   EXPECT_EQ(s.preparation.check_every, 100);
   EXPECT_EQ(s.preparation.record_every, 500);
+  // Left out: the preparation is damped as the tests are (as before the key existed).
+  EXPECT_EQ(s.preparation.zeta_prep, 0.0);
+  EXPECT_EQ(s.integration.dt, 0.0);  // dt from dt_factor
+}
+
+// preparation.zeta: its own value where given (file or override), else
+// contact.zeta's; written back explicitly, so that the file reads the same.
+TEST(ConfigParse, PreparationZetaFollowsContactZetaUnlessGiven) {
+  EXPECT_EQ(parse_study("[contact]\nzeta = 0.25\n").preparation.zeta_prep, 0.25);
+  EXPECT_EQ(parse_study("").preparation.zeta_prep, 1.0);
+  const Study own = parse_study("[contact]\nzeta = 0.0\n[preparation]\nzeta = 1.0\n");
+  EXPECT_EQ(own.contact.zeta, 0.0);
+  EXPECT_EQ(own.preparation.zeta_prep, 1.0);
+  const Study over = parse_study("[contact]\nzeta = 0.0\n", {"preparation.zeta=0.5"});
+  EXPECT_EQ(over.preparation.zeta_prep, 0.5);
+  const std::string text = to_toml(own, "0.1.0");
+  EXPECT_NE(text.find("\nzeta = 1.0 "), std::string::npos) << text;
+  expect_same(parse_study(text), own);
+  // The library's preparation gets both dampings.
+  const PreparationParams pp = preparation_params(own);
+  EXPECT_EQ(pp.zeta_prep, 1.0);
+  EXPECT_EQ(pp.zeta_test, 0.0);
+  EXPECT_EQ(parse_error("[preparation]\nzeta = 1.5\n"), "preparation.zeta = 1.5: must be in [0, 1]");
+}
+
+TEST(ConfigParse, ExactTimeStep) {
+  const Study s = parse_study("[integration]\ndt = 0.0031415926535897933\n");
+  EXPECT_EQ(s.integration.dt, 0.0031415926535897933);
+  expect_same(parse_study(to_toml(s, "0.1.0")), s);
+  EXPECT_EQ(parse_error("[integration]\ndt = -1e-3\n"), "integration.dt = -0.001: must be in [0, 1000]");
 }
 
 TEST(ConfigParse, IntegerAcceptedForFloatKey) {
@@ -184,6 +215,8 @@ TEST(ConfigRoundTrip, EveryFieldChanged) {
   s.contact.zeta = 0.7071067811865476;
   s.contact.lever_arm = LeverArm::contact_point;
   s.integration.dt_factor = 1e-7;
+  s.integration.dt = 1.0 / 7.0;
+  s.preparation.zeta_prep = 0.1 + 0.2;
   s.integration.threads = 1024;
   s.integration.skin = std::nextafter(0.25, 1.0);
   s.integration.domain_grains = 1000000;
@@ -419,7 +452,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 30u + 33u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 32u + 35u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
@@ -528,6 +561,8 @@ TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
       {"sic", "tol_ec", "1.5"},                {"creep", "tol_cell_rate", "-1e-6"},
       {"sic", "static_restarts", "0"},         {"sic", "restart_threshold", "-1"},
       {"perturb", "rattler_forces", "\"no\""},   {"sic", "method", "\"static\""},
+      {"src", "lateral", "\"free\""},           {"sic", "lateral", "\"rate\""},
+      {"src", "gamma1", "-1.5"},
   };
   std::set<std::string> covered;
   for (const Case& c : cases) {

@@ -77,7 +77,13 @@ void StageSpec::validate(const std::string& name) const {
       require(i == 0 || v[i] > v[i - 1], key(k), v[i], "in increasing order");
     }
   };
+  if (lateral == LateralControl::rate) {
+    require(kind == StageKind::src, key("lateral"), std::string("\"rate\""),
+            "\"stress\" or \"fixed\" in a stage of kind \"" + std::string(to_name(kind)) +
+                "\" (\"rate\": src only)");
+  }
   if (kind == StageKind::src) {
+    check_range(kGamma1, gamma1, key("gamma1"));
     check_range(kGamma, gamma, key("gamma"));
     check_range(kStrain, eps2_max, key("eps2_max"));
     strictly_increasing_in(creep_at, "creep_at");
@@ -195,19 +201,36 @@ double staircase_q(double q_start, double dq, std::uint64_t k) {
 // Strain rate of SRC: gamma / tau with tau = sqrt(m / P), m = 1.
 double strain_rate(const StageSpec& s) { return s.gamma * std::sqrt(s.pressure); }
 
-// Periodic cell: L_2 driven; walls: the top wall driven, the bottom one at rest.
-void drive_axis2(System& sys, const StageSpec& s, const Reference& ref) {
-  sys.cell().drive(1, -strain_rate(s) * ref.l2);
+// Periodic cell: L_2 driven; walls: the top wall driven, the bottom one at
+// rest. sign +1: compression, -1: extension.
+void drive_axis2(System& sys, const StageSpec& s, const Reference& ref, double sign) {
+  sys.cell().drive(1, -sign * strain_rate(s) * ref.l2);
+}
+
+// Axis 1 of an SRC stage (LateralControl): sigma_1 = P, L_1 at rest, or L_1
+// driven at -gamma1 L_1^0 / tau.
+void control_lateral(System& sys, const StageSpec& s, const Reference& ref) {
+  switch (s.lateral) {
+    case LateralControl::stress: sys.cell().hold_stress(0, s.pressure); break;
+    case LateralControl::fixed: sys.cell().drive(0, 0.0); break;
+    case LateralControl::rate: sys.cell().drive(0, -s.gamma1 * std::sqrt(s.pressure) * ref.l1); break;
+  }
 }
 
 // Holds both sides at stresses: a stress-controlled side keeps its target, a
-// strain-controlled one is switched to stress control at its static stress.
+// strain-controlled one is switched to stress control at its static stress;
+// with lateral = fixed, axis 1 stays (or is put) at rest instead.
 // With walls the current stress of a side is that of its walls' forces.
-void hold_stresses(System& sys, StageProgress& pr, const Measurements& m) {
+void hold_stresses(System& sys, const StageSpec& s, StageProgress& pr, const Measurements& m) {
   Cell& c = sys.cell();
   const double now[2] = {c.walls ? m.sigma1_wall : m.sigma1, c.walls ? m.sigma2_wall : m.sigma2};
   for (int a = 0; a < 2; ++a) {
     pr.hold[a] = c.control_of(a) == AxisControl::stress ? c.target_of(a) : now[a];
+    if (a == 0 && s.lateral == LateralControl::fixed) {
+      pr.hold[a] = now[a];
+      c.drive(0, 0.0);
+      continue;
+    }
     c.hold_stress(a, pr.hold[a]);
   }
 }
@@ -226,13 +249,23 @@ void sic_targets(const System& sys, const StageSpec& s, const Reference& ref, do
 void set_sic_targets(System& sys, const StageSpec& s, const Reference& ref, double q) {
   double t[2];
   sic_targets(sys, s, ref, q, t);
-  sys.cell().hold_stress(0, t[0]);
+  if (s.lateral == LateralControl::fixed) {
+    sys.cell().drive(0, 0.0);
+  } else {
+    sys.cell().hold_stress(0, t[0]);
+  }
   sys.cell().hold_stress(1, t[1]);
 }
 
+// The staircase's q of the current state: (sigma_2 - sigma_1) / sigma_1 in the
+// chosen measure; with lateral = fixed, where sigma_1 is not controlled,
+// sigma_2 / P - 1 (the target's own definition).
 double measured_q(const Measurements& m, const StageSpec& s, const Reference& ref) {
-  if (s.stress_measure == StressMeasure::cauchy) return m.q;
-  const double n1 = m.sigma1 * m.l2 / ref.l2, n2 = m.sigma2 * m.l1 / ref.l1;
+  const bool nominal = s.stress_measure == StressMeasure::nominal;
+  const double n2 = nominal ? m.sigma2 * m.l1 / ref.l1 : m.sigma2;
+  if (s.lateral == LateralControl::fixed) return n2 / s.pressure - 1.0;
+  if (!nominal) return m.q;
+  const double n1 = m.sigma1 * m.l2 / ref.l2;
   return n2 / n1 - 1.0;
 }
 
@@ -443,23 +476,36 @@ class Runner {
       n = std::min(n, s_.record_every - pr_.state_steps % s_.record_every);
     }
     if (drive) {
-      double next = s_.eps2_max;
+      // The nearest of them ahead, in the stage's direction (sign).
+      const double sign = src_sign();
+      double ahead = sign * s_.eps2_max;
       if (pr_.next_snapshot < s_.snapshot_at.size()) {
-        next = std::min(next, s_.snapshot_at[pr_.next_snapshot]);
+        ahead = std::min(ahead, sign * in_order(s_.snapshot_at, pr_.next_snapshot));
       }
-      if (pr_.next_creep < s_.creep_at.size()) next = std::min(next, s_.creep_at[pr_.next_creep]);
+      if (pr_.next_creep < s_.creep_at.size()) {
+        ahead = std::min(ahead, sign * in_order(s_.creep_at, pr_.next_creep));
+      }
       const double per_step = strain_rate(s_) * sys_.dt();
-      const double half = 0.5 * (next - eps().eps2) / per_step;
+      const double half = 0.5 * (ahead - sign * eps().eps2) / per_step;
       if (half < static_cast<double>(n)) n = half > 1.0 ? static_cast<std::uint64_t>(half) : 1;
     }
     return std::max<std::uint64_t>(n, 1);
+  }
+
+  // SRC: +1 for compression (eps2_max at or above the stage's starting
+  // eps_2), -1 for extension; whether eps_2 has reached x that way; the k-th
+  // of a list of eps_2 values (increasing) in the order the stage meets them.
+  double src_sign() const { return s_.eps2_max >= pr_.eps_stage[1] ? 1.0 : -1.0; }
+  bool reached(double e2, double x) const { return src_sign() > 0.0 ? e2 >= x : e2 <= x; }
+  double in_order(const std::vector<double>& v, std::size_t k) const {
+    return src_sign() > 0.0 ? v[k] : v[v.size() - 1 - k];
   }
 
   double fraction() const {
     switch (s_.kind) {
       case StageKind::src: {
         const double e0 = pr_.eps_stage[1], span = s_.eps2_max - e0;
-        return span > 0.0 ? std::clamp((eps().eps2 - e0) / span, 0.0, 1.0) : 1.0;
+        return span != 0.0 ? std::clamp((eps().eps2 - e0) / span, 0.0, 1.0) : 1.0;
       }
       case StageKind::sic:
       case StageKind::static_method: {
@@ -503,7 +549,7 @@ class Runner {
 
 void Runner::start_episode() {
   const Measurements mm = m();
-  hold_stresses(sys_, pr_, mm);  // axis 2 switches from strain to stress control
+  hold_stresses(sys_, s_, pr_, mm);  // axis 2 switches from strain to stress control
   ++pr_.episode;
   pr_.in_state = true;
   pr_.state_steps = 0;
@@ -552,25 +598,26 @@ StageStatus Runner::src() {
   if (!pr_.started) {
     pr_.started = true;
     store_eps(pr_.eps_stage);
-    sys_.cell().hold_stress(0, s_.pressure);
-    drive_axis2(sys_, s_, ref_);
+    control_lateral(sys_, s_, ref_);
+    drive_axis2(sys_, s_, ref_, src_sign());
     obs_.series(m());
   }
   for (;;) {
     if (!pr_.in_state) {
       const double e2 = eps().eps2;
-      if (pr_.next_snapshot < s_.snapshot_at.size() && e2 >= s_.snapshot_at[pr_.next_snapshot]) {
+      if (pr_.next_snapshot < s_.snapshot_at.size() &&
+          reached(e2, in_order(s_.snapshot_at, pr_.next_snapshot))) {
         std::ostringstream label;
-        label << "eps2_" << s_.snapshot_at[pr_.next_snapshot];
+        label << "eps2_" << in_order(s_.snapshot_at, pr_.next_snapshot);
         obs_.snapshot(label.str());
         ++pr_.next_snapshot;
         continue;
       }
-      if (e2 >= s_.eps2_max) {
+      if (reached(e2, s_.eps2_max)) {
         finish();
         return StageStatus::done;
       }
-      if (pr_.next_creep < s_.creep_at.size() && e2 >= s_.creep_at[pr_.next_creep]) {
+      if (pr_.next_creep < s_.creep_at.size() && reached(e2, in_order(s_.creep_at, pr_.next_creep))) {
         start_episode();
       }
     }
@@ -585,12 +632,13 @@ StageStatus Runner::src() {
       const double e2 = eps().eps2;
       do {
         ++pr_.next_creep;
-      } while (pr_.next_creep < s_.creep_at.size() && s_.creep_at[pr_.next_creep] <= e2);
+      } while (pr_.next_creep < s_.creep_at.size() && reached(e2, in_order(s_.creep_at, pr_.next_creep)));
       if (!s_.resume_after_creep) {
         finish();
         return StageStatus::done;
       }
-      drive_axis2(sys_, s_, ref_);
+      control_lateral(sys_, s_, ref_);
+      drive_axis2(sys_, s_, ref_, src_sign());
     }
     if (obs_.stop_requested()) return StageStatus::interrupted;
   }
@@ -835,7 +883,7 @@ StageStatus Runner::perturb() {
   if (!pr_.started) {
     pr_.started = true;
     const Measurements mm = m();
-    hold_stresses(sys_, pr_, mm);
+    hold_stresses(sys_, s_, pr_, mm);
     store_eps(pr_.eps_stage);
     obs_.series(mm);
   }
@@ -922,7 +970,11 @@ StageStatus Runner::static_method() {
     pr_.started = true;
     pr_.q_start = pr_.q_target;
     // Start from the current state's stresses in equilibrium at q_start.
-    c.hold_stress(0, s_.pressure);
+    if (s_.lateral == LateralControl::fixed) {
+      c.drive(0, 0.0);
+    } else {
+      c.hold_stress(0, s_.pressure);
+    }
     c.hold_stress(1, s_.pressure * (1.0 + pr_.q_start));
     sys_.compute_forces();
     obs_.series(m());

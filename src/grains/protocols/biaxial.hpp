@@ -69,6 +69,18 @@ struct EnumNames<StateMethod> {
       {{StateMethod::dynamic, "dynamic"}, {StateMethod::hybrid, "hybrid"}}};
 };
 
+// How a stage controls axis 1 (lateral): stress, sigma_1 = P (src, sic,
+// static; creep and perturb hold the stress it has, as axis 2's); fixed,
+// L_1 at rest (oedometric tests); rate (src only), L_1 driven at
+// L_1' = -gamma1 L_1^0 / tau (a strain-controlled axis: gamma1 < 0
+// extends it, gamma1 = -gamma keeps the area to first order).
+enum class LateralControl { stress, fixed, rate };
+template <>
+struct EnumNames<LateralControl> {
+  static constexpr std::array<std::pair<LateralControl, std::string_view>, 3> values{
+      {{LateralControl::stress, "stress"}, {LateralControl::fixed, "fixed"}, {LateralControl::rate, "rate"}}};
+};
+
 struct Reference {
   double l1 = 1.0, l2 = 1.0;  // L_1^0, L_2^0
   bool operator==(const Reference&) const = default;
@@ -93,9 +105,14 @@ struct StageSpec {
   // equilibrium after this many steps stop the stage with a diagnosis.
   std::uint64_t max_steps_per_state = 10'000'000;
   EquilibriumTolerances tol;
+  LateralControl lateral = LateralControl::stress;  // axis 1 (all kinds; rate: src)
   // src
-  double gamma = 1e-3;                // d eps_2/dt in units of 1/tau, tau = sqrt(m/P)
+  double gamma = 1e-3;                // |d eps_2/dt| in units of 1/tau, tau = sqrt(m/P)
+  // The end of the stage: eps_2 grows to it (compression) or, below the
+  // stage's starting eps_2, decreases to it (extension: axis 2 unloaded at
+  // the same rate, creep_at and snapshot_at met from the largest down).
   double eps2_max = 0.03;
+  double gamma1 = 0.0;                // lateral = rate: d eps_1/dt in units of 1/tau
   std::vector<double> creep_at;       // eps_2 values where a creep episode starts
   bool resume_after_creep = true;
   std::vector<double> snapshot_at;    // eps_2 values of snapshots
@@ -144,6 +161,7 @@ struct StageSpec {
   static constexpr IntRange kEvery{1, 1'000'000'000};  // record_every, check_every
   static constexpr IntRange kMaxStepsPerState{1, 1'000'000'000'000};
   static constexpr RealRange kGamma = open_closed(0.0, 1.0);
+  static constexpr RealRange kGamma1 = closed(-1.0, 1.0);
   static constexpr RealRange kStrain = open(-1.0, 1.0);  // eps2_max, creep_at, snapshot_at
   static constexpr RealRange kDq = closed(-1.0, 1.0);    // and nonzero
   static constexpr RealRange kQ = open_closed(-1.0, 100.0);  // q_max, q_min

@@ -16,6 +16,8 @@ void PreparationParams::validate() const {
   check_range(kPressure, pressure, "preparation.pressure");
   check_range(kMu, mu_prep, "preparation.mu");
   check_range(kMu, mu_test, "contact.mu");
+  check_range(kZeta, zeta_prep, "preparation.zeta");
+  check_range(kZeta, zeta_test, "contact.zeta");
   tol.validate("preparation");
   check_range(kMaxSteps, max_steps, "preparation.max_steps");
   check_range(kEvery, check_every, "preparation.check_every");
@@ -90,6 +92,13 @@ void check_stable(const System& sys) {
   throw SimulationError(s.str());
 }
 
+namespace {
+// Only where it changes: a run whose zeta_prep is the test's keeps its bits.
+void set_damping(System& sys, double zeta) {
+  if (sys.contact().zeta != zeta) sys.set_zeta(zeta);
+}
+}  // namespace
+
 PreparationResult prepare_isotropic(System& sys, const PreparationParams& params,
                                     const RecordObserver& on_record) {
   PreparationProgress progress;
@@ -104,8 +113,9 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
     Cell& cell = sys.cell();
     for (int a = 0; a < 2; ++a) cell.hold_stress(a, params.pressure);  // cell sides or walls
     sys.set_mu(params.mu_prep);
+    set_damping(sys, params.zeta_prep);
     sys.compute_forces();
-    pr.test_mu = params.mu_test == params.mu_prep;
+    pr.test_mu = params.mu_test == params.mu_prep && params.zeta_test == params.zeta_prep;
     pr.steps = 0;
     pr.started = true;
     if (on_record) on_record(measure(sys, params.pressure), false);
@@ -130,8 +140,10 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
         res.equilibrium = true;
         break;
       }
-      // The cone widens (or narrows): equilibrium holds again unless mu < mu_prep.
+      // The cone widens (or narrows): equilibrium holds again unless mu <
+      // mu_prep (the damping does not act at rest).
       sys.set_mu(params.mu_test);
+      set_damping(sys, params.zeta_test);
       sys.compute_forces();
       pr.test_mu = true;
       if (is_equilibrium(measure(sys, params.pressure), params.tol)) {
@@ -148,6 +160,7 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
   res.steps = pr.steps;
   if (!pr.test_mu) {
     sys.set_mu(params.mu_test);
+    set_damping(sys, params.zeta_test);
     sys.compute_forces();
     pr.test_mu = true;
   }

@@ -1,8 +1,8 @@
 // Isotropic compression of a granular gas under a constant pressure (docs/model.md §7a).
 //
 // Both sides of the cell are stress controlled at sigma^ext = P; the friction
-// coefficient is mu_prep until the equilibrium criterion (docs/model.md §7e) holds, then
-// the test value mu replaces it. If mu < mu_prep some contacts leave the Coulomb
+// coefficient is mu_prep and the damping zeta_prep until the equilibrium
+// criterion (docs/model.md §7e) holds, then the test values mu and zeta replace them. If mu < mu_prep some contacts leave the Coulomb
 // cone, so the compression goes on with mu until equilibrium holds again.
 #pragma once
 #include <cstdint>
@@ -21,12 +21,17 @@ struct PreparationParams {
   double pressure = 1.0;   // P
   double mu_prep = 0.15;   // friction during the compression
   double mu_test = ContactParams{}.mu;  // friction set at the end: the study's contact.mu
+  // Normal damping during the compression, and the one set with mu_test (the
+  // study's contact.zeta).
+  double zeta_prep = ContactParams{}.zeta;
+  double zeta_test = ContactParams{}.zeta;
   EquilibriumTolerances tol;
   std::uint64_t max_steps = 20'000'000;
   std::uint64_t check_every = 200;   // steps between equilibrium checks
   std::uint64_t record_every = 2000; // steps between recorded measurements
   static constexpr RealRange kPressure = open_closed(0.0, 1e6);
   static constexpr RealRange kMu = ContactParams::kMu;  // mu_prep and mu_test
+  static constexpr RealRange kZeta = ContactParams::kZeta;  // zeta_prep and zeta_test
   static constexpr IntRange kMaxSteps{1, 1'000'000'000'000};
   static constexpr IntRange kEvery{1, 1'000'000'000};  // check_every, record_every
   void validate() const;
@@ -45,7 +50,7 @@ struct PreparationResult {
 struct PreparationProgress {
   bool started = false;     // controls and mu_prep set, first record made
   std::uint64_t steps = 0;  // steps made
-  bool test_mu = false;     // mu_test in force (after the first equilibrium)
+  bool test_mu = false;     // mu_test and zeta_test in force (after the first equilibrium)
   bool operator==(const PreparationProgress&) const = default;
 };
 
