@@ -100,7 +100,10 @@ class Runner final : public StageObserver {
   int resume();
 
   // StageObserver
-  void series(const Measurements& m) override { tables_.series(stage_number(), m, run_.ref); }
+  void series(const Measurements& m) override {
+    tables_.series(stage_number(), m, run_.ref);
+    if (study_.stages[run_.stage].kind == StageKind::shear) tables_.shear(stage_number(), m, run_.ref);
+  }
   void state(const Measurements& m, std::uint64_t steps, double q_target, const StrainTypes& types,
              bool static_failed) override {
     ++run_.states_written;
@@ -190,6 +193,10 @@ void Runner::progress(double fraction, const Measurements& m) {
   std::string what = kind == StageKind::sic || kind == StageKind::perturb || kind == StageKind::static_method
                          ? fmt::format("q {:.4f}", m.q)
                          : fmt::format("eps2 {:.5f}", e.eps2);
+  if (kind == StageKind::shear) {
+    what = fmt::format("gamma {:.4f}  mu_eff {:.3f}  I {:.1e}", shear_strain(m, run_.ref),
+                       m.sigma2 != 0.0 ? -m.sigma12 / m.sigma2 : kNaN, m.inertial);
+  }
   if (kind == StageKind::creep || run_.progress.in_state) what += fmt::format("  fmax {:.1e}", m.fmax);
   const double eta = fraction > 0.0 && fraction < 1.0 ? sec * (1.0 - fraction) / fraction : kNaN;
   log_.progress(fmt::format("stage {}/{} {:<7} {:5.1f}%  {}  {:.3g} p-steps/s  ETA {}", stage_number(),
@@ -365,7 +372,8 @@ int Runner::stages() {
     const StageSpec spec = io::stage_spec(study_, run_.stage);
     const std::string name = fmt::format("stage.{}", stage_number());
     if (!run_.have_ref) {
-      run_.ref = {sys_->cell().box(0), sys_->cell().box(1)};
+      run_.ref = {sys_->cell().box(0), sys_->cell().box(1),
+                  sys_->cell().tilt + sys_->cell().tilt_remapped};
       run_.have_ref = true;
     }
     if (!run_.progress.started) say(fmt::format("stage {}: {}", stage_number(), to_string(spec.kind)));

@@ -52,6 +52,11 @@ const std::vector<std::string> kCreepColumns = {"deps1_I", "deps2_I", "depsv_I",
 const std::vector<std::string> kRestartColumns = {"q_target", "status_iterations", "static_sliding",
                                                   "opened", "closed", "held", "relax_deps2", "bridged"};
 
+// Of shear.csv (the rows of shear stages, as series.csv's): the shear strain,
+// the effective friction -sigma_12 / sigma_22 (positive for a positive
+// shear), the inertial number, the shear displacement T and the shear rate.
+const std::vector<std::string> kShearColumns = {"gamma", "mu_eff", "inertial", "tilt", "shear_rate"};
+
 // A verdict (-1: none yet) as a table value.
 double verdict(int v) { return v < 0 ? std::numeric_limits<double>::quiet_NaN() : v; }
 std::vector<double> response_values(const ResponseType& t) {
@@ -70,11 +75,12 @@ RunTables::RunTables(fs::path out, bool walls, const std::vector<StageSpec>& sta
     creep_ = creep_ || s.kind == StageKind::creep || (s.kind == StageKind::src && !s.creep_at.empty());
     perturb_ = perturb_ || s.kind == StageKind::perturb;
     restarts_ = restarts_ || (s.kind == StageKind::sic && s.static_restarts);
+    shear_ = shear_ || s.kind == StageKind::shear;
   }
 }
 
 std::vector<std::optional<io::CsvWriter>*> RunTables::all() {
-  return {&series_, &states_, &creep_table_, &perturb_table_, &restarts_table_, &prep_};
+  return {&series_, &states_, &creep_table_, &perturb_table_, &restarts_table_, &shear_table_, &prep_};
 }
 
 void RunTables::open_preparation(std::optional<std::uint64_t> bytes) {
@@ -113,6 +119,12 @@ void RunTables::open_stages(const std::map<std::string, std::uint64_t>* bytes) {
          stage_columns(walls_, {"stage", "restart", "from_state"}, kRestartColumns));
   }
   if (perturb_) open(perturb_table_, "perturb.csv", stage_columns(walls_, {"stage", "repeat"}, kPerturbColumns));
+  if (shear_) open(shear_table_, "shear.csv", stage_columns(walls_, {"stage"}, kShearColumns));
+}
+
+void RunTables::shear(std::size_t stage, const Measurements& m, const Reference& ref) {
+  const double mu = m.sigma2 != 0.0 ? -m.sigma12 / m.sigma2 : std::numeric_limits<double>::quiet_NaN();
+  shear_table_->row(stage_row(walls_, {d(stage)}, m, ref, {shear_strain(m, ref), mu, m.inertial, m.tilt, m.shear_rate}));
 }
 
 void RunTables::series(std::size_t stage, const Measurements& m, const Reference& ref) {

@@ -55,6 +55,8 @@ class RunTables {
   void restart_state(std::size_t stage, const Measurements& m, const Reference& ref,
                      std::uint64_t restart, std::uint64_t from_state, double q_target,
                      const StaticStateInfo& info);
+  // shear.csv (shear stages): a series row with the shear measures.
+  void shear(std::size_t stage, const Measurements& m, const Reference& ref);
 
   std::map<std::string, std::uint64_t> bytes();  // of every open table
   void suspend();  // all open tables stay ".partial", for a resume or a failure
@@ -66,8 +68,9 @@ class RunTables {
 
   std::filesystem::path out_;
   bool walls_;
-  bool creep_ = false, perturb_ = false, restarts_ = false;
-  std::optional<io::CsvWriter> prep_, series_, states_, creep_table_, perturb_table_, restarts_table_;
+  bool creep_ = false, perturb_ = false, restarts_ = false, shear_ = false;
+  std::optional<io::CsvWriter> prep_, series_, states_, creep_table_, perturb_table_, restarts_table_,
+      shear_table_;
 };
 
 class RunLog {

@@ -6,12 +6,17 @@ kind is unknown) this writes DIR/stage<k>_<kind>.png: a top panel of the
 deviator ratio q = (sigma2 - sigma1)/sigma1 against eps_2 and a bottom panel of
 the volumetric strain eps_v against eps_2 (soil-mechanics signs, compression
 positive, plotted as recorded). The series is drawn as a line and the
-equilibrium states as markers.
+equilibrium states as markers. For every shear stage (kind "shear") it
+writes DIR/stage<k>_shear.png from shear.csv: the effective friction
+mu_eff = -sigma12/sigma2 (top) and the solid fraction phi (bottom) against
+the shear strain gamma, with the mean inertial number in the title.
 
 Inputs, all in the run directory DIR:
   series.csv    time series, columns include stage, eps2, epsv, q (required;
                 series.csv.partial is read when series.csv is missing)
   states.csv    equilibrium states, same columns (optional; or .partial)
+  shear.csv     rows of the shear stages: stage, gamma, mu_eff, phi,
+                inertial (needed for a shear stage; or .partial)
   summary.json  optional; "stages": [{"index": k, "kind": ...}], "n", "kappa"
 
 Usage: plot_stage.py DIR [--dpi N] [--stage K]
@@ -178,6 +183,39 @@ def plot_stage(path, stage, kind, series, states, suffix, dpi):
     return True
 
 
+def plot_shear(path, stage, shear, suffix, dpi):
+    """Draw shear stage `stage` of shear.csv into path; False if nothing to draw."""
+    if shear is None or any(c not in shear for c in ("stage", "gamma", "mu_eff", "phi", "inertial")):
+        return False
+    keep = shear["stage"] == stage
+    gamma, mu, phi, inertial = (shear[c][keep] for c in ("gamma", "mu_eff", "phi", "inertial"))
+    if not finite(gamma, mu)[0].size:
+        return False
+    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 6.4))
+    top.plot(*finite(gamma, mu), "-", color="C0", lw=1.0)
+    top.set_ylabel("μ_eff = −σ₁₂/σ₂₂")
+    top.axhline(0.0, color="0.6", lw=0.6)
+    bottom.plot(*finite(gamma, phi), "-", color="C2", lw=1.0)
+    bottom.set_ylabel("Φ")
+    bottom.set_xlabel("γ (shear strain)")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+    i = inertial[np.isfinite(inertial)]
+    title = f"stage {stage}: shear, I ≈ {np.mean(i):.2g}" if i.size else f"stage {stage}: shear"
+    top.set_title(f"{title}, {suffix}" if suffix else title)
+    fig.tight_layout()
+    tmp = os.path.join(os.path.dirname(path),
+                       f"{os.path.basename(path)[:-4]}.tmp-{os.getpid()}.png")
+    try:
+        fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return True
+
+
 def main(argv=None):
     """Parse the command line, plot the stages, return the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -197,9 +235,11 @@ def main(argv=None):
               "nor series.csv.partial exists", file=sys.stderr)
         return 2
     states_path = find_csv(args.dir, "states.csv")
+    shear_path = find_csv(args.dir, "shear.csv")
     try:
         series = read_csv(series_path)
         states = read_csv(states_path) if states_path else None
+        shear = read_csv(shear_path) if shear_path else None
     except (OSError, InputError) as err:
         print(f"plot_stage: {err}", file=sys.stderr)
         return 1
@@ -216,6 +256,15 @@ def main(argv=None):
     written = 0
     for stage in sorted(stages):
         kind = (kinds or {}).get(stage, "stage")
+        if kind == "shear":
+            path = os.path.join(args.dir, f"stage{stage}_shear.png")
+            if plot_shear(path, stage, shear, suffix, args.dpi):
+                print(path)
+                written += 1
+            else:
+                print(f"plot_stage: shear stage {stage} has no rows in shear.csv, skipped",
+                      file=sys.stderr)
+            continue
         if kind != "stage" and kind not in BIAXIAL:
             continue
         path = os.path.join(args.dir, f"stage{stage}_{kind}.png")

@@ -34,6 +34,7 @@ grains_test(physics_tests
   physics/test_objectivity.cpp
   physics/test_momentum.cpp
   physics/test_periodic.cpp
+  physics/test_shear.cpp
   physics/test_stress.cpp
   physics/test_domains.cpp
   physics/test_walls.cpp

@@ -17,8 +17,8 @@ namespace grains {
 ContactData contact_data(const System& sys) {
   const Grains& g = sys.grains();
   const PairList& pl = sys.pairs();
-  const Cell& cell = sys.cell();
-  const double d0 = cell.velocity[0] / cell.length[0], d1 = cell.velocity[1] / cell.length[1];
+  const System::Gradient grad = sys.velocity_gradient();
+  const double d0 = grad.xx, d1 = grad.yy, d01 = grad.xy;
   ContactData cd;
   for (std::uint32_t i = 0; i < g.size(); ++i) {
     for (std::size_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
@@ -29,7 +29,7 @@ ContactData contact_data(const System& sys) {
       if (d2 >= rs * rs) continue;
       const double d = std::sqrt(d2);
       const Vec2 n = (1.0 / d) * r;
-      const Vec2 dv{g.ux[j] - g.ux[i] + d0 * r.x, g.uy[j] - g.uy[i] + d1 * r.y};
+      const Vec2 dv{g.ux[j] - g.ux[i] + d0 * r.x + d01 * r.y, g.uy[j] - g.uy[i] + d1 * r.y};
       cd.i.push_back(i);
       cd.j.push_back(j);
       cd.h.push_back(rs - d);
@@ -200,6 +200,15 @@ Measurements measure(const System& sys, double pressure) {
   m.sigma1 = s_xx / area;
   m.sigma2 = s_yy / area;
   m.sigma12 = s_xy / area;
+  {
+    double dsum = 0.0;
+    for (std::size_t k = 0; k < n; ++k) dsum += 2.0 * g.radius[k];
+    const double d_mean = n ? dsum / static_cast<double>(n) : 0.0;
+    const double gxy = sys.velocity_gradient().xy;
+    m.tilt = cell.tilt + cell.tilt_remapped;
+    m.shear_rate = gxy / std::sqrt(pressure);  // in 1/tau, tau = sqrt(m / P)
+    m.inertial = m.sigma2 > 0.0 ? std::abs(gxy) * d_mean * std::sqrt(4.0 / std::numbers::pi / m.sigma2) : 0.0;
+  }
   m.q = m.sigma1 != 0.0 ? (m.sigma2 - m.sigma1) / m.sigma1 : 0.0;
   m.p = 0.5 * (m.sigma1 + m.sigma2);
   m.sigma1_dyn = d_xx / area;
@@ -262,6 +271,12 @@ Measurements measure(const System& sys, double pressure) {
                                      : std::abs(sig[a]) / pressure;
     m.stress_error = std::max(m.stress_error, err);
     m.cell_rate = std::max(m.cell_rate, std::abs(cell.velocity[a]) / cell.length[a] * rate_unit);
+  }
+  // A stress-controlled tilt: sigma_12 on its target relative to P (the
+  // target is usually 0), the shear rate G_xy at rest.
+  if (cell.tilt_control == AxisControl::stress) {
+    m.stress_error = std::max(m.stress_error, std::abs(m.sigma12 - cell.target_shear) / pressure);
+    m.cell_rate = std::max(m.cell_rate, std::abs(sys.velocity_gradient().xy) * rate_unit);
   }
   return m;
 }

@@ -24,6 +24,13 @@ struct Measurements {
   double phi = 0.0;                         // solid fraction
   double sigma1 = 0.0, sigma2 = 0.0;        // static sigma_11, sigma_22
   double sigma12 = 0.0;                     // static shear component
+  // The sheared cell (docs/model.md §5a): its shear displacement (tilt plus
+  // the tilt given up by remaps), the affine shear rate G_xy (1/tau) and the
+  // inertial number I = |G_xy| d_mean sqrt(rho / sigma_22) (rho = 4/pi,
+  // the 2D density of the grains in units of m / a^2; 0 where sigma_22 <= 0).
+  double tilt = 0.0;
+  double shear_rate = 0.0;
+  double inertial = 0.0;
   double q = 0.0;                           // (sigma2 - sigma1) / sigma1
   double p = 0.0;                           // (sigma1 + sigma2) / 2
   double sigma1_dyn = 0.0, sigma2_dyn = 0.0, p_dyn = 0.0;

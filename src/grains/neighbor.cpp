@@ -63,8 +63,10 @@ void System::check_list_against_brute_force() const {
   for (std::uint32_t i = 0; i < n; ++i) {
     for (std::uint32_t j = i + 1; j < n; ++j) {
       double dx = g_.sx[j] - g_.sx[i], dy = g_.sy[j] - g_.sy[i];
-      dx = cell_.length[0] * (dx - std::round(dx));
-      dy = cell_.length[1] * (dy - std::round(dy));
+      dy -= std::round(dy);
+      dx = cell_.length[0] * dx + cell_.tilt * dy;  // the nearest image (|T| <= L_1 / 2)
+      dx -= cell_.length[0] * std::round(dx / cell_.length[0]);
+      dy = cell_.length[1] * dy;
       const double c = g_.radius[i] + g_.radius[j] + integ_.skin;
       if (dx * dx + dy * dy >= c * c) continue;
       ++expected;
@@ -99,11 +101,16 @@ void System::rebuild_neighbors() {
     if (g_.sy[k] >= 1.0) g_.sy[k] = 0.0;
   }
 
-  const double l0 = cell_.length[0], l1 = cell_.length[1];
+  const double l0 = cell_.length[0], l1 = cell_.length[1], tilt = cell_.tilt;
   const double skin = integ_.skin;
   const double cut = 2.0 * rmax_ + skin;
-  if (l0 < 2.0 * cut || l1 < 2.0 * cut) flags_ |= kFlagCellTooSmall;
-  int nbx = static_cast<int>(l0 / cut), nby = static_cast<int>(l1 / cut);
+  // Bins in fractional coordinates: a bin's width across the lines of
+  // constant s_x (parallel to a_2 = (T, L_2)) is L_1 L_2 / |a_2| / nbx, across
+  // those of constant s_y L_2 / nby; each at least the cutoff, so that every
+  // pair within it lies in neighbouring bins (L_1 for the rectangle).
+  const double w0 = tilt == 0.0 ? l0 : l0 * l1 / std::hypot(tilt, l1);
+  if (w0 < 2.0 * cut || l1 < 2.0 * cut) flags_ |= kFlagCellTooSmall;
+  int nbx = static_cast<int>(w0 / cut), nby = static_cast<int>(l1 / cut);
   // A dilute gas needs no more bins than a few per grain.
   while (static_cast<std::size_t>(nbx) * nby > 4 * n + 64) {
     nbx = std::max(3, nbx / 2);
@@ -152,7 +159,8 @@ void System::rebuild_neighbors() {
     row.clear();
     const double sxi = g_.sx[i], syi = g_.sy[i], ri = g_.radius[i];
     auto consider = [&](std::uint32_t j, std::int8_t shx, std::int8_t shy) {
-      const double rx = l0 * (g_.sx[j] + shx - sxi), ry = l1 * (g_.sy[j] + shy - syi);
+      const double dsy = g_.sy[j] + shy - syi;
+      const double rx = l0 * (g_.sx[j] + shx - sxi) + tilt * dsy, ry = l1 * dsy;
       const double c = ri + g_.radius[j] + skin;
       if (rx * rx + ry * ry < c * c) row.push_back({j, shx, shy});
     };
@@ -179,9 +187,11 @@ void System::rebuild_neighbors() {
                 [](const Candidate& a, const Candidate& b) { return a.j < b.j; });
     } else {
       for (std::uint32_t j = i + 1; j < n; ++j) {
-        const double dx = g_.sx[j] - sxi, dy = g_.sy[j] - syi;
-        const std::int8_t shx = dx > 0.5 ? -1 : (dx < -0.5 ? 1 : 0);
+        const double dy = g_.sy[j] - syi;
         const std::int8_t shy = dy > 0.5 ? -1 : (dy < -0.5 ? 1 : 0);
+        // The nearest image along x of that row (s_x shifted by the tilt's share).
+        const double dx = g_.sx[j] - sxi + tilt * (dy + shy) / l0;
+        const std::int8_t shx = dx > 0.5 ? -1 : (dx < -0.5 ? 1 : 0);
         consider(j, shx, shy);
       }
     }
@@ -219,6 +229,7 @@ void System::rebuild_neighbors() {
   derive_pair_data();
   build_length_[0] = l0;
   build_length_[1] = l1;
+  build_tilt_ = tilt;
   max_disp_ = 0.0;
   drift_bound_[0] = drift_bound_[1] = 0.0;
   force_rebuild_ = false;

@@ -25,6 +25,7 @@ void IntegrationParams::validate() const {
   check_range(kSortEvery, sort_every, "integration.sort_every");
   check_range(kMaxOverlap, max_overlap, "integration.max_overlap");
   check_range(kDomainGrains, domain_grains, "integration.domain_grains");
+  check_range(kRemapTilt, remap_tilt, "cell.remap_tilt");
   check_range(kWallMassFactor, wall_mass_factor, "cell.wall_mass_factor");
   check_range(kCellMassFactor, cell_mass_factor, "cell.mass_factor");
 }

@@ -57,6 +57,12 @@ struct IntegrationParams {
   // 16 of them to 5600 grains, enough to balance two uneven cores (it was 512
   // before 2026-12-13: the same physics, other bits for n >= 1024).
   int domain_grains = 256;
+  // A sheared periodic cell is remapped (its tilt T moved by L_1 towards 0,
+  // System::remap) whenever |T| exceeds this fraction of L_1 (0.5: the least
+  // sheared cell of the lattice; up to 1, fewer remaps of a cell whose
+  // neighbour bins then narrow, as LAMMPS's box flips allow).
+  double remap_tilt = 0.5;
+  static constexpr RealRange kRemapTilt = closed(0.5, 1.0);
   // Domain boundaries fall on row blocks of System::kRowBlock = 64 grains.
   static constexpr int kMinDomainGrains = 64;
   static constexpr RealRange kDt = closed(0.0, 1e3);  // 0: from dt_factor; at most T_c (System)

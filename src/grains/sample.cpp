@@ -30,6 +30,11 @@ void SampleState::validate() const {
   require(n >= 2, "sample.n", n, ">= 2");
   require(std::isfinite(lx) && lx > 0.0, "sample.lx", lx, "> 0");
   require(std::isfinite(ly) && ly > 0.0, "sample.ly", ly, "> 0");
+  require(std::isfinite(tilt) && std::abs(tilt) <= lx, "sample.tilt", tilt,
+          "in [-L_1, L_1] = [" + format_value(-lx) + ", " + format_value(lx) + "]");
+  require(std::isfinite(vtilt), "sample.vtilt", vtilt, "finite");
+  require(!walls || (tilt == 0.0 && vtilt == 0.0), "sample.tilt", tilt,
+          "0 between walls (a walled box is rectangular)");
   auto same = [n](std::size_t m) { return m == n; };
   if (!same(x.size()) || !same(y.size()) || !same(vx.size()) || !same(vy.size()) ||
       !same(omega.size()) || !same(theta.size())) {
@@ -50,8 +55,14 @@ void SampleState::validate() const {
       return std::string("sample.") + name + "[" + std::to_string(k) + "]" + part;
     };
     if (!(std::isfinite(radius[k]) && radius[k] > 0.0)) require(false, key("radius", ""), radius[k], "> 0");
-    if (!(x[k] >= 0.0 && x[k] < lx)) {
-      require(false, key("position", ".x"), x[k], "in [0, L_1) = [0, " + format_value(lx) + ")");
+    // (the sheared cell's row at height y starts at T y / L_2)
+    const double x0 = tilt * (y[k] / ly);
+    if (!(x[k] - x0 >= 0.0 && x[k] - x0 < lx)) {
+      require(false, key("position", ".x"), x[k],
+              tilt == 0.0 ? "in [0, L_1) = [0, " + format_value(lx) + ")"
+                          : "in [T y / L_2, T y / L_2 + L_1) = [" + format_value(x0) + ", " +
+                                format_value(x0 + lx) + ") (a sheared cell of tilt T = " +
+                                format_value(tilt) + ")");
     }
     if (!(y[k] >= 0.0 && y[k] < ly)) {
       require(false, key("position", ".y"), y[k], "in [0, L_2) = [0, " + format_value(ly) + ")");

@@ -1,6 +1,8 @@
 // A sample as plain data, in the input order of the grains (stable ids):
 // what files hold and what a System is built from and exported to.
-// Positions are Cartesian in [0, L); velocities are the fluctuating part u.
+// Positions are Cartesian, in the cell: r = h s with 0 <= s < 1, h = [[L_1,
+// T], [0, L_2]] (T the tilt; for the rectangle, [0, L) x [0, L)); velocities
+// are the fluctuating part u.
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -13,6 +15,7 @@ namespace grains {
 struct SampleState {
   double lx = 0.0, ly = 0.0;          // cell sides L_1, L_2
   double vlx = 0.0, vly = 0.0;        // dL/dt
+  double tilt = 0.0, vtilt = 0.0;     // the cell's tilt T (|T| <= L_1) and dT/dt
   std::vector<double> x, y, radius;
   std::vector<double> vx, vy, omega, theta;
   // Contacts with history (i < j, indices in this order), ft along t = perp(n).

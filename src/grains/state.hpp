@@ -1,9 +1,11 @@
 // State of the grains and of the periodic cell, structure-of-arrays.
 //
-// Positions are fractional coordinates s in the rectangular cell of sides
-// L = (L_1, L_2): r = (L_1 s_x, L_2 s_y). Velocities are the fluctuating part u
-// of docs/model.md §5a: v = u + D r, D = diag(Ldot_1/L_1, Ldot_2/L_2), so that
-// ds/dt = u / L and the cell deformation carries the grains affinely.
+// Positions are fractional coordinates s in the periodic cell of side
+// vectors a_1 = (L_1, 0) and a_2 = (T, L_2) (T the tilt, 0 for the
+// rectangle): r = h s, h = [[L_1, T], [0, L_2]], r = (L_1 s_x + T s_y, L_2 s_y).
+// Velocities are the fluctuating part u of docs/model.md §5a: v = u + G r,
+// G = h' h^-1 (upper triangular: L_1'/L_1, (T' - T L_1'/L_1)/L_2, L_2'/L_2),
+// so that ds/dt = h^-1 u and the cell deformation carries the grains affinely.
 // Between neighbour-list rebuilds s is not wrapped (pair image shifts stay
 // valid); at each rebuild it is wrapped into [0, 1).
 #pragma once
@@ -112,7 +114,11 @@ struct Wall {
   double force = 0.0;         // normal force of the grains on it (elastic + viscous), pushing outward
 };
 
-// Rectangular periodic cell; axis 0 = "1" (lateral), axis 1 = "2" (axial).
+// Periodic cell; axis 0 = "1" (lateral), axis 1 = "2" (axial). The sides
+// L_1, L_2 and the tilt T (the x offset of the image above: the shear
+// degree of freedom; 0 for a rectangle), each strain controlled (moving at
+// its velocity) or stress controlled: M_cell L_a'' = (sigma_aa -
+// sigma_aa^ext) A / L_a, M_cell T'' = (sigma_12 - sigma_12^ext) A / L_2.
 struct Cell {
   double length[2] = {1.0, 1.0};
   double velocity[2] = {0.0, 0.0};      // dL/dt (half step inside a step)
@@ -120,6 +126,19 @@ struct Cell {
   AxisControl control[2] = {AxisControl::strain, AxisControl::strain};
   double target_stress[2] = {0.0, 0.0};  // sigma^ext of a stress-controlled side
   double mass = 1.0;                     // M_cell
+  double tilt = 0.0;               // T, kept within +-remap_tilt L_1 by remaps (System::remap)
+  double tilt_velocity = 0.0;      // dT/dt (half step inside a step)
+  double tilt_acceleration = 0.0;  // d2T/dt2 when stress controlled
+  AxisControl tilt_control = AxisControl::strain;
+  double target_shear = 0.0;       // sigma_12^ext of a stress-controlled tilt
+  // The tilt given up by remaps (each one adds or takes L_1 at its time):
+  // tilt + tilt_remapped is the cell's shear displacement, continuous.
+  double tilt_remapped = 0.0;
+  // Whether the cell is (or is becoming) sheared: the step then takes the
+  // tilt's terms (without them, the same bits as with a zero tilt).
+  bool sheared() const {
+    return tilt != 0.0 || tilt_velocity != 0.0 || tilt_acceleration != 0.0;
+  }
   // Boundary: periodic (the cell deforms), or walls: the cell is then a fixed
   // container (strain controlled at rest, larger than the box by a margin, so
   // that no pair ever sees a periodic image) and the four walls bound the grains.

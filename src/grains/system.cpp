@@ -66,8 +66,9 @@ System::System(const SampleState& sample, const ContactParams& contact,
   g_.resize(n);
   double total_mass = 0.0, min_mass = 1e300;
   for (std::size_t k = 0; k < n; ++k) {
-    g_.sx[k] = sample.x[k] / sample.lx;
+    // s = h^-1 r (a zero tilt takes +-0 from x: the rectangle's bits)
     g_.sy[k] = sample.y[k] / sample.ly;
+    g_.sx[k] = (sample.x[k] - sample.tilt * g_.sy[k]) / sample.lx;
     g_.ux[k] = sample.vx[k];
     g_.uy[k] = sample.vy[k];
     g_.vpx[k] = sample.vx[k];
@@ -85,6 +86,8 @@ System::System(const SampleState& sample, const ContactParams& contact,
   cell_.length[1] = sample.ly;
   cell_.velocity[0] = sample.vlx;
   cell_.velocity[1] = sample.vly;
+  cell_.tilt = sample.tilt;
+  cell_.tilt_velocity = sample.vtilt;
   cell_.mass = integ_.cell_mass_factor * total_mass;
   if (sample.walls) {
     // The container stays put; the walls (same mass rule as the cell's sides) move.
@@ -165,6 +168,9 @@ System::System(const EngineState& st, const ContactParams& contact,
     vpred_cell_[a] = st.vpred_cell[a];
     mid_length_[a] = st.mid_length[a];
   }
+  build_tilt_ = st.build_tilt;
+  vpred_tilt_ = st.vpred_tilt;
+  mid_tilt_ = st.mid_tilt;
   stress_ = st.stress;
   contact_stress_ = st.contact_stress;
   if (pairs_.start.size() != n + 1 || pairs_.i.size() != pairs_.j.size() ||
@@ -203,6 +209,9 @@ EngineState System::save() const {
     st.vpred_cell[a] = vpred_cell_[a];
     st.mid_length[a] = mid_length_[a];
   }
+  st.build_tilt = build_tilt_;
+  st.vpred_tilt = vpred_tilt_;
+  st.mid_tilt = mid_tilt_;
   st.stress = stress_;
   st.contact_stress = contact_stress_;
   return st;
@@ -252,14 +261,18 @@ SampleState System::export_state() const {
     s.wall_position[w] = cell_.walls ? cell_.wall[w].position : 0.0;
     s.wall_velocity[w] = cell_.walls ? cell_.wall[w].velocity : 0.0;
   }
+  s.tilt = cell_.tilt;
+  s.vtilt = cell_.tilt_velocity;
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t o = g_.id[k];
     const double fx = g_.sx[k] - std::floor(g_.sx[k]);
     const double fy = g_.sy[k] - std::floor(g_.sy[k]);
     // L s may round up to L for s just below 1: that is the image at 0.
     const double x = s.lx * fx, y = s.ly * fy;
-    s.x[o] = x < s.lx ? x : 0.0;
-    s.y[o] = y < s.ly ? y : 0.0;
+    const double yy = y < s.ly ? y : 0.0;
+    // (r = h s: the tilt's row offset, +-0 for the rectangle)
+    s.x[o] = (x < s.lx ? x : 0.0) + s.tilt * (yy / s.ly);
+    s.y[o] = yy;
     s.radius[o] = g_.radius[k];
     s.vx[o] = g_.ux[k];
     s.vy[o] = g_.uy[k];
@@ -333,9 +346,11 @@ long System::next_domain(Phase phase, std::size_t t) {
 }
 
 void System::compute_forces() {
+  if (std::abs(cell_.tilt) > integ_.remap_tilt * cell_.length[0]) remap();
   if (force_rebuild_ || needs_rebuild()) rebuild_neighbors();
   reset_claims();
   for (int a = 0; a < 2; ++a) vpred_cell_[a] = cell_.velocity[a];
+  vpred_tilt_ = cell_.tilt_velocity;
   for (Wall& w : cell_.wall) w.vpred = w.velocity;
   g_.vpx = g_.ux;  // full-step velocities are the current ones
   g_.vpy = g_.uy;
@@ -407,8 +422,33 @@ void System::open_step() {
   g_.fy_prev2.swap(g_.fy_prev);
   g_.fx.swap(g_.fx_prev);
   g_.fy.swap(g_.fy_prev);
+  if (std::abs(cell_.tilt) > integ_.remap_tilt * cell_.length[0]) remap();
   kick_drift_cell();
   reset_claims();
+}
+
+System::Gradient System::velocity_gradient() const {
+  Gradient d;
+  d.xx = cell_.velocity[0] / cell_.length[0];
+  d.yy = cell_.velocity[1] / cell_.length[1];
+  d.xy = (cell_.tilt_velocity - cell_.tilt * d.xx) / cell_.length[1];
+  return d;
+}
+
+bool System::remap() {
+  if (cell_.walls) return false;
+  bool moved = false;
+  while (std::abs(cell_.tilt) > integ_.remap_tilt * cell_.length[0]) {
+    // a_2 -> a_2 - sign a_1: T -> T - sign L_1, and s_x -> s_x + sign s_y
+    // keeps every r = (L_1 s_x + T s_y, L_2 s_y).
+    const double sign = cell_.tilt > 0.0 ? 1.0 : -1.0;
+    cell_.tilt -= sign * cell_.length[0];
+    cell_.tilt_remapped += sign * cell_.length[0];
+    for (std::size_t k = 0; k < g_.size(); ++k) g_.sx[k] += sign * g_.sy[k];
+    moved = true;
+  }
+  if (moved) force_rebuild_ = true;  // the images' shifts are those of the old sides
+  return moved;
 }
 
 // Every thread of the region (or the only one): drift is set in thread 0,
@@ -458,7 +498,15 @@ System::Drift System::drift_after_kick() const {
   for (double u : block_umax_) umax = std::max(umax, u);
   dr.umax = umax;
   for (int a = 0; a < 2; ++a) dr.bound[a] = drift_bound_[a] + dt_ * umax / mid_length_[a];
-  dr.max_disp = std::hypot(cell_.length[0] * dr.bound[0], cell_.length[1] * dr.bound[1]);
+  if (!cell_.sheared() && mid_tilt_ == 0.0) {
+    dr.max_disp = std::hypot(cell_.length[0] * dr.bound[0], cell_.length[1] * dr.bound[1]);
+    return dr;
+  }
+  // ds_x = dt (u_x / L_1 - u_y T / (L_1 L_2)); in the current cell the
+  // displacement is h ds: |dx| <= L_1 |ds_x| + |T| |ds_y|.
+  dr.bound[0] += dt_ * umax * std::abs(mid_tilt_) / (mid_length_[0] * mid_length_[1]);
+  dr.max_disp = std::hypot(cell_.length[0] * dr.bound[0] + std::abs(cell_.tilt) * dr.bound[1],
+                           cell_.length[1] * dr.bound[1]);
   return dr;
 }
 
@@ -478,6 +526,10 @@ void System::kick_drift_cell() {
     mid_length_[a] = cell_.length[a] + 0.5 * dt * cell_.velocity[a];
     cell_.length[a] += dt * cell_.velocity[a];
   }
+  cell_.tilt_velocity += hdt * cell_.tilt_acceleration;
+  vpred_tilt_ = cell_.tilt_velocity + hdt * cell_.tilt_acceleration;
+  mid_tilt_ = cell_.tilt + 0.5 * dt * cell_.tilt_velocity;
+  cell_.tilt += dt * cell_.tilt_velocity;
   if (cell_.walls) {
     for (Wall& w : cell_.wall) {
       w.velocity += hdt * w.acceleration;
@@ -489,9 +541,21 @@ void System::kick_drift_cell() {
 
 // Stage 1: first half kick of the grains, drift, predicted velocities, by
 // domains (any partition would do: the maximum is exact in any order).
+// Sheared: ds/dt = h^-1 u with the tilt at the half step; the rectangle's
+// loop is kept apart, its bits untouched.
 void System::kick_drift() {
+  if (mid_tilt_ != 0.0) {
+    kick_drift_impl<true>();
+  } else {
+    kick_drift_impl<false>();
+  }
+}
+
+template <bool Sheared>
+void System::kick_drift_impl() {
   const double dt = dt_, hdt = 0.5 * dt_;
   const double inv_l0 = 1.0 / mid_length_[0], inv_l1 = 1.0 / mid_length_[1];
+  const double c01 = -mid_tilt_ * inv_l0 * inv_l1;  // (h^-1)_xy
   double* __restrict sx = g_.sx.data();
   double* __restrict sy = g_.sy.data();
   double* __restrict ux = g_.ux.data();
@@ -527,7 +591,11 @@ void System::kick_drift() {
       ux[k] += hdt * ax;
       uy[k] += hdt * ay;
       w[k] += hdt * tq[k] * ii[k];
-      sx[k] += dt * ux[k] * inv_l0;
+      if constexpr (Sheared) {
+        sx[k] += dt * ux[k] * inv_l0 + dt * uy[k] * c01;
+      } else {
+        sx[k] += dt * ux[k] * inv_l0;
+      }
       sy[k] += dt * uy[k] * inv_l1;
       th[k] += dt * w[k];
       vpx[k] = ux[k] + hdt * px;
@@ -547,22 +615,36 @@ void System::kick_drift() {
 // So grain k's force is ext + (pairs of its domain's rows, in pair order) +
 // (pairs of other domains' rows, in pair order) for any number of threads.
 void System::evaluate_forces(bool wall_candidates) {
+  // A sheared cell takes the tilt's terms; the rectangle's loop is kept
+  // apart, so that its bits and its speed are untouched.
+  const bool sheared = cell_.sheared() || vpred_tilt_ != 0.0;
   switch (contact_.lever_arm) {
     case LeverArm::radius:
-      evaluate_forces_impl<LeverArm::radius>(wall_candidates);
+      if (sheared) {
+        evaluate_forces_impl<LeverArm::radius, true>(wall_candidates);
+      } else {
+        evaluate_forces_impl<LeverArm::radius, false>(wall_candidates);
+      }
       break;
     case LeverArm::contact_point:
-      evaluate_forces_impl<LeverArm::contact_point>(wall_candidates);
+      if (sheared) {
+        evaluate_forces_impl<LeverArm::contact_point, true>(wall_candidates);
+      } else {
+        evaluate_forces_impl<LeverArm::contact_point, false>(wall_candidates);
+      }
       break;
   }
 }
 
-template <LeverArm Lever>
+template <LeverArm Lever, bool Sheared>
 void System::evaluate_forces_impl(bool wall_candidates) {
-  const double l0 = cell_.length[0], l1 = cell_.length[1];
-  // Affine velocity gradients D = diag(L'/L) at the half step and predicted.
+  const double l0 = cell_.length[0], l1 = cell_.length[1], tilt = cell_.tilt;
+  // Affine velocity gradients G = h' h^-1 at the half step and predicted
+  // (diag(L'/L) for the rectangle; the shear G_xy = (T' - T L_1'/L_1) / L_2).
   const double dh0 = cell_.velocity[0] / l0, dh1 = cell_.velocity[1] / l1;
   const double dp0 = vpred_cell_[0] / l0, dp1 = vpred_cell_[1] / l1;
+  const double dh01 = (cell_.tilt_velocity - tilt * dh0) / l1;
+  const double dp01 = (vpred_tilt_ - tilt * dp0) / l1;
   const double kn = contact_.kn, kt = contact_.kt, mu = contact_.mu, dt = dt_;
   const double max_overlap = integ_.max_overlap;
   const double* __restrict sx = g_.sx.data();
@@ -625,10 +707,15 @@ void System::evaluate_forces_impl(bool wall_candidates) {
 #pragma GCC ivdep
       for (std::size_t q = 0; q < m; ++q) {
         const std::uint32_t i = qi[q], j = qj[q];
-        const Vec2 r{l0 * (sx[j] + qsx[q] - sx[i]), l1 * (sy[j] + qsy[q] - sy[i])};
+        Vec2 r{l0 * (sx[j] + qsx[q] - sx[i]), l1 * (sy[j] + qsy[q] - sy[i])};
+        if constexpr (Sheared) r.x += tilt * (sy[j] + qsy[q] - sy[i]);
         const double ri = qri[q], rj = qrj[q];
-        const Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
-        const Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
+        Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
+        Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
+        if constexpr (Sheared) {
+          dvh.x += dh01 * r.y;
+          dvp.x += dp01 * r.y;
+        }
         const PairForce f = listed_pair_force<Lever>(r, dot(r, r), ri, rj, dvh, dvp, w[i], w[j],
                                                      kn, kt, mu, qc[q], dt, qft[q]);
         const Vec2 tv = perp(f.n);
@@ -864,6 +951,15 @@ void System::integrate_cell(bool second_half_kick) {
     }
     if (!std::isfinite(cell_.length[a] + cell_.velocity[a])) flags_ |= kFlagNonFinite;
   }
+  // The tilt: the top face (length L_1 = A / L_2) pushed along x by sigma_12.
+  if (cell_.tilt_control == AxisControl::stress && !cell_.walls) {
+    const double face = cell_.area() / cell_.length[1];
+    cell_.tilt_acceleration = (stress_.xy - cell_.target_shear) * face / cell_.mass;
+    if (second_half_kick) cell_.tilt_velocity += 0.5 * dt_ * cell_.tilt_acceleration;
+  } else {
+    cell_.tilt_acceleration = 0.0;
+  }
+  if (!std::isfinite(cell_.tilt + cell_.tilt_velocity)) flags_ |= kFlagNonFinite;
 }
 
 // Walls: M x'' = sign (target * face - force) for stress-controlled walls (sign
@@ -896,7 +992,18 @@ void System::integrate_walls(bool second_half_kick) {
 bool System::needs_rebuild(double max_disp) const {
   if (pairs_.start.size() != g_.size() + 1) return true;
   double lambda = 1.0;
-  for (int a = 0; a < 2; ++a) lambda = std::max(lambda, build_length_[a] / cell_.length[a]);
+  if (cell_.tilt == 0.0 && build_tilt_ == 0.0) {
+    for (int a = 0; a < 2; ++a) lambda = std::max(lambda, build_length_[a] / cell_.length[a]);
+  } else {
+    // Pairs move affinely by F = h h_build^-1 since the build: a separation
+    // shrinks by at most F's smallest singular value.
+    const double f00 = cell_.length[0] / build_length_[0];
+    const double f11 = cell_.length[1] / build_length_[1];
+    const double f01 = (cell_.tilt - f00 * build_tilt_) / build_length_[1];
+    const double frob = f00 * f00 + f01 * f01 + f11 * f11, det = f00 * f11;
+    const double smin2 = 0.5 * (frob - std::sqrt(std::max(0.0, frob * frob - 4.0 * det * det)));
+    lambda = std::max(1.0, 1.0 / std::sqrt(smin2));
+  }
   // A pair out of the list at the build may now touch only if this bound is violated
   // (grains moved by at most max_disp each, plus the affine shrink of the cell).
   return (lambda - 1.0) * 2.0 * rmax_ + 2.0 * lambda * max_disp > integ_.skin;

@@ -52,6 +52,7 @@ struct EngineState {
   double max_disp = 0.0;
   double drift_bound[2] = {0.0, 0.0}, build_length[2] = {1.0, 1.0};
   double vpred_cell[2] = {0.0, 0.0}, mid_length[2] = {1.0, 1.0};
+  double build_tilt = 0.0, vpred_tilt = 0.0, mid_tilt = 0.0;
   StressTensor stress, contact_stress;
 };
 
@@ -125,11 +126,25 @@ class System {
   // Plain-data copy in stable-id order, with contact histories.
   SampleState export_state() const;
 
-  // Real branch vector r_ij = r_j - r_i of listed pair p (row i).
+  // Real branch vector r_ij = r_j - r_i of listed pair p (row i): h (s_j +
+  // shift - s_i) (with a zero tilt, its term adds +-0: the rectangle's bits).
   Vec2 branch(std::uint32_t i, std::size_t p) const {
-    return {cell_.length[0] * (g_.sx[pairs_.j[p]] + pairs_.shift_x[p] - g_.sx[i]),
-            cell_.length[1] * (g_.sy[pairs_.j[p]] + pairs_.shift_y[p] - g_.sy[i])};
+    const double dsy = g_.sy[pairs_.j[p]] + pairs_.shift_y[p] - g_.sy[i];
+    return {cell_.length[0] * (g_.sx[pairs_.j[p]] + pairs_.shift_x[p] - g_.sx[i]) + cell_.tilt * dsy,
+            cell_.length[1] * dsy};
   }
+  // The affine velocity gradient G = h' h^-1 of the cell (xx, xy, yy; yx = 0).
+  struct Gradient {
+    double xx = 0.0, xy = 0.0, yy = 0.0;
+  };
+  Gradient velocity_gradient() const;
+  // The remap of a sheared cell (docs/model.md §5a): while |T| > remap_tilt
+  // L_1 (IntegrationParams) the tilt moves by L_1 towards 0 (the same lattice
+  // of images: a_2 -> a_2 -+ a_1) and every s_x by +- s_y (the same real
+  // positions); the list is rebuilt at the next step, the histories carried
+  // by pair. Called by every step (and compute_forces) first; true if it
+  // remapped.
+  bool remap();
 
  private:
   struct Carry {  // tangential history carried across a rebuild
@@ -140,6 +155,8 @@ class System {
   static bool by_pair(const Carry& l, const Carry& r) { return l.i != r.i ? l.i < r.i : l.j < r.j; }
   void kick_drift_cell();
   void kick_drift();
+  template <bool Sheared>
+  void kick_drift_impl();
   void sum_contact_stress();
   bool needs_rebuild(double max_disp) const;
   bool needs_rebuild() const { return needs_rebuild(max_disp_); }
@@ -163,7 +180,7 @@ class System {
   // wall_candidates: the grain-wall pairs of the last scan stand for all
   // (wall_candidates_hold); false: every grain against every wall.
   void evaluate_forces(bool wall_candidates = false);
-  template <LeverArm Lever>
+  template <LeverArm Lever, bool Sheared>
   void evaluate_forces_impl(bool wall_candidates);
   void build_domains();
   void derive_pair_data();
@@ -206,6 +223,9 @@ class System {
   double rmax_ = 0.0;
   double vpred_cell_[2] = {0.0, 0.0};  // predicted L' at the force evaluation
   double mid_length_[2] = {1.0, 1.0};  // L at the half step (drift of s)
+  double build_tilt_ = 0.0;            // T at the last build
+  double vpred_tilt_ = 0.0;            // predicted T'
+  double mid_tilt_ = 0.0;              // T at the half step
   StressTensor stress_;                // contact + kinetic
   StressTensor contact_stress_;        // contacts only (elastic + viscous)
   std::vector<double> block_stress_;   // per row-block partial sums (xx, yy, xy)

@@ -143,7 +143,7 @@ const std::vector<Section>& study_sections() {
       {"sample", "the grains: generated from a seed, or read from a file"},
       {"contact", "grain-grain contact law during the tests"},
       {"integration", "time step and threads"},
-      {"cell", "masses of the periodic cell's sides and of the walls"},
+      {"cell", "masses of the periodic cell's sides and of the walls; its remap when sheared"},
       {"preparation", "isotropic compression from a granular gas"},
   };
   return sections;
@@ -196,6 +196,8 @@ const std::vector<Key<Study>>& study_key_table() {
       {"cell", "mass_factor",
        RealRule<S>{GRAINS_FIELD(S, integration.cell_mass_factor), IP::kCellMassFactor}, "",
        "mass of each stress-controlled side, as a multiple of the total grain mass"},
+      {"cell", "remap_tilt", RealRule<S>{GRAINS_FIELD(S, integration.remap_tilt), IP::kRemapTilt}, "",
+       "a sheared cell is remapped when its tilt exceeds this fraction of L_1"},
       {"cell", "wall_mass_factor",
        RealRule<S>{GRAINS_FIELD(S, integration.wall_mass_factor), IP::kWallMassFactor}, "",
        "mass of each wall (boundary = walls), as a multiple of the total grain mass"},
@@ -267,9 +269,9 @@ const std::vector<StageKey>& stage_key_table() {
   constexpr RealRange kTol = EquilibriumTolerances::kTolerance;
   static const std::vector<StageKey> keys = {
       stage_key("kind", EnumRule<C>{GRAINS_ENUM_FIELD(C, kind)}, "all", "",
-                "the test: src, sic, creep, perturb or static"),
+                "the test: src, sic, creep, perturb, static or shear"),
       stage_key("record_every", IntRule<C>{GRAINS_INT_FIELD(C, record_every), C::kEvery},
-                "src sic creep perturb", "", "steps between rows of series.csv"),
+                "src sic creep perturb shear", "", "steps between rows of series.csv"),
       stage_key("check_every", IntRule<C>{GRAINS_INT_FIELD(C, check_every), C::kEvery},
                 "src sic creep perturb static", "", "steps between equilibrium checks"),
       stage_key("max_steps_per_state",
@@ -292,7 +294,7 @@ const std::vector<StageKey>& stage_key_table() {
                 "equilibrium (f2_ec): translational kinetic energy per grain e_c"),
       stage_key("tol_cell_rate", RealRule<C>{GRAINS_FIELD(C, tol.cell_rate), kTol}, "all", "1/tau",
                 "equilibrium: strain rate |dL/dt|/L of each stress-controlled side or wall"),
-      stage_key("lateral", EnumRule<C>{GRAINS_ENUM_FIELD(C, lateral)}, "src sic creep perturb static",
+      stage_key("lateral", EnumRule<C>{GRAINS_ENUM_FIELD(C, lateral)}, "src sic creep perturb static shear",
                 "",
                 "axis 1: stress (sigma_1 = P; creep, perturb: the stress it has), fixed (L_1 at "
                 "rest: oedometric), rate (src: L_1 driven at gamma1)"),
@@ -309,6 +311,12 @@ const std::vector<StageKey>& stage_key_table() {
                 "after a creep episode, go on with SRC (false: the stage ends there)"),
       stage_key("snapshot_at", ListRule<C>{GRAINS_FIELD(C, snapshot_at), C::kStrain}, "src", "",
                 "eps_2 values where a snapshot is written"),
+      stage_key("shear_rate", RealRule<C>{GRAINS_FIELD(C, shear_rate), C::kShearRate}, "shear", "",
+                "shear strain rate |d gamma/dt| times sqrt(m/P): the tilt driven at shear_rate "
+                "L_2^0 / tau"),
+      stage_key("gamma_max", RealRule<C>{GRAINS_FIELD(C, gamma_max), C::kShearStrain}, "shear", "",
+                "the stage ends when the shear strain reaches this value (below the starting "
+                "strain: sheared in reverse)"),
       stage_key("dq", RealRule<C>{GRAINS_FIELD(C, dq), C::kDq}, "sic static", "",
                 "step of q = (sigma_2 - sigma_1)/sigma_1; negative: unloading; nonzero"),
       stage_key("q_max", RealRule<C>{GRAINS_FIELD(C, q_max), C::kQ}, "sic static", "",

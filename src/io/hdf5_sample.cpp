@@ -243,6 +243,8 @@ void write_contents(const Context& ctx, hid_t f, const SampleState& s, const Att
   write_doubles(ctx, f, "theta", s.theta, dims_n);
   write_doubles(ctx, f, "cell_lengths", {s.lx, s.ly}, dims_2);
   write_doubles(ctx, f, "cell_velocity", {s.vlx, s.vly}, dims_2);
+  // A sheared cell only (a rectangle's file is as before).
+  if (s.tilt != 0.0 || s.vtilt != 0.0) write_doubles(ctx, f, "cell_tilt", {s.tilt, s.vtilt}, dims_2);
   write_dataset(ctx, f, "contact_i", H5T_STD_U32LE, H5T_NATIVE_UINT32, dims_m, s.contact_i.data());
   write_dataset(ctx, f, "contact_j", H5T_STD_U32LE, H5T_NATIVE_UINT32, dims_m, s.contact_j.data());
   write_doubles(ctx, f, "contact_ft", s.contact_ft, dims_m);
@@ -711,6 +713,11 @@ static SampleFile read_sample_unguarded(const fs::path& path) {
     const auto v = finite("cell_velocity", {2});
     s.vlx = v[0];
     s.vly = v[1];
+  }
+  if (has_link(f, "cell_tilt")) {
+    const auto v = finite("cell_tilt", {2});
+    s.tilt = v[0];
+    s.vtilt = v[1];
   }
   // Walls (docs/model.md §5b): their presence makes the sample a walled one.
   if (has_link(f, "wall_position")) {

@@ -99,14 +99,17 @@ SampleState read_text_sample(const fs::path& path) {
     const auto fields = split_fields(line);
     if (fields.empty()) continue;
     if (!have_cell) {
-      if (fields.size() != 2)
-        parser.fail(line_no,
-                    fmt::format("expected the cell line 'Lx Ly', found {} fields", fields.size()));
+      if (fields.size() != 2 && fields.size() != 3)
+        parser.fail(line_no, fmt::format("expected the cell line 'Lx Ly' or 'Lx Ly T', found {} fields",
+                                         fields.size()));
       s.lx = parser.number(fields[0], line_no, "Lx");
       s.ly = parser.number(fields[1], line_no, "Ly");
+      if (fields.size() == 3) s.tilt = parser.number(fields[2], line_no, "T");
       if (s.lx <= 0.0 || s.ly <= 0.0)
         parser.fail(line_no,
                     fmt::format("cell sides must be positive, found Lx = {}, Ly = {}", s.lx, s.ly));
+      if (std::abs(s.tilt) > s.lx)
+        parser.fail(line_no, fmt::format("tilt T = {} must be within [-Lx, Lx]", s.tilt));
       have_cell = true;
       continue;
     }
@@ -116,8 +119,14 @@ SampleState read_text_sample(const fs::path& path) {
     const double y = parser.number(fields[1], line_no, "y");
     const double d = parser.number(fields[2], line_no, "d");
     if (d <= 0.0) parser.fail(line_no, fmt::format("diameter d = {} must be positive", d));
-    s.x.push_back(wrap(x, s.lx));
-    s.y.push_back(wrap(y, s.ly));
+    // Into the cell: y into [0, Ly) (the image below or above moves x by -+T),
+    // then x into its row [T y / Ly, T y / Ly + Lx).
+    const double wy = wrap(y, s.ly);
+    const double x0 = s.tilt * (wy / s.ly);
+    double wx = x0 + wrap(x - s.tilt * std::round((y - wy) / s.ly) - x0, s.lx);
+    if (!(wx - x0 >= 0.0 && wx - x0 < s.lx)) wx = x0;  // rounded onto the row's end: its start
+    s.x.push_back(wx);
+    s.y.push_back(wy);
     s.radius.push_back(0.5 * d);
   }
   if (!have_cell) throw IoError(fmt::format("{}: no cell line 'Lx Ly'", path.string()));
@@ -139,7 +148,11 @@ void write_text_sample(const fs::path& path, const SampleState& s) {
   std::string out;
   out.reserve(64 * (s.size() + 1));
   auto it = std::back_inserter(out);
-  fmt::format_to(it, "{:.17g} {:.17g}\n", s.lx, s.ly);
+  if (s.tilt != 0.0) {
+    fmt::format_to(it, "{:.17g} {:.17g} {:.17g}\n", s.lx, s.ly, s.tilt);
+  } else {
+    fmt::format_to(it, "{:.17g} {:.17g}\n", s.lx, s.ly);
+  }
   for (std::size_t k = 0; k < s.size(); ++k)
     fmt::format_to(it, "{:.17g} {:.17g} {:.17g}\n", s.x[k], s.y[k], 2.0 * s.radius[k]);
   write_file_atomic(path, out);

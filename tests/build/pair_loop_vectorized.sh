@@ -28,9 +28,12 @@ if ! echo | "$cxx" "$@" -dM -E -x c++ - | grep -q '__AVX2__'; then
   exit 77
 fi
 "$cxx" "$@" -I"$src/src" -fopt-info-vec-all="$tmp/vec.txt" -c "$file" -o "$tmp/system.o"
-hit=$(grep "system.cpp:$line:[0-9]*: optimized: loop vectorized" "$tmp/vec.txt" | head -1)
-if [ -n "$hit" ]; then
-  echo "$hit"
+# Every instantiation (two lever arms, rectangle and sheared cell) in full
+# vectors (the 16-byte lines are the epilogues).
+hits=$(grep -c -E "system.cpp:$line:[0-9]*: optimized: loop vectorized using (32|64) byte" "$tmp/vec.txt" || true)
+if [ "$hits" -ge 4 ]; then
+  grep "system.cpp:$line:[0-9]*: optimized: loop vectorized" "$tmp/vec.txt" | head -1
+  echo "($hits instantiations vectorized)"
   exit 0
 fi
 echo "the pair loop (system.cpp:$line) is not vectorized with: $cxx $*" >&2

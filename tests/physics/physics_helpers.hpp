@@ -47,7 +47,8 @@ inline ContactParams contact_params(double kn, double kt, double mu, double zeta
 
 // Real (unwrapped between rebuilds) position of internal grain k.
 inline Vec2 position(const System& sys, std::uint32_t k) {
-  return {sys.cell().length[0] * sys.grains().sx[k], sys.cell().length[1] * sys.grains().sy[k]};
+  const double sy = sys.grains().sy[k];
+  return {sys.cell().length[0] * sys.grains().sx[k] + sys.cell().tilt * sy, sys.cell().length[1] * sy};
 }
 
 // Total linear momentum sum m u and its scale sum m |u|.

@@ -756,14 +756,17 @@ std::string check_sample(const SampleState& s, bool text) {
     return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); });
   };
   if (!finite(s.vx) || !finite(s.vy) || !finite(s.omega) || !finite(s.theta) || !finite(s.contact_ft) ||
-      !finite(s.wall_ft) || !std::isfinite(s.vlx) || !std::isfinite(s.vly) || !std::isfinite(s.time))
+      !finite(s.wall_ft) || !std::isfinite(s.vlx) || !std::isfinite(s.vly) || !std::isfinite(s.time) ||
+      !std::isfinite(s.tilt) || !std::isfinite(s.vtilt))
     return "accepted with a non-finite velocity, angle, history or time";
   for (int w = 0; w < 4; ++w) {
     if (!std::isfinite(s.wall_velocity[w])) return "accepted with a non-finite wall velocity";
   }
   if (text) {
     for (std::size_t k = 0; k < n; ++k) {
-      if (!(s.x[k] >= 0 && s.x[k] < s.lx && s.y[k] >= 0 && s.y[k] < s.ly))
+      // (into its row of a sheared cell: x - T y / L_y in [0, L_x))
+      const double x = s.x[k] - s.tilt * (s.y[k] / s.ly);
+      if (!(x >= 0 && x < s.lx && s.y[k] >= 0 && s.y[k] < s.ly))
         return fmt::format("grain {} not wrapped into the cell", k);
     }
     if (s.vx != std::vector<double>(n, 0.0) || !s.contact_i.empty() || s.walls)

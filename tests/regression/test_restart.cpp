@@ -107,6 +107,54 @@ TEST(Restart, CheckpointFileContinuesBitForBit) {
   expect_same(*a, c);
 }
 
+// A sheared cell (tilt strain controlled, then stress controlled) continues
+// bit for bit through a checkpoint file, across remaps.
+TEST(Restart, ShearedCellContinuesBitForBitThroughACheckpointFile) {
+  const Params s = params();
+  const auto shearing = [&] {
+    auto sys = compressing(s);
+    sys->run(1500);
+    sys->cell().tilt_velocity = 0.5 * sys->cell().length[0];
+    return sys;
+  };
+  auto a = shearing();
+  auto b = shearing();
+  a->run(2500);
+  b->run(1100);
+  io::Checkpoint back;
+  {
+    const test::TempDir dir("restart_shear");
+    io::Checkpoint cp;
+    cp.engine = b->save();
+    io::write_checkpoint(dir / "checkpoint.h5", cp);
+    back = io::read_checkpoint(dir / "checkpoint.h5");
+  }
+  System c(back.engine, s.c, s.ip);
+  c.run(1400);
+  expect_same(*a, c);
+  EXPECT_EQ(a->cell().tilt, c.cell().tilt);
+  EXPECT_EQ(a->cell().tilt_remapped, c.cell().tilt_remapped);
+  EXPECT_NE(a->cell().tilt, 0.0);
+  EXPECT_NE(c.cell().tilt_remapped, 0.0);  // remapped on the way (after the restart too)
+  EXPECT_NE(c.cell().tilt_remapped, back.engine.cell.tilt_remapped);
+  // Stress controlled from here on, through another file.
+  a->cell().tilt_control = c.cell().tilt_control = AxisControl::stress;
+  a->run(300);
+  c.run(100);
+  {
+    const test::TempDir dir("restart_shear2");
+    io::Checkpoint cp;
+    cp.engine = c.save();
+    io::write_checkpoint(dir / "checkpoint.h5", cp);
+    back = io::read_checkpoint(dir / "checkpoint.h5");
+  }
+  System d(back.engine, s.c, s.ip);
+  d.run(200);
+  expect_same(*a, d);
+  EXPECT_EQ(d.cell().tilt_control, AxisControl::stress);
+  EXPECT_EQ(a->cell().tilt_velocity, d.cell().tilt_velocity);
+}
+
 TEST(Restart, WallsContinueBitForBitThroughACheckpointFile) {
   Params s = params();
   s.c.wall_mu = 0.2;  // wall friction: its histories must be carried too

@@ -325,6 +325,73 @@ TEST_F(Stages, OedometricSicStepsSigma2WithL1AtRest) {
   EXPECT_NEAR(rs.states[0].sigma1, rec.states[0].sigma1, 1e-3);
 }
 
+// Simple shear (kind = "shear", docs/model.md §7f): sigma_22 = P held, the
+// shear strain gamma = (T - T^0) / L_2^0 at exactly the rate, through a
+// remap; in the steady part the packing resists with mu_eff = -sigma_12 /
+// sigma_22 > 0 and the inertial number is the rate's (I = gamma_dot d_mean
+// sqrt(rho / P), L_2 varying little); sheared back (gamma_max below the
+// start) mu_eff turns negative. With lateral = "fixed" L_1 never moves.
+TEST_F(Stages, SimpleShearHoldsSigma22AndDrivesTheShearStrainExactly) {
+  ASSERT_TRUE(ok_);
+  auto sys = prepared();
+  const Reference ref = reference(*sys);
+  StageSpec spec;
+  spec.kind = StageKind::shear;
+  spec.shear_rate = 1e-2;
+  spec.gamma_max = 0.6;
+  spec.record_every = 1000;
+  Recorder rec;
+  StageProgress pr;
+  const double t0 = sys->time();
+  ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+  ASSERT_GT(rec.rows.size(), 30u);
+  double rate_err = 0.0, s22 = 0.0, mu = 0.0, inertial = 0.0;
+  std::size_t steady = 0;
+  for (const Measurements& m : rec.rows) {
+    const double g = shear_strain(m, ref);
+    rate_err = std::max(rate_err, std::abs(g - spec.shear_rate * (m.time - t0)));
+    if (g < 0.2) continue;
+    ++steady;
+    s22 += m.sigma2;
+    mu += -m.sigma12 / m.sigma2;
+    inertial += m.inertial;
+  }
+  ASSERT_GT(steady, 10u);
+  s22 /= steady;
+  mu /= steady;
+  inertial /= steady;
+  EXPECT_LT(rate_err, 1e-9);
+  EXPECT_NEAR(s22, 1.0, 0.03);
+  EXPECT_GT(mu, 0.1);
+  EXPECT_LT(mu, 0.6);
+  double dsum = 0.0;
+  for (double r : sys->grains().radius) dsum += 2.0 * r;
+  const double expected_i = spec.shear_rate * dsum / sys->grains().size() * std::sqrt(4.0 / M_PI);
+  EXPECT_NEAR(inertial, expected_i, 0.1 * expected_i);
+  EXPECT_NE(sys->cell().tilt_remapped, 0.0);  // remapped on the way
+  const double g_end = shear_strain(rec.rows.back(), ref);
+  EXPECT_GE(g_end, spec.gamma_max);
+  EXPECT_LT(g_end, spec.gamma_max + 1e-6);
+  EXPECT_EQ(sys->cell().tilt_velocity, 0.0);  // stopped at the end
+
+  StageSpec back = spec;
+  back.gamma_max = 0.45;
+  Recorder rec2;
+  StageProgress pr2;
+  ASSERT_EQ(run(*sys, back, ref, rec2, pr2), StageStatus::done);
+  EXPECT_LE(shear_strain(rec2.rows.back(), ref), back.gamma_max);
+  EXPECT_LT(-rec2.rows.back().sigma12 / rec2.rows.back().sigma2, 0.0);
+
+  auto fixed = prepared();
+  StageSpec oedo = spec;
+  oedo.lateral = LateralControl::fixed;
+  oedo.gamma_max = 0.05;
+  Recorder rec3;
+  StageProgress pr3;
+  ASSERT_EQ(run(*fixed, oedo, ref, rec3, pr3), StageStatus::done);
+  for (const Measurements& m : rec3.rows) EXPECT_EQ(m.l1, ref.l1);
+}
+
 TEST_F(Stages, SicStatesAreEquilibriaAtTheirTargetsAndUnloadingLowersQ) {
   ASSERT_TRUE(ok_);
   auto sys = prepared();

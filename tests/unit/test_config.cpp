@@ -221,6 +221,7 @@ TEST(ConfigRoundTrip, EveryFieldChanged) {
   s.integration.skin = std::nextafter(0.25, 1.0);
   s.integration.domain_grains = 1000000;
   s.integration.cell_mass_factor = 1e6;
+  s.integration.remap_tilt = 0.75;
   s.preparation.mu_prep = 100.0;
   s.sample.phi_gas = 0.5;
   s.preparation.pressure = 5e-324;  // smallest subnormal
@@ -452,7 +453,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 32u + 35u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 33u + 37u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
@@ -513,10 +514,10 @@ repeats = 3
 TEST(ConfigStages, ErrorsNameTheStageAndKey) {
   EXPECT_EQ(parse_error("[[stage]]\ngamma = 1e-3\n"),
             "stage.1.kind is missing: must be one of \"src\", \"sic\", \"creep\", \"perturb\", "
-            "\"static\"");
-  EXPECT_EQ(parse_error("[[stage]]\nkind = \"shear\"\n"),
-            "stage.1.kind = \"shear\": must be one of \"src\", \"sic\", \"creep\", \"perturb\", "
-            "\"static\"");
+            "\"static\", \"shear\"");
+  EXPECT_EQ(parse_error("[[stage]]\nkind = \"twist\"\n"),
+            "stage.1.kind = \"twist\": must be one of \"src\", \"sic\", \"creep\", \"perturb\", "
+            "\"static\", \"shear\"");
   EXPECT_THAT(parse_error("[[stage]]\nkind = \"src\"\n[[stage]]\nkind = \"sic\"\ngamma = 1e-3\n"),
               HasSubstr("key not used by this kind: 'stage.2.gamma'"));
   EXPECT_THAT(parse_error("[[stage]]\nkind = \"src\"\nspeed = 1\n"),
@@ -562,7 +563,8 @@ TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
       {"sic", "static_restarts", "0"},         {"sic", "restart_threshold", "-1"},
       {"perturb", "rattler_forces", "\"no\""},   {"sic", "method", "\"static\""},
       {"src", "lateral", "\"free\""},           {"sic", "lateral", "\"rate\""},
-      {"src", "gamma1", "-1.5"},
+      {"src", "gamma1", "-1.5"},                {"shear", "shear_rate", "0"},
+      {"shear", "gamma_max", "1e4"},
   };
   std::set<std::string> covered;
   for (const Case& c : cases) {

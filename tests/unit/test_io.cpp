@@ -466,6 +466,39 @@ TEST_F(IoTest, TextWrapsPositionsIntoTheCell) {
   EXPECT_EQ(s.y, (std::vector<double>{1.0, 3.0, 0.0}));
 }
 
+// A sheared cell: the tilt (and its rate) go through both formats; a text
+// file's positions are wrapped into the tilted rows (y into [0, Ly) moving x
+// by -+T per image, then x into [T y / Ly, T y / Ly + Lx)).
+TEST_F(IoTest, ShearedCellGoesThroughBothFormats) {
+  SampleState s = small_sample();
+  s.tilt = 2.5;
+  s.vtilt = -0.125;
+  for (std::size_t k = 0; k < s.size(); ++k) s.x[k] += s.tilt * (s.y[k] / s.ly);
+  ASSERT_NO_THROW(s.validate());
+  write_sample_h5(dir_ / "sheared.h5", s, {});
+  const SampleState h = read_sample_h5(dir_ / "sheared.h5").state;
+  EXPECT_EQ(h.tilt, 2.5);
+  EXPECT_EQ(h.vtilt, -0.125);
+  EXPECT_TRUE(same_bits(h.x, s.x));
+  write_text_sample(dir_ / "sheared.txt", s);
+  EXPECT_EQ(slurp(dir_ / "sheared.txt").substr(0, 9), "10 7.5 2.");
+  const SampleState t = read_text_sample(dir_ / "sheared.txt");
+  EXPECT_EQ(t.tilt, 2.5);
+  EXPECT_TRUE(same_bits(t.x, s.x));
+  // A rectangle's files keep their old form (no cell_tilt, two numbers).
+  write_sample_h5(dir_ / "flat.h5", small_sample(), {});
+  EXPECT_EQ(read_sample_h5(dir_ / "flat.h5").state.tilt, 0.0);
+  write_file(dir_ / "w.txt", "10 8 2\n1 9 1\n-1 4 0.5\n");
+  const SampleState w = read_text_sample(dir_ / "w.txt");
+  // (1, 9): the image below is (1 - 2, 1); row y = 1 starts at 0.25 -> x = 9.
+  EXPECT_DOUBLE_EQ(w.y[0], 1.0);
+  EXPECT_DOUBLE_EQ(w.x[0], 9.0);
+  // (-1, 4): row y = 4 starts at 1 -> x = 9.
+  EXPECT_DOUBLE_EQ(w.x[1], 9.0);
+  write_file(dir_ / "bad.txt", "10 8 11\n1 1 1\n2 2 1\n");
+  EXPECT_THROW(read_text_sample(dir_ / "bad.txt"), IoError);
+}
+
 TEST_F(IoTest, TextErrorsNameFileAndLine) {
   const fs::path p = dir_ / "bad.txt";
   const std::string ps = p.string();

@@ -27,6 +27,8 @@ Strains strains(double l1, double l2, const Reference& ref) {
   return s;
 }
 
+double shear_strain(const Measurements& m, const Reference& ref) { return (m.tilt - ref.tilt) / ref.l2; }
+
 namespace {
 
 // The strains (relative to ref) of a static increment's solution on net, a
@@ -101,6 +103,10 @@ void StageSpec::validate(const std::string& name) const {
   if (kind == StageKind::static_method) {
     check_range(kMaxStatusIterations, max_status_iterations, key("max_status_iterations"));
     check_range(kMaxEvents, max_events, key("max_events"));
+  }
+  if (kind == StageKind::shear) {
+    check_range(kShearRate, shear_rate, key("shear_rate"));
+    check_range(kShearStrain, gamma_max, key("gamma_max"));
   }
   if (kind == StageKind::perturb) {
     check_range(kF0, f0, key("f0"));
@@ -514,6 +520,10 @@ class Runner {
       }
       case StageKind::perturb:
         return static_cast<double>(pr_.state) / static_cast<double>(s_.repeats + 1);
+      case StageKind::shear: {
+        const double span = s_.gamma_max - pr_.gamma_start;
+        return span != 0.0 ? std::clamp((shear_strain(m(), ref_) - pr_.gamma_start) / span, 0.0, 1.0) : 1.0;
+      }
       case StageKind::creep:
         return 0.0;
     }
@@ -533,6 +543,7 @@ class Runner {
   StageStatus creep();
   StageStatus perturb();
   StageStatus static_method();
+  StageStatus shear();
 
  private:
   void start_episode();
@@ -1087,6 +1098,52 @@ StageStatus Runner::static_method() {
   }
 }
 
+// docs/model.md §7f: simple shear at a constant rate. sigma_22 = P, axis 1 by
+// lateral (sigma_11 = P or L_1 at rest), the tilt strain controlled at T' =
+// +-shear_rate L_2^0 / tau (tau = sqrt(m / P)): the shear strain (T - T^0) /
+// L_2^0, remaps included, changes at exactly that rate, towards gamma_max
+// (reversed where gamma_max is below the stage's starting strain).
+StageStatus Runner::shear() {
+  Cell& c = sys_.cell();
+  if (c.walls) {
+    throw ParameterError(name_ + ".kind = \"shear\": must be a periodic sample (a walled box does not shear)");
+  }
+  const auto sign = [&] { return s_.gamma_max >= pr_.gamma_start ? 1.0 : -1.0; };
+  if (!pr_.started) {
+    pr_.started = true;
+    store_eps(pr_.eps_stage);
+    pr_.gamma_start = shear_strain(m(), ref_);
+    if (s_.lateral == LateralControl::fixed) {
+      c.drive(0, 0.0);
+    } else {
+      c.hold_stress(0, s_.pressure);
+    }
+    c.hold_stress(1, s_.pressure);
+    obs_.series(m());
+  }
+  // (set again on a resumed stage: the controls are part of the saved cell,
+  // and these are the same values)
+  c.tilt_control = AxisControl::strain;
+  c.tilt_acceleration = 0.0;
+  c.tilt_velocity = sign() * s_.shear_rate * std::sqrt(s_.pressure) * ref_.l2;
+  const double per_step = s_.shear_rate * std::sqrt(s_.pressure) * sys_.dt();
+  for (;;) {
+    const double g = shear_strain(m(), ref_);
+    const double ahead = sign() * (s_.gamma_max - g);
+    if (ahead <= 0.0) {
+      c.tilt_velocity = 0.0;
+      finish();
+      return StageStatus::done;
+    }
+    // Up to the next row, or half the way to gamma_max (single steps at the end).
+    std::uint64_t n = s_.record_every - pr_.steps % s_.record_every;
+    const double half = 0.5 * ahead / per_step;
+    if (half < static_cast<double>(n)) n = half > 1.0 ? static_cast<std::uint64_t>(half) : 1;
+    step(n);
+    if (obs_.stop_requested()) return StageStatus::interrupted;
+  }
+}
+
 }  // namespace
 
 StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& name,
@@ -1111,6 +1168,7 @@ StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& nam
     case StageKind::creep: return r.creep();
     case StageKind::perturb: return r.perturb();
     case StageKind::static_method: return r.static_method();
+    case StageKind::shear: return r.shear();
   }
   return StageStatus::done;
 }

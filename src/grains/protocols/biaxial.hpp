@@ -24,15 +24,16 @@ namespace grains {
 
 class System;
 
-enum class StageKind { src, sic, creep, perturb, static_method };
+enum class StageKind { src, sic, creep, perturb, static_method, shear };
 template <>
 struct EnumNames<StageKind> {
-  static constexpr std::array<std::pair<StageKind, std::string_view>, 5> values{
+  static constexpr std::array<std::pair<StageKind, std::string_view>, 6> values{
       {{StageKind::src, "src"},
        {StageKind::sic, "sic"},
        {StageKind::creep, "creep"},
        {StageKind::perturb, "perturb"},
-       {StageKind::static_method, "static"}}};
+       {StageKind::static_method, "static"},
+       {StageKind::shear, "shear"}}};
 };
 inline const char* to_string(StageKind k) { return to_name(k).data(); }
 
@@ -83,8 +84,13 @@ struct EnumNames<LateralControl> {
 
 struct Reference {
   double l1 = 1.0, l2 = 1.0;  // L_1^0, L_2^0
+  double tilt = 0.0;          // the cell's shear displacement T + remapped tilt at the start
   bool operator==(const Reference&) const = default;
 };
+
+// The engineering shear strain of the cell since the reference: the change
+// of its shear displacement (tilt, remaps included) over L_2^0.
+double shear_strain(const Measurements& m, const Reference& ref);
 
 struct Strains {
   double eps1 = 0.0, eps2 = 0.0, epsv = 0.0;
@@ -113,6 +119,12 @@ struct StageSpec {
   // the same rate, creep_at and snapshot_at met from the largest down).
   double eps2_max = 0.03;
   double gamma1 = 0.0;                // lateral = rate: d eps_1/dt in units of 1/tau
+  // shear (simple shear, docs/model.md §7f): sigma_22 = P, axis 1 by
+  // lateral, the tilt driven at T' = +-shear_rate L_2^0 / tau until the
+  // shear strain reaches gamma_max (below the stage's starting strain: in
+  // reverse).
+  double shear_rate = 1e-3;
+  double gamma_max = 0.5;
   std::vector<double> creep_at;       // eps_2 values where a creep episode starts
   bool resume_after_creep = true;
   std::vector<double> snapshot_at;    // eps_2 values of snapshots
@@ -162,6 +174,8 @@ struct StageSpec {
   static constexpr IntRange kMaxStepsPerState{1, 1'000'000'000'000};
   static constexpr RealRange kGamma = open_closed(0.0, 1.0);
   static constexpr RealRange kGamma1 = closed(-1.0, 1.0);
+  static constexpr RealRange kShearRate = open_closed(0.0, 1.0);
+  static constexpr RealRange kShearStrain = open(-1e3, 1e3);
   static constexpr RealRange kStrain = open(-1.0, 1.0);  // eps2_max, creep_at, snapshot_at
   static constexpr RealRange kDq = closed(-1.0, 1.0);    // and nonzero
   static constexpr RealRange kQ = open_closed(-1.0, 100.0);  // q_max, q_min
@@ -219,6 +233,7 @@ struct StageProgress {
   std::uint64_t restarts = 0;     // SIC: static restarts made (static_restarts)
   // hybrid: the current state's static try failed (it is reached dynamically)
   bool static_failed = false;
+  double gamma_start = 0.0;       // shear: the shear strain at the stage start
   bool operator==(const StageProgress&) const = default;
 };
 

@@ -24,6 +24,15 @@ bool at_coulomb_limit(double ft, double mu, double fn_el) {
 StaticNetwork static_network(const System& sys) {
   const Grains& g = sys.grains();
   const PairList& pl = sys.pairs();
+  {
+    const Cell& c = sys.cell();
+    if (c.tilt != 0.0 || c.tilt_velocity != 0.0 || c.tilt_control == AxisControl::stress) {
+      throw ParameterError(
+          "the static method: a sheared cell (tilt " + format_value(c.tilt) + ", " +
+          (c.tilt_control == AxisControl::stress ? "stress" : "strain") +
+          " controlled) is not supported yet; its unknowns are the two sides of a rectangle");
+    }
+  }
   StaticNetwork net;
   net.grains = g.size();
   net.kn = sys.contact().kn;
