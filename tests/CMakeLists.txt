@@ -82,6 +82,9 @@ if(GRAINS_SYSTEM_PYTHON)
   add_test(NAME python.render
            COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_render.py)
   set_tests_properties(python.render PROPERTIES TIMEOUT 300)
+  add_test(NAME python.shear_scripts
+           COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_shear_scripts.py)
+  set_tests_properties(python.shear_scripts PROPERTIES TIMEOUT 300)
 endif()
 
 # The pair loop vectorizes (GCC's report; tests/build/pair_loop_vectorized.sh),
