@@ -126,6 +126,9 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
   a["box_x1"] = st.walls ? st.wall_position[kRight] : st.lx;
   a["box_y0"] = st.walls ? st.wall_position[kBottom] : 0.0;
   a["box_y1"] = st.walls ? st.wall_position[kTop] : st.ly;
+  // A sheared cell is drawn in its window [0, L_1) x [0, L_2), the images
+  // across the top and bottom shifted by -+T (render.py).
+  a["tilt"] = st.walls ? 0.0 : st.tilt;
   a["n"] = static_cast<std::int64_t>(n);
   a["phi"] = m.phi;
   a["z"] = m.z;

@@ -46,10 +46,15 @@ def read(path):
     return d
 
 
-def tiles_of_disks(x, y, r, lx, ly):
+def tiles_of_disks(x, y, r, lx, ly, tilt=0.0):
     """Offsets (dx, dy) and grain indices of every periodic image of a disk
     that reaches into the cell: each disk once, plus its images across the
-    edges it crosses (corners: three)."""
+    edges it crosses (corners: three). A sheared cell (tilt T: the image
+    above is shifted by (T, L_2)) is drawn in the window [0, L_1) x [0, L_2),
+    as valid a cell of its lattice as the parallelogram: there the images
+    across the top and bottom edges are shifted by -+T as well."""
+    if tilt != 0.0:
+        return sheared_tiles_of_disks(x, y, r, lx, ly, tilt)
     idx, dx, dy = [np.arange(len(x))], [np.zeros(len(x))], [np.zeros(len(x))]
     for sx in (-1, 0, 1):
         for sy in (-1, 0, 1):
@@ -72,11 +77,49 @@ def tiles_of_disks(x, y, r, lx, ly):
     return np.concatenate(idx), np.concatenate(dx), np.concatenate(dy)
 
 
-def periodic_segments(ax_, ay_, bx, by, lx, ly):
+def lattice_shifts(lx, ly, tilt):
+    """The translations of a sheared cell's lattice that can bring a disk or
+    a contact near the window into it: k_x (L_1, 0) + k_y (T, L_2), |T| <= L_1."""
+    return [(kx * lx + ky * tilt, ky * ly) for ky in (-1, 0, 1) for kx in (-2, -1, 0, 1, 2)
+            if (kx, ky) != (0, 0)]
+
+
+def sheared_tiles_of_disks(x, y, r, lx, ly, tilt):
+    """tiles_of_disks for a sheared cell: every image (x + dx, y + dy) whose
+    disk reaches into the window."""
+    idx, dx, dy = [np.arange(len(x))], [np.zeros(len(x))], [np.zeros(len(x))]
+    for ox, oy in lattice_shifts(lx, ly, tilt):
+        hit = (x + ox - r < lx) & (x + ox + r > 0.0) & (y + oy - r < ly) & (y + oy + r > 0.0)
+        k = np.nonzero(hit)[0]
+        idx.append(k)
+        dx.append(np.full(len(k), ox))
+        dy.append(np.full(len(k), oy))
+    return np.concatenate(idx), np.concatenate(dx), np.concatenate(dy)
+
+
+def periodic_segments(ax_, ay_, bx, by, lx, ly, tilt=0.0):
     """Each contact from (ax, ay) along (bx, by), cut into the pieces that lie
     in the cell: the segment shifted back by every cell tile it passes through
     (the clip path then cuts it at the edge). Returns (segments, contact index
-    of each, number of edge crossings)."""
+    of each, number of edge crossings). A sheared cell: every translate of the
+    segment by its lattice whose bounding box meets the window (the clip path
+    keeps what lies inside)."""
+    if tilt != 0.0:
+        ex, ey = ax_ + bx, ay_ + by
+        pieces = [np.arange(len(ax_))]
+        sx_, sy_ = [np.zeros(len(ax_))], [np.zeros(len(ax_))]
+        lo_x, hi_x = np.minimum(ax_, ex), np.maximum(ax_, ex)
+        lo_y, hi_y = np.minimum(ay_, ey), np.maximum(ay_, ey)
+        for ox, oy in lattice_shifts(lx, ly, tilt):
+            k = np.nonzero((lo_x + ox < lx) & (hi_x + ox > 0.0) & (lo_y + oy < ly) & (hi_y + oy > 0.0))[0]
+            pieces.append(k)
+            sx_.append(np.full(len(k), -ox))
+            sy_.append(np.full(len(k), -oy))
+        idx = np.concatenate(pieces)
+        sx, sy = np.concatenate(sx_), np.concatenate(sy_)
+        seg = np.stack([np.stack([ax_[idx] - sx, ay_[idx] - sy], -1),
+                        np.stack([ex[idx] - sx, ey[idx] - sy], -1)], 1)
+        return seg, idx, len(idx) - len(ax_)
     ex, ey = ax_ + bx, ay_ + by
     kx, ky = np.floor(ex / lx), np.floor(ey / ly)  # tile of the far end: -1, 0 or 1
     pieces = [(np.arange(len(ax_)), np.zeros(len(ax_)), np.zeros(len(ax_)))]
@@ -136,6 +179,7 @@ def render(data, out, color_by, contacts, size):
         raise SystemExit(f"render.py: {out}: the picture must end in .png, .svg or .pdf")
     d = read(data)
     periodic = int(d["periodic"]) == 1
+    tilt = float(d.get("tilt", 0.0))  # a sheared cell (files before it: a rectangle)
     bx0, bx1, by0, by1 = (float(d[k]) for k in ("box_x0", "box_x1", "box_y0", "box_y1"))
     width, height = bx1 - bx0, by1 - by0
     x, y, r = d["x"], d["y"], d["radius"]
@@ -153,7 +197,7 @@ def render(data, out, color_by, contacts, size):
 
     # Disks (with their periodic images), as one collection.
     if periodic:
-        gi, ox, oy = tiles_of_disks(x, y, r, width, height)
+        gi, ox, oy = tiles_of_disks(x, y, r, width, height, tilt)
     else:
         gi, ox, oy = np.arange(len(x)), np.zeros(len(x)), np.zeros(len(x))
     mappable = None
@@ -187,7 +231,7 @@ def render(data, out, color_by, contacts, size):
     if contacts and (len(ci) or nwall):
         if periodic:
             seg, idx, crossings = periodic_segments(x[ci], y[ci], d["contact_bx"], d["contact_by"],
-                                                    width, height)
+                                                    width, height, tilt)
         else:
             seg = np.stack([np.column_stack([x[ci], y[ci]]),
                             np.column_stack([x[ci] + d["contact_bx"], y[ci] + d["contact_by"]])], 1)

@@ -176,9 +176,29 @@ def main():
     check(summary_number(res.stdout, "segments") == 2 * n + 2 * m, res.stdout)
     print(f"1e5 disks, 2e5 contacts rendered in {dt:.1f} s")
 
+    sheared_cell()
     import shutil
     shutil.rmtree(tmp)
     print("test_render: all checks passed")
+
+
+def sheared_cell():
+    """A sheared cell (tilt T = 3, L = 10) drawn in its window: the image of a
+    disk near the top enters across the bottom shifted by -T (+ L_1 to land
+    in the window); a contact leaving across the top comes back across the
+    bottom shifted the same way; with T = 0 the rectangle's images."""
+    sys.path.insert(0, os.path.join(REPO, "python"))
+    import render as rd
+    x, y, r = np.array([1.0]), np.array([9.8]), np.array([0.5])
+    gi, ox, oy = rd.tiles_of_disks(x, y, r, 10.0, 10.0, 3.0)
+    images = sorted(zip(ox.tolist(), oy.tolist()))
+    check(images == [(0.0, 0.0), (7.0, -10.0)], f"sheared images {images}")
+    gi, ox, oy = rd.tiles_of_disks(x, y, r, 10.0, 10.0)
+    check(sorted(zip(ox.tolist(), oy.tolist())) == [(0.0, -10.0), (0.0, 0.0)], "rectangle's images")
+    seg, idx, crossings = rd.periodic_segments(np.array([5.0]), np.array([9.9]), np.array([0.0]),
+                                               np.array([0.5]), 10.0, 10.0, 3.0)
+    check(crossings == 1, f"crossings {crossings}")
+    check(np.allclose(seg[1], [[2.0, -0.1], [2.0, 0.4]]), f"the piece across the bottom: {seg[1]}")
 
 
 if __name__ == "__main__":
