@@ -223,6 +223,7 @@ void Runner::write_snapshot(const std::string& name) {
   io::VtkGrains vg;
   vg.lx = st.lx;
   vg.ly = st.ly;
+  vg.tilt = st.tilt;
   vg.x = st.x;
   vg.y = st.y;
   vg.radius = st.radius;

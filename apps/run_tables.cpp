@@ -4,6 +4,8 @@
 #include <fmt/format.h>
 
 #include <cerrno>
+#include <cmath>
+#include <numbers>
 #include <cstring>
 #include <limits>
 
@@ -55,7 +57,11 @@ const std::vector<std::string> kRestartColumns = {"q_target", "status_iterations
 // Of shear.csv (the rows of shear stages, as series.csv's): the shear strain,
 // the effective friction -sigma_12 / sigma_22 (positive for a positive
 // shear), the inertial number, the shear displacement T and the shear rate.
-const std::vector<std::string> kShearColumns = {"gamma", "mu_eff", "inertial", "tilt", "shear_rate"};
+// Then the principal stresses of the static stress tensor (sigma_I >=
+// sigma_II, compression positive) and the direction of sigma_I, in degrees
+// from axis 1 towards axis 2, in (-90, 90].
+const std::vector<std::string> kShearColumns = {"gamma", "mu_eff", "inertial", "tilt", "shear_rate",
+                                                "sigma_I", "sigma_II", "theta_I"};
 
 // A verdict (-1: none yet) as a table value.
 double verdict(int v) { return v < 0 ? std::numeric_limits<double>::quiet_NaN() : v; }
@@ -124,7 +130,12 @@ void RunTables::open_stages(const std::map<std::string, std::uint64_t>* bytes) {
 
 void RunTables::shear(std::size_t stage, const Measurements& m, const Reference& ref) {
   const double mu = m.sigma2 != 0.0 ? -m.sigma12 / m.sigma2 : std::numeric_limits<double>::quiet_NaN();
-  shear_table_->row(stage_row(walls_, {d(stage)}, m, ref, {shear_strain(m, ref), mu, m.inertial, m.tilt, m.shear_rate}));
+  const double c = 0.5 * (m.sigma1 + m.sigma2), dev = 0.5 * (m.sigma1 - m.sigma2);
+  const double rad = std::hypot(dev, m.sigma12);
+  double theta = 0.5 * std::atan2(m.sigma12, dev) * 180.0 / std::numbers::pi;
+  if (theta <= -90.0) theta += 180.0;
+  shear_table_->row(stage_row(walls_, {d(stage)}, m, ref,
+                              {shear_strain(m, ref), mu, m.inertial, m.tilt, m.shear_rate, c + rad, c - rad, theta}));
 }
 
 void RunTables::series(std::size_t stage, const Measurements& m, const Reference& ref) {

@@ -140,6 +140,19 @@ def select_types(table, stage):
     return cols
 
 
+def save_png(fig, path, dpi):
+    """Write fig to path as PNG atomically (a temporary file renamed), and close it."""
+    tmp = os.path.join(os.path.dirname(path),
+                       f"{os.path.basename(path)[:-4]}.tmp-{os.getpid()}.png")
+    try:
+        fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
 def plot_stage(path, stage, kind, series, states, suffix, dpi):
     """Draw one stage into path (atomically); return False if nothing to draw."""
     s_eps2, s_q, s_epsv = select(series, stage)
@@ -171,15 +184,7 @@ def plot_stage(path, stage, kind, series, states, suffix, dpi):
     top.set_title(f"{title}, {suffix}" if suffix else title)
     fig.tight_layout()
 
-    tmp = os.path.join(os.path.dirname(path),
-                       f"{os.path.basename(path)[:-4]}.tmp-{os.getpid()}.png")
-    try:
-        fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    save_png(fig, path, dpi)
     return True
 
 
@@ -204,15 +209,7 @@ def plot_shear(path, stage, shear, suffix, dpi):
     title = f"stage {stage}: shear, I ≈ {np.mean(i):.2g}" if i.size else f"stage {stage}: shear"
     top.set_title(f"{title}, {suffix}" if suffix else title)
     fig.tight_layout()
-    tmp = os.path.join(os.path.dirname(path),
-                       f"{os.path.basename(path)[:-4]}.tmp-{os.getpid()}.png")
-    try:
-        fig.savefig(tmp, dpi=dpi, format="png", metadata={"Software": None})
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    save_png(fig, path, dpi)
     return True
 
 

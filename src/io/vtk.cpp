@@ -82,7 +82,7 @@ fs::path with_suffix(const fs::path& stem, std::string_view suffix) {
 }
 
 // The XML header and the periodic cell, which ParaView shows as field data.
-void begin_file(std::string& out, double lx, double ly) {
+void begin_file(std::string& out, double lx, double ly, double tilt = 0.0) {
   out +=
       "<?xml version=\"1.0\"?>\n"
       "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\">\n"
@@ -91,9 +91,15 @@ void begin_file(std::string& out, double lx, double ly) {
       "      <DataArray type=\"Float64\" Name=\"cell_lengths\" NumberOfTuples=\"2\" "
       "format=\"ascii\">\n";
   fmt::format_to(std::back_inserter(out), "        {} {}\n", lx, ly);
-  out +=
-      "      </DataArray>\n"
-      "    </FieldData>\n";
+  out += "      </DataArray>\n";
+  if (tilt != 0.0) {  // a sheared cell (a rectangle's file is as before)
+    out +=
+        "      <DataArray type=\"Float64\" Name=\"cell_tilt\" NumberOfTuples=\"1\" "
+        "format=\"ascii\">\n";
+    fmt::format_to(std::back_inserter(out), "        {}\n", tilt);
+    out += "      </DataArray>\n";
+  }
+  out += "    </FieldData>\n";
 }
 
 void begin_piece(std::string& out, std::size_t points, std::size_t verts, std::size_t lines) {
@@ -173,7 +179,7 @@ std::string grains_file(const VtkGrains& g) {
   const std::size_t n = g.x.size();
   std::string out;
   out.reserve(kMarkupBytes + n * kValuesPerGrain * kBytesPerValue);
-  begin_file(out, g.lx, g.ly);
+  begin_file(out, g.lx, g.ly, g.tilt);
   begin_piece(out, n, n, 0);
   // Default scalars: what ParaView's Glyph filter offers first as Scale Array.
   out += "      <PointData Scalars=\"radius\">\n";
@@ -197,7 +203,7 @@ std::string contacts_file(const VtkGrains& g, const VtkContacts& c) {
   const std::size_t m = c.i.size();
   std::string out;
   out.reserve(kMarkupBytes + m * kValuesPerContact * kBytesPerValue);
-  begin_file(out, g.lx, g.ly);
+  begin_file(out, g.lx, g.ly, g.tilt);
   begin_piece(out, 2 * m, 0, m);
   out += "      <CellData Scalars=\"fn\">\n";
   float_array(out, "fn", c.fn);

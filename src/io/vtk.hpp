@@ -34,9 +34,12 @@
 
 namespace grains::io {
 
-// Snapshot of grains and contacts for ParaView. Positions are in the cell [0,Lx)x[0,Ly).
+// Snapshot of grains and contacts for ParaView. Positions are in the cell
+// [0,Lx)x[0,Ly), or in the rows of a sheared cell of tilt T (side vectors
+// (Lx, 0) and (T, Ly); field data `cell_tilt`, written only when T != 0).
 struct VtkGrains {
   double lx = 1.0, ly = 1.0;                 // cell lengths
+  double tilt = 0.0;                         // the cell's tilt T
   std::vector<double> x, y, radius;          // per grain
   std::vector<double> vx, vy, omega;         // velocity (fluctuating), angular velocity
   std::vector<double> fx, fy;                // net force

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "grains/core/error.hpp"
+#include "grains/static/increment.hpp"
 #include "grains/static/stiffness.hpp"
 #include "physics_helpers.hpp"
 
@@ -260,8 +261,8 @@ TEST(ShearedCell, RemapChangesOnlyTheRounding) {
 
 // A prepared packing keeps a residual sigma_12 (the rectangle cannot shear);
 // with the tilt stress controlled at 0 the cell shears until sigma_12 = 0
-// within the stress tolerance, and stays there; the static method refuses a
-// sheared cell (not supported yet) rather than ignore its tilt.
+// within the stress tolerance, and stays there; the static method, with the
+// tilt as an unknown, follows a load increment on it as the dynamics does.
 TEST(ShearedCell, StressControlledTiltBringsSigma12ToZero) {
   IntegrationParams ip = test::serial_integration();
   System sys(make_gas(200, 0.2, 5), test::contact_params(1e4, 1e4, 0.3, 1.0), ip);
@@ -292,7 +293,49 @@ TEST(ShearedCell, StressControlledTiltBringsSigma12ToZero) {
   EXPECT_NE(sys.cell().tilt, 0.0);
   sys.run(20000);
   EXPECT_LT(std::abs(measure(sys).sigma12), 2.0 * tol.stress);
-  EXPECT_THROW(static_network(sys), ParameterError);
+
+  // The static method with the shear unknown: one increment of sigma_22 on
+  // this sheared state keeps sigma_12 at 0 and lands where the dynamics,
+  // from the same state at the same load, comes to equilibrium. (mu = 1,
+  // lest the dynamics' overshoot make contacts slide, which the network's
+  // response does not include: at mu = 0.3 that alone is 2% on the
+  // rectangle; the state first relaxed to 1e-7, lest the comparison count
+  // the relaxation of what the default tolerances leave.)
+  sys.set_mu(1.0);
+  sys.compute_forces();
+  EquilibriumTolerances tight;
+  tight.force = tight.torque = 1e-7;
+  tight.stress = 1e-7;
+  steps = 0;
+  while (!is_equilibrium(measure(sys), tight) && steps < 3'000'000) {
+    sys.run(200);
+    steps += 200;
+  }
+  ASSERT_TRUE(is_equilibrium(measure(sys), tight));
+  System dyn(sys.save(), sys.contact(), sys.integration());
+  StaticNetwork net = static_network(sys);
+  ASSERT_TRUE(net.shear_dof);
+  const double dsigma[2] = {0.0, 0.001};  // (0.01: a contact changes status, 0.6% apart)
+  const IncrementResult inc = static_increment(net, dsigma);
+  ASSERT_TRUE(inc.converged) << inc.message;
+  const double tilt0 = sys.cell().tilt, l2 = sys.cell().length[1];
+  apply_increment(sys, net, inc.dq, dsigma);
+  const Measurements st = measure(sys);
+  EXPECT_NEAR(st.sigma2, 1.001, 1e-6);
+  EXPECT_LT(std::abs(st.sigma12), 1e-6);
+  dyn.cell().hold_stress(1, 1.001);
+  steps = 0;
+  while (!is_equilibrium(measure(dyn), tight) && steps < 3'000'000) {
+    dyn.run(200);
+    steps += 200;
+  }
+  ASSERT_TRUE(is_equilibrium(measure(dyn), tight));
+  const double d_dyn = (dyn.cell().length[1] - l2) / l2, d_st = (sys.cell().length[1] - l2) / l2;
+  ASSERT_LT(d_dyn, -1e-7);
+  EXPECT_NEAR(d_st, d_dyn, 1e-3 * std::abs(d_dyn));
+  const double g_dyn = (dyn.cell().tilt - tilt0) / l2, g_st = (sys.cell().tilt - tilt0) / l2;
+  EXPECT_NEAR(g_st, g_dyn, 1e-3 * std::abs(d_dyn));
+  EXPECT_GT(std::abs(g_dyn), 1e-3 * std::abs(d_dyn));  // the sheared packing shears under sigma_22
 }
 
 }  // namespace

@@ -117,6 +117,49 @@ TEST_F(StiffnessOfAPacking, CellUnknownsEqualFiniteDifferences) {
   EXPECT_LT(std::abs(r[3 * net.grains + 1]), 1e-3 * net.area);
 }
 
+// A sheared cell (tilt T != 0 after a shear, the tilt stress controlled):
+// the shear unknown tau = ΔT / L_2 and its row R_12, and the sides' columns
+// with r̃_x = r0_x - T r0_y / L_2, equal finite differences of the kernel.
+TEST_F(StiffnessOfAPacking, ShearUnknownEqualsFiniteDifferences) {
+  ASSERT_TRUE(ok_);
+  System sheared(sys_->save(), sys_->contact(), sys_->integration());
+  sheared.cell().tilt_velocity = 0.02 * sheared.cell().length[1];
+  sheared.run(3000);
+  sheared.cell().tilt_velocity = 0.0;
+  sheared.cell().tilt_control = AxisControl::stress;
+  sheared.cell().target_shear = 0.01;
+  sheared.compute_forces();
+  ASSERT_GT(std::abs(sheared.cell().tilt), 0.01);
+  for (LeverArm lever : {LeverArm::radius, LeverArm::contact_point}) {
+    for (bool sliding : {false, true}) {
+      StaticNetwork net = static_network(sheared);
+      net.lever = lever;
+      if (sliding) {
+        for (std::size_t c = 0; c < net.contacts.size(); c += 3) net.contacts[c].sliding = true;
+      }
+      ASSERT_TRUE(net.shear_dof && net.cell_dof[0] && net.cell_dof[1]);
+      ASSERT_EQ(net.dofs(), 3 * net.grains + 3);
+      ASSERT_EQ(net.shear_index(), 3 * net.grains + 2);
+      const Eigen::MatrixXd dense(force_jacobian(net));
+      const Eigen::MatrixXd fd = finite_differences(net, 1e-7);
+      const Eigen::Index c0 = static_cast<Eigen::Index>(3 * net.grains);
+      const double scale = fd.bottomRows(3).cwiseAbs().maxCoeff();
+      EXPECT_LT((dense.bottomRows(3) - fd.bottomRows(3)).cwiseAbs().maxCoeff(), 1e-6 * scale);
+      const double cscale = fd.rightCols(3).cwiseAbs().maxCoeff();
+      EXPECT_LT((dense.rightCols(3) - fd.rightCols(3)).cwiseAbs().maxCoeff(), 1e-6 * cscale);
+      EXPECT_LT((dense.topLeftCorner(c0, c0) - fd.topLeftCorner(c0, c0)).cwiseAbs().maxCoeff(),
+                1e-6 * fd.topLeftCorner(c0, c0).cwiseAbs().maxCoeff());
+      // The shear row is not empty: the sheared packing couples it to all.
+      EXPECT_GT(dense.row(net.shear_index()).cwiseAbs().maxCoeff(), 1.0);
+    }
+  }
+  // The residual of the shear row is the Love-Weber sigma_12 A against the target.
+  const StaticNetwork net = static_network(sheared);
+  const std::vector<double> r = network_forces(net, std::vector<double>(net.dofs(), 0.0));
+  const Measurements m = measure(sheared);
+  EXPECT_NEAR(r[net.shear_index()], (m.sigma12 - 0.01) * net.area, 1e-9 * net.area);
+}
+
 TEST_F(StiffnessOfAPacking, RigidTranslationsAreZeroModes) {
   ASSERT_TRUE(ok_);
   const Eigen::SparseMatrix<double> J = force_jacobian(network(LeverArm::radius, true));

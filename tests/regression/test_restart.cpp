@@ -37,6 +37,15 @@ void expect_same(const System& a, const System& b) {
   EXPECT_EQ(std::memcmp(&a.cell().velocity, &b.cell().velocity, sizeof a.cell().velocity), 0);
 }
 
+// A system's state written to a checkpoint file and read back.
+EngineState through_file(const System& sys, const char* dir_name) {
+  const test::TempDir dir(dir_name);
+  io::Checkpoint cp;
+  cp.engine = sys.save();
+  io::write_checkpoint(dir / "checkpoint.h5", cp);
+  return io::read_checkpoint(dir / "checkpoint.h5").engine;
+}
+
 struct Params {
   ContactParams c;
   IntegrationParams ip;
@@ -121,34 +130,20 @@ TEST(Restart, ShearedCellContinuesBitForBitThroughACheckpointFile) {
   auto b = shearing();
   a->run(2500);
   b->run(1100);
-  io::Checkpoint back;
-  {
-    const test::TempDir dir("restart_shear");
-    io::Checkpoint cp;
-    cp.engine = b->save();
-    io::write_checkpoint(dir / "checkpoint.h5", cp);
-    back = io::read_checkpoint(dir / "checkpoint.h5");
-  }
-  System c(back.engine, s.c, s.ip);
+  const EngineState back = through_file(*b, "restart_shear");
+  System c(back, s.c, s.ip);
   c.run(1400);
   expect_same(*a, c);
   EXPECT_EQ(a->cell().tilt, c.cell().tilt);
   EXPECT_EQ(a->cell().tilt_remapped, c.cell().tilt_remapped);
   EXPECT_NE(a->cell().tilt, 0.0);
   EXPECT_NE(c.cell().tilt_remapped, 0.0);  // remapped on the way (after the restart too)
-  EXPECT_NE(c.cell().tilt_remapped, back.engine.cell.tilt_remapped);
+  EXPECT_NE(c.cell().tilt_remapped, back.cell.tilt_remapped);
   // Stress controlled from here on, through another file.
   a->cell().tilt_control = c.cell().tilt_control = AxisControl::stress;
   a->run(300);
   c.run(100);
-  {
-    const test::TempDir dir("restart_shear2");
-    io::Checkpoint cp;
-    cp.engine = c.save();
-    io::write_checkpoint(dir / "checkpoint.h5", cp);
-    back = io::read_checkpoint(dir / "checkpoint.h5");
-  }
-  System d(back.engine, s.c, s.ip);
+  System d(through_file(c, "restart_shear2"), s.c, s.ip);
   d.run(200);
   expect_same(*a, d);
   EXPECT_EQ(d.cell().tilt_control, AxisControl::stress);
@@ -173,15 +168,7 @@ TEST(Restart, WallsContinueBitForBitThroughACheckpointFile) {
   auto b = make();
   a->run(4000);
   b->run(1500);
-  io::Checkpoint back;
-  {
-    const test::TempDir dir("restart_walls");
-    io::Checkpoint cp;
-    cp.engine = b->save();
-    io::write_checkpoint(dir / "checkpoint.h5", cp);
-    back = io::read_checkpoint(dir / "checkpoint.h5");
-  }
-  System c(back.engine, s.c, s.ip);
+  System c(through_file(*b, "restart_walls"), s.c, s.ip);
   c.run(2500);
   expect_same(*a, c);
   for (int w = 0; w < 4; ++w) {

@@ -186,6 +186,20 @@ TEST_F(VtkTest, GrainsFileHasOneVertexPerGrain) {
   EXPECT_EQ(attribute(head(named_array(text, "cell_lengths")), "NumberOfTuples"), "2");
 }
 
+// A sheared cell: the tilt as field data of both files (a rectangle has none).
+TEST_F(VtkTest, ShearedCellWritesItsTilt) {
+  VtkGrains g = three_grains();
+  g.tilt = 1.25;
+  const auto files = write_vtp(dir_ / "t", g, two_contacts());
+  for (const auto& f : {files.first, files.second}) {
+    const std::string text = slurp(f);
+    EXPECT_EQ(values(named_array(text, "cell_tilt")), words("1.25")) << f;
+    EXPECT_EQ(values(named_array(text, "cell_lengths")), words("4 3.5")) << f;
+  }
+  const std::string flat = slurp(write_vtp(dir_ / "f", three_grains(), two_contacts()).first);
+  EXPECT_EQ(flat.find("cell_tilt"), std::string::npos);
+}
+
 TEST_F(VtkTest, GrainsFileHoldsExactValues) {
   const VtkGrains g = three_grains();
   const std::string text = slurp(write_vtp(dir_ / "s", g, two_contacts()).first);

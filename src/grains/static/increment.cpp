@@ -420,17 +420,12 @@ struct StatusChecks {
   IncrementResult& res;
   StatusFlips& flips;
   bool events;
-  double eps[2] = {0.0, 0.0};  // the cell's strain increments
   bool changed = false;
   double first_event = 1.0;
   IncrementResult::Event first_kind = IncrementResult::Event::none;
 
   StatusChecks(StaticNetwork& n, IncrementResult& r, StatusFlips& f, bool ev)
-      : net(n), res(r), flips(f), events(ev) {
-    for (int a = 0; a < 2; ++a) {
-      if (net.cell_dof[a]) eps[a] = res.dq[net.cell_index(a)];
-    }
-  }
+      : net(n), res(r), flips(f), events(ev) {}
   void pairs() {
     std::vector<StaticContact> kept, opened;
     kept.reserve(net.contacts.size());
@@ -481,8 +476,12 @@ void StatusChecks::check_contacts(std::vector<StaticContact>& kept, std::vector<
   const bool cp = net.lever == LeverArm::contact_point;
   for (StaticContact c : net.contacts) {
     const std::uint32_t i = c.i, j = c.j;
-    const Vec2 delta{res.dq[3 * j] - res.dq[3 * i] + eps[0] * c.r0.x,
-                     res.dq[3 * j + 1] - res.dq[3 * i + 1] + eps[1] * c.r0.y};
+    const StaticNetwork::CellStrain e = net.cell_strain(res.dq);
+    // (the rectangle's expression written out: the same roundings as before the tilt)
+    const Vec2 delta = net.tilt == 0.0 && !net.shear_dof
+                           ? Vec2{res.dq[3 * j] - res.dq[3 * i] + e.e1 * c.r0.x,
+                                  res.dq[3 * j + 1] - res.dq[3 * i + 1] + e.e2 * c.r0.y}
+                           : net.contact_delta(i, j, c.r0, res.dq, e);
     const Vec2 r = c.r0 + delta;
     const double d = std::sqrt(dot(r, r));
     const double h = c.ri + c.rj - d;
@@ -524,8 +523,11 @@ std::vector<StaticContact> StatusChecks::check_gaps(std::vector<StaticContact>& 
       still_apart.push_back(c);
       continue;
     }
-    const Vec2 delta{res.dq[3 * c.j] - res.dq[3 * c.i] + eps[0] * c.r0.x,
-                     res.dq[3 * c.j + 1] - res.dq[3 * c.i + 1] + eps[1] * c.r0.y};
+    const StaticNetwork::CellStrain e = net.cell_strain(res.dq);
+    const Vec2 delta = net.tilt == 0.0 && !net.shear_dof
+                           ? Vec2{res.dq[3 * c.j] - res.dq[3 * c.i] + e.e1 * c.r0.x,
+                                  res.dq[3 * c.j + 1] - res.dq[3 * c.i + 1] + e.e2 * c.r0.y}
+                           : net.contact_delta(c.i, c.j, c.r0, res.dq, e);
     const Vec2 r = c.r0 + delta;
     const double rs = c.ri + c.rj;
     if (dot(r, r) < rs * rs && events) {
@@ -735,6 +737,11 @@ double imbalance(const StaticNetwork& net) {
     if (net.cell_dof[a]) {
       rmax = std::max(rmax, std::abs(r[net.cell_index(a)]) / (net.area * std::abs(net.sigma_ext[a])));
     }
+  }
+  if (net.shear_dof) {
+    // (relative to the normal stresses: the shear target is usually 0)
+    const double scale = std::max({std::abs(net.sigma_ext[0]), std::abs(net.sigma_ext[1]), std::abs(net.sigma_ext12)});
+    if (scale > 0.0) rmax = std::max(rmax, std::abs(r[net.shear_index()]) / (net.area * scale));
   }
   for (int w = 0; w < 4; ++w) {
     if (net.wall_dof[w]) {

@@ -24,15 +24,6 @@ bool at_coulomb_limit(double ft, double mu, double fn_el) {
 StaticNetwork static_network(const System& sys) {
   const Grains& g = sys.grains();
   const PairList& pl = sys.pairs();
-  {
-    const Cell& c = sys.cell();
-    if (c.tilt != 0.0 || c.tilt_velocity != 0.0 || c.tilt_control == AxisControl::stress) {
-      throw ParameterError(
-          "the static method: a sheared cell (tilt " + format_value(c.tilt) + ", " +
-          (c.tilt_control == AxisControl::stress ? "stress" : "strain") +
-          " controlled) is not supported yet; its unknowns are the two sides of a rectangle");
-    }
-  }
   StaticNetwork net;
   net.grains = g.size();
   net.kn = sys.contact().kn;
@@ -71,6 +62,10 @@ StaticNetwork static_network(const System& sys) {
     net.cell_dof[a] = !cell.walls && cell.control[a] == AxisControl::stress;
     net.sigma_ext[a] = cell.target_stress[a];
   }
+  net.shear_dof = !cell.walls && cell.tilt_control == AxisControl::stress;
+  net.sigma_ext12 = cell.target_shear;
+  net.tilt = cell.tilt;
+  net.length2 = cell.length[1];
   if (cell.walls) {
     net.walls = true;
     net.wall_mu = sys.contact().wall_mu;
@@ -126,11 +121,15 @@ void apply_increment(System& sys, const StaticNetwork& net, const std::vector<do
     }
   }
   Cell& cell = sys.cell();
-  double eps[2] = {0.0, 0.0};
+  const StaticNetwork::CellStrain es = net.cell_strain(dq);
+  const bool rect = net.tilt == 0.0 && !net.shear_dof;  // (its own expressions, below)
+  if (net.shear_dof) {
+    cell.tilt += es.tau * cell.length[1];  // tau = ΔT / L_2 at the state
+    cell.tilt_velocity = cell.tilt_acceleration = 0.0;
+  }
   for (int a = 0; a < 2; ++a) {
     if (!net.cell_dof[a]) continue;
-    eps[a] = dq[net.cell_index(a)];
-    cell.length[a] *= 1.0 + eps[a];
+    cell.length[a] *= 1.0 + dq[net.cell_index(a)];
     cell.target_stress[a] += delta_sigma[a];
     cell.velocity[a] = cell.acceleration[a] = 0.0;
   }
@@ -138,7 +137,8 @@ void apply_increment(System& sys, const StaticNetwork& net, const std::vector<do
   std::vector<double> ft(sys.pairs().size(), 0.0);
   for (const StaticContact& c : net.contacts) {
     const std::uint32_t i = c.i, j = c.j;
-    const Vec2 delta{dq[3 * j] - dq[3 * i] + eps[0] * c.r0.x, dq[3 * j + 1] - dq[3 * i + 1] + eps[1] * c.r0.y};
+    const Vec2 delta = rect ? Vec2{dq[3 * j] - dq[3 * i] + es.e1 * c.r0.x, dq[3 * j + 1] - dq[3 * i + 1] + es.e2 * c.r0.y}
+                            : net.contact_delta(i, j, c.r0, dq, es);
     const Vec2 r = c.r0 + delta;
     const double d = std::sqrt(dot(r, r));
     const double h = c.ri + c.rj - d;
@@ -168,7 +168,13 @@ void apply_increment(System& sys, const StaticNetwork& net, const std::vector<do
     }
   }
   for (std::size_t k = 0; k < net.grains; ++k) {
-    g.sx[k] += dq[3 * k] / cell.length[0];  // fluctuating increment in the new cell
+    // the fluctuating increment in the new cell: s += h'^-1 Δu (the tilt's
+    // term +-0 for the rectangle)
+    if (cell.tilt == 0.0) {
+      g.sx[k] += dq[3 * k] / cell.length[0];
+    } else {
+      g.sx[k] += (dq[3 * k] - cell.tilt * (dq[3 * k + 1] / cell.length[1])) / cell.length[0];
+    }
     g.sy[k] += dq[3 * k + 1] / cell.length[1];
     g.theta[k] += dq[3 * k + 2];
     g.ux[k] = g.uy[k] = g.omega[k] = 0.0;
@@ -272,7 +278,9 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     }
     for (std::size_t k = 0; k < g.size(); ++k) {
       if (count[k] == 0) continue;
-      g.sx[k] += dx[k] / (count[k] * cell.length[0]);
+      // (the rectangle's own expression: the same roundings as before the tilt)
+      g.sx[k] += cell.tilt == 0.0 ? dx[k] / (count[k] * cell.length[0])
+                                  : (dx[k] - cell.tilt * (dy[k] / cell.length[1])) / (count[k] * cell.length[0]);
       g.sy[k] += dy[k] / (count[k] * cell.length[1]);
     }
     if (!moved) return;
@@ -306,9 +314,12 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
       const Vec2 n = (1.0 / d) * r;
       const double wi = count[i] == 1 ? (count[j] == 1 ? 0.5 : 1.0) : 0.0;
       const double push = h * (1.0 + 1e-6);
-      g.sx[i] -= wi * push * n.x / cell.length[0];
+      g.sx[i] -= cell.tilt == 0.0 ? wi * push * n.x / cell.length[0]
+                                  : (wi * push * n.x - cell.tilt * (wi * push * n.y / cell.length[1])) / cell.length[0];
       g.sy[i] -= wi * push * n.y / cell.length[1];
-      g.sx[j] += (1.0 - wi) * push * n.x / cell.length[0];
+      g.sx[j] += cell.tilt == 0.0 ? (1.0 - wi) * push * n.x / cell.length[0]
+                                  : ((1.0 - wi) * push * n.x - cell.tilt * ((1.0 - wi) * push * n.y / cell.length[1])) /
+                                        cell.length[0];
       g.sy[j] += (1.0 - wi) * push * n.y / cell.length[1];
       moved = true;
     });
@@ -389,19 +400,32 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
     add_block(t, i, j, 2, 2, -li * dft_tj);
     add_block(t, j, i, 2, 2, -lj * dft_ti);
     add_block(t, j, j, 2, 2, -lj * dft_tj);
-    // Cell unknowns: δ gains ε_b r0_b along b; rows R_a = Σ f_a r_a.
+    // Cell unknowns: δ gains ε_b along b times aff[b] (r̃_x, r0_y), and τ
+    // along x times r0_y; rows R_a = Σ f_a r_a, R_12 = Σ (f_x r_y + f_y r_x)/2.
     const double r0[2] = {c.r0.x, c.r0.y};
+    const double aff[2] = {net.rtilde_x(c.r0), c.r0.y};
     const Vec2 fvec = fn * n + ft * tv;
     const double f0[2] = {fvec.x, fvec.y};
+    // The columns: (unknown's index, the component of δ it moves, by how much per unit).
+    struct Column {
+      Eigen::Index col;
+      int b;
+      double per;
+    };
+    Column cols[3];
+    int ncols = 0;
     for (int b = 0; b < 2; ++b) {
-      if (!net.cell_dof[b]) continue;
-      const auto col = static_cast<Eigen::Index>(net.cell_index(b));
+      if (net.cell_dof[b]) cols[ncols++] = {static_cast<Eigen::Index>(net.cell_index(b)), b, aff[b]};
+    }
+    if (net.shear_dof) cols[ncols++] = {static_cast<Eigen::Index>(net.shear_index()), 0, r0[1]};
+    for (int k = 0; k < ncols; ++k) {
+      const Column& cl = cols[k];
       for (int a = 0; a < 2; ++a) {
-        add_cell(t, 3 * j + a, col, A[a][b] * r0[b]);
-        add_cell(t, 3 * i + a, col, -A[a][b] * r0[b]);
+        add_cell(t, 3 * j + a, cl.col, A[a][cl.b] * cl.per);
+        add_cell(t, 3 * i + a, cl.col, -A[a][cl.b] * cl.per);
       }
-      add_cell(t, 3 * i + 2, col, Ti[b] * r0[b]);
-      add_cell(t, 3 * j + 2, col, Tj[b] * r0[b]);
+      add_cell(t, 3 * i + 2, cl.col, Ti[cl.b] * cl.per);
+      add_cell(t, 3 * j + 2, cl.col, Tj[cl.b] * cl.per);
     }
     for (int a = 0; a < 2; ++a) {
       if (!net.cell_dof[a]) continue;
@@ -410,13 +434,27 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
         const double v = A[a][b] * r0[a] + (a == b ? f0[a] : 0.0);
         add_cell(t, row, 3 * j + b, v);
         add_cell(t, row, 3 * i + b, -v);
-        if (net.cell_dof[b]) {
-          add_cell(t, row, static_cast<Eigen::Index>(net.cell_index(b)),
-                   r0[a] * A[a][b] * r0[b] + (a == b ? f0[a] * r0[b] : 0.0));
-        }
+      }
+      for (int k = 0; k < ncols; ++k) {
+        const Column& cl = cols[k];
+        add_cell(t, row, cl.col, r0[a] * A[a][cl.b] * cl.per + (a == cl.b ? f0[a] * cl.per : 0.0));
       }
       add_cell(t, row, 3 * i + 2, r0[a] * tw[a] * dft_ti);
       add_cell(t, row, 3 * j + 2, r0[a] * tw[a] * dft_tj);
+    }
+    if (net.shear_dof) {
+      // d R_12 / d δ_b = (A_xb r_y + A_yb r_x + f_x [b = y] + f_y [b = x]) / 2.
+      const auto row = static_cast<Eigen::Index>(net.shear_index());
+      double v[2];
+      for (int b = 0; b < 2; ++b) {
+        v[b] = 0.5 * (A[0][b] * r0[1] + A[1][b] * r0[0] + (b == 1 ? f0[0] : 0.0) + (b == 0 ? f0[1] : 0.0));
+        add_cell(t, row, 3 * j + b, v[b]);
+        add_cell(t, row, 3 * i + b, -v[b]);
+      }
+      for (int k = 0; k < ncols; ++k) add_cell(t, row, cols[k].col, v[cols[k].b] * cols[k].per);
+      const double w_ = 0.5 * (tw[0] * r0[1] + tw[1] * r0[0]);
+      add_cell(t, row, 3 * i + 2, w_ * dft_ti);
+      add_cell(t, row, 3 * j + 2, w_ * dft_tj);
     }
   }
   // Grain-wall contacts: f = F_N nw + F_T t on the grain, τ = −l F_T; the
@@ -478,7 +516,7 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
                static_cast<Eigen::Index>(net.wall_index(lo)), -sg * net.wall_target[w]);
     }
   }
-  // −A σ^ext_a with A = A0 (1 + ε_1)(1 + ε_2).
+  // −A σ^ext_a with A = A0 (1 + ε_1)(1 + ε_2) (τ leaves A as it is).
   for (int a = 0; a < 2; ++a) {
     if (!net.cell_dof[a]) continue;
     for (int b = 0; b < 2; ++b) {
@@ -486,6 +524,11 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
       add_cell(t, static_cast<Eigen::Index>(net.cell_index(a)),
                static_cast<Eigen::Index>(net.cell_index(b)), -net.area * net.sigma_ext[a]);
     }
+  }
+  for (int b = 0; b < 2 && net.shear_dof; ++b) {
+    if (!net.cell_dof[b]) continue;
+    add_cell(t, static_cast<Eigen::Index>(net.shear_index()), static_cast<Eigen::Index>(net.cell_index(b)),
+             -net.area * net.sigma_ext12);
   }
   const auto dim = static_cast<Eigen::Index>(net.dofs());
   Eigen::SparseMatrix<double> J(dim, dim);
@@ -496,15 +539,17 @@ Eigen::SparseMatrix<double> force_jacobian(const StaticNetwork& net) {
 std::vector<double> network_forces(const StaticNetwork& net, const std::vector<double>& q) {
   std::vector<double> f(net.dofs(), 0.0);
   constexpr double kNever = std::numeric_limits<double>::max();
-  double eps[2] = {0.0, 0.0};
-  for (int a = 0; a < 2; ++a) {
-    if (net.cell_dof[a]) eps[a] = q[net.cell_index(a)];
-  }
-  double virial[2] = {0.0, 0.0};
+  const StaticNetwork::CellStrain es = net.cell_strain(q);
+  const double eps[2] = {es.e1, es.e2};
+  const bool rect = net.tilt == 0.0 && !net.shear_dof;
+  double virial[2] = {0.0, 0.0}, virial12 = 0.0;
   for (const StaticContact& c : net.contacts) {
     const std::uint32_t i = c.i, j = c.j;
     // Fluctuating increments plus the affine part of the cell's strain.
-    const Vec2 delta{q[3 * j] - q[3 * i] + eps[0] * c.r0.x, q[3 * j + 1] - q[3 * i + 1] + eps[1] * c.r0.y};
+    // (the rectangle's expression written out: through contact_delta its
+    // roundings differ, and hybrid runs take another realization)
+    const Vec2 delta = rect ? Vec2{q[3 * j] - q[3 * i] + eps[0] * c.r0.x, q[3 * j + 1] - q[3 * i + 1] + eps[1] * c.r0.y}
+                            : net.contact_delta(i, j, c.r0, q, es);
     const Vec2 r = c.r0 + delta;
     // Elastic: a cone that never binds; sliding: a history that always exceeds it.
     const double s = c.ft0 < 0.0 ? -1.0 : 1.0;
@@ -537,11 +582,13 @@ std::vector<double> network_forces(const StaticNetwork& net, const std::vector<d
     f[3 * j + 2] -= pf.lj * pf.ft;
     virial[0] += fj.x * r.x;
     virial[1] += fj.y * r.y;
+    virial12 += 0.5 * (fj.x * r.y + fj.y * r.x);
   }
   const double area = net.area * (1.0 + eps[0]) * (1.0 + eps[1]);
   for (int a = 0; a < 2; ++a) {
     if (net.cell_dof[a]) f[net.cell_index(a)] = virial[a] - area * net.sigma_ext[a];
   }
+  if (net.shear_dof) f[net.shear_index()] = virial12 - area * net.sigma_ext12;
   for (std::size_t k = 0; k < net.external.size() / 2; ++k) {
     f[3 * k] += net.external[2 * k];
     f[3 * k + 1] += net.external[2 * k + 1];

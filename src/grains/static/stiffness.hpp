@@ -19,11 +19,16 @@
 // The matrix is symmetric only without sliding contacts.
 //
 // Periodic cell: each stress-controlled side a adds an unknown, the strain
-// increment ε_a = ΔL_a / L_a (columns and rows 3 N, 3 N + 1 in axis order).
-// Grains then move by their fluctuating increments plus the affine field, so
-// a branch vector becomes r = r0 + diag(ε) r0 + δ, and the side's equation is
-// the virial balance R_a = Σ_c f_a r_a − A σ^ext_a = 0 with A = A0 (1+ε_1)(1+ε_2)
-// (σ_aa A of the static Love–Weber stress against the prescribed stress).
+// increment ε_a = ΔL_a / L_a (columns and rows 3 N, 3 N + 1 in axis order),
+// and a stress-controlled tilt the shear unknown τ = ΔT / L_2 (the next
+// column and row). Grains then move by their fluctuating increments plus the
+// affine field of the new cell h' (its tilt T + τ L_2, the sides L_a (1 +
+// ε_a)): a branch vector becomes r = r0 + (ε_1 r̃_x + τ r0_y, ε_2 r0_y) + δ
+// with r̃_x = r0_x − T r0_y / L_2 (= L_1 Δs_x; r0_x for the rectangle). The
+// side's equation is the virial balance R_a = Σ_c f_a r_a − A σ^ext_a = 0
+// with A = A0 (1+ε_1)(1+ε_2), the tilt's R_12 = Σ_c (f_x r_y + f_y r_x)/2 −
+// A σ^ext_12 (the symmetric Love–Weber shear stress the dynamic cell
+// balances).
 #pragma once
 #include <Eigen/Sparse>
 #include <cstdint>
@@ -86,6 +91,9 @@ struct StaticNetwork {
   bool cell_dof[2] = {false, false};  // stress-controlled sides of a periodic cell
   double area = 0.0;                  // A0
   double sigma_ext[2] = {0.0, 0.0};   // prescribed stresses of those sides
+  bool shear_dof = false;             // a stress-controlled tilt
+  double sigma_ext12 = 0.0;           // its prescribed shear stress
+  double tilt = 0.0, length2 = 1.0;   // T and L_2 at the state (r̃_x = r0_x − T r0_y / L_2)
   // Grains left out of the last solve (static_increment): empty before one.
   std::vector<std::uint8_t> rattler;
   // Local mechanisms (docs/model.md §8) held by static_increment: per grain
@@ -106,14 +114,36 @@ struct StaticNetwork {
   // empty: none), part of the residual.
   std::vector<double> external;
   std::size_t dofs() const {
-    return 3 * grains + cell_dof[0] + cell_dof[1] + wall_dof[0] + wall_dof[1] + wall_dof[2] +
-           wall_dof[3];
+    return 3 * grains + cell_dof[0] + cell_dof[1] + shear_dof + wall_dof[0] + wall_dof[1] +
+           wall_dof[2] + wall_dof[3];
   }
   // Index of the unknown ε_a (requires cell_dof[a]).
   std::size_t cell_index(int a) const { return 3 * grains + (a == 1 && cell_dof[0] ? 1 : 0); }
+  // Index of the shear unknown τ (requires shear_dof).
+  std::size_t shear_index() const { return 3 * grains + cell_dof[0] + cell_dof[1]; }
+  // The cell unknowns in dq: ε_1, ε_2, τ (0 where they are not unknowns).
+  struct CellStrain {
+    double e1 = 0.0, e2 = 0.0, tau = 0.0;
+  };
+  CellStrain cell_strain(const std::vector<double>& dq) const {
+    return {cell_dof[0] ? dq[cell_index(0)] : 0.0, cell_dof[1] ? dq[cell_index(1)] : 0.0,
+            shear_dof ? dq[shear_index()] : 0.0};
+  }
+  // r̃_x = r0_x − T r0_y / L_2 of a branch (r0_x exactly for the rectangle).
+  double rtilde_x(const Vec2& r0) const { return r0.x - tilt * (r0.y / length2); }
+  // δ of a contact (i, j, r0) under dq of a sheared cell: Δu_j − Δu_i plus
+  // the affine field. The rectangle's callers keep their own expression
+  // written out at the call (through this function, even with the zero
+  // terms left out, the compiler rounds it otherwise: hybrid runs took
+  // another realization).
+  Vec2 contact_delta(std::uint32_t i, std::uint32_t j, const Vec2& r0, const std::vector<double>& dq,
+                     const CellStrain& e) const {
+    return {dq[3 * j] - dq[3 * i] + e.e1 * rtilde_x(r0) + e.tau * r0.y,
+            dq[3 * j + 1] - dq[3 * i + 1] + e.e2 * r0.y};
+  }
   // Index of the unknown position increment of wall w (requires wall_dof[w]).
   std::size_t wall_index(int w) const {
-    std::size_t k = 3 * grains + cell_dof[0] + cell_dof[1];
+    std::size_t k = 3 * grains + cell_dof[0] + cell_dof[1] + shear_dof;
     for (int v = 0; v < w; ++v) k += wall_dof[v];
     return k;
   }
