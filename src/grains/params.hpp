@@ -78,6 +78,18 @@ struct IntegrationParams {
   bool operator==(const IntegrationParams&) const = default;
 };
 
+// The control of a periodic cell's tilt (its shear, docs/model.md §5a) in a
+// preparation or a stage: fixed (strain controlled at rest: the rectangle of
+// the biaxial tests keeps its shape) or stress (sigma_12 held at 0 by the
+// tilt's equation of motion; the equilibrium criterion then includes it).
+enum class TiltControl { fixed, stress };
+
+template <>
+struct EnumNames<TiltControl> {
+  static constexpr std::array<std::pair<TiltControl, std::string_view>, 2> values{
+      {{TiltControl::fixed, "fixed"}, {TiltControl::stress, "stress"}}};
+};
+
 // Equilibrium criterion (docs/model.md §7e): the two of the original studies.
 enum class EquilibriumCriterion {
   max_force,  // series A: every grain's net force < tol_force aP, net torque < tol_torque a^2 P

@@ -198,6 +198,39 @@ TEST(Preparation, OwnDampingThenTheTestsDamping) {
   EXPECT_EQ(half->contact().zeta, 1.0);
 }
 
+// preparation.tilt: the rectangle keeps the residual shear stress the
+// compression froze in (of order 10^-2 P for a few hundred disks); with the
+// tilt stress controlled sigma_12 is brought within tol_stress of 0 (and
+// the criterion asks it), the cell ending sheared. Between walls only the
+// rectangle.
+TEST(Preparation, StressControlledTiltHoldsSigma12AtZero) {
+  IntegrationParams ip;
+  ip.threads = 1;
+  ContactParams c;
+  c.kn = c.kt = 1e4;
+  PreparationParams pp;
+  pp.max_steps = 3'000'000;
+  System fixed(make_gas(300, 0.2, 4), c, ip);
+  ASSERT_TRUE(prepare_isotropic(fixed, pp).equilibrium);
+  const double residual = std::abs(measure(fixed).sigma12);
+  EXPECT_GT(residual, 1e-3);
+  EXPECT_EQ(fixed.cell().tilt, 0.0);
+  pp.tilt = TiltControl::stress;
+  System held(make_gas(300, 0.2, 4), c, ip);
+  const PreparationResult r = prepare_isotropic(held, pp);
+  ASSERT_TRUE(r.equilibrium);
+  EXPECT_LT(std::abs(r.final.sigma12), pp.tol.stress);
+  EXPECT_NE(held.cell().tilt, 0.0);
+  EXPECT_EQ(held.cell().tilt_control, AxisControl::stress);
+  System walled(make_gas_in_walls(100, 0.2, 4), c, ip);
+  try {
+    prepare_isotropic(walled, pp);
+    ADD_FAILURE() << "a walled box prepared with a stress-controlled tilt";
+  } catch (const ParameterError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("preparation.tilt = \"stress\": must be", 0), 0u) << e.what();
+  }
+}
+
 // Stopped every 7th poll and rebuilt from save() each time, as a resumed run
 // does: the same records, steps and final bits as without stops (with the
 // switch to a lower mu_test on the way, so that some stops fall after it).

@@ -392,6 +392,40 @@ TEST_F(Stages, SimpleShearHoldsSigma22AndDrivesTheShearStrainExactly) {
   for (const Measurements& m : rec3.rows) EXPECT_EQ(m.l1, ref.l1);
 }
 
+// tilt = "stress" in a SIC stage: every state holds sigma_12 = 0 within
+// tol_stress (the prepared rectangle's residual shear stress relaxed by the
+// first state's shear), and the hybrid method's static steps take the tilt
+// as an unknown (their states pass the same criterion).
+TEST_F(Stages, SicWithTheTiltStressControlledHoldsSigma12AtZero) {
+  ASSERT_TRUE(ok_);
+  for (StateMethod method : {StateMethod::dynamic, StateMethod::hybrid}) {
+    auto sys = prepared();
+    const Reference ref = reference(*sys);
+    const double residual = std::abs(measure(*sys).sigma12);
+    ASSERT_GT(residual, 1e-3);
+    StageSpec spec;
+    spec.kind = StageKind::sic;
+    spec.tilt = TiltControl::stress;
+    spec.method = method;
+    spec.dq = 0.05;
+    spec.q_max = 0.15;
+    Recorder rec;
+    StageProgress pr;
+    ASSERT_EQ(run(*sys, spec, ref, rec, pr), StageStatus::done);
+    ASSERT_EQ(rec.states.size(), 3u);
+    for (const Measurements& m : rec.states) {
+      EXPECT_LT(std::abs(m.sigma12), spec.tol.stress);
+      EXPECT_TRUE(is_equilibrium(m, spec.tol));
+    }
+    EXPECT_NE(sys->cell().tilt, 0.0);
+    if (method == StateMethod::hybrid) {
+      std::size_t statically = 0;
+      for (const StaticStateInfo& i : rec.statics) statically += i.hybrid;
+      EXPECT_GE(statically, 1u);
+    }
+  }
+}
+
 TEST_F(Stages, SicStatesAreEquilibriaAtTheirTargetsAndUnloadingLowersQ) {
   ASSERT_TRUE(ok_);
   auto sys = prepared();

@@ -453,7 +453,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 33u + 37u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 34u + 38u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");
@@ -564,7 +564,7 @@ TEST(ConfigStages, EveryStageKeyOutOfRangeIsAnError) {
       {"perturb", "rattler_forces", "\"no\""},   {"sic", "method", "\"static\""},
       {"src", "lateral", "\"free\""},           {"sic", "lateral", "\"rate\""},
       {"src", "gamma1", "-1.5"},                {"shear", "shear_rate", "0"},
-      {"shear", "gamma_max", "1e4"},
+      {"shear", "gamma_max", "1e4"},             {"sic", "tilt", "\"free\""},
   };
   std::set<std::string> covered;
   for (const Case& c : cases) {

@@ -1151,6 +1151,9 @@ StageStatus run_stage(System& sys, const StageSpec& spec, const std::string& nam
                       StageObserver& observer) {
   spec.validate(name);
   if (progress.done) return StageStatus::done;
+  if (!progress.started && spec.kind != StageKind::shear) {
+    set_tilt_control(sys, spec.tilt, name + ".tilt");
+  }
   Runner r(sys, spec, name, ref, progress, observer);
   if (!progress.started && (spec.kind == StageKind::sic || spec.kind == StageKind::static_method)) {
     // The staircase starts at the previous SIC target, else at the measured q

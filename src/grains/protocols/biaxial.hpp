@@ -112,6 +112,9 @@ struct StageSpec {
   std::uint64_t max_steps_per_state = 10'000'000;
   EquilibriumTolerances tol;
   LateralControl lateral = LateralControl::stress;  // axis 1 (all kinds; rate: src)
+  // The cell's tilt during the stage (not shear: it drives the tilt), set at
+  // the stage's start: fixed, or sigma_12 held at 0.
+  TiltControl tilt = TiltControl::fixed;
   // src
   double gamma = 1e-3;                // |d eps_2/dt| in units of 1/tau, tau = sqrt(m/P)
   // The end of the stage: eps_2 grows to it (compression) or, below the

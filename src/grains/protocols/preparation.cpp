@@ -92,6 +92,18 @@ void check_stable(const System& sys) {
   throw SimulationError(s.str());
 }
 
+void set_tilt_control(System& sys, TiltControl control, const std::string& key) {
+  Cell& cell = sys.cell();
+  if (control == TiltControl::stress) {
+    require(!cell.walls, key, std::string("\"stress\""), "\"fixed\" between walls (a walled box does not shear)");
+    cell.tilt_control = AxisControl::stress;
+    cell.target_shear = 0.0;
+    return;
+  }
+  cell.tilt_control = AxisControl::strain;
+  cell.tilt_velocity = cell.tilt_acceleration = 0.0;
+}
+
 namespace {
 // Only where it changes: a run whose zeta_prep is the test's keeps its bits.
 void set_damping(System& sys, double zeta) {
@@ -112,6 +124,7 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
   if (!pr.started) {
     Cell& cell = sys.cell();
     for (int a = 0; a < 2; ++a) cell.hold_stress(a, params.pressure);  // cell sides or walls
+    set_tilt_control(sys, params.tilt, "preparation.tilt");
     sys.set_mu(params.mu_prep);
     set_damping(sys, params.zeta_prep);
     sys.compute_forces();
