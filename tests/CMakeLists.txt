@@ -98,7 +98,7 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/build/pair_loop_vectorized.sh ${PROJECT_SOURCE_DIR}
                    ${CMAKE_CXX_COMPILER} ${GRAINS_SYSTEM_CPP_FLAGS}
            COMMAND_EXPAND_LISTS)
-  set_tests_properties(build.pair_loop_vectorized PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+  set_tests_properties(build.pair_loop_vectorized PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77 COST 200)
 endif()
 
 # The repository on its own: a clone into an empty folder builds and runs a
@@ -107,5 +107,7 @@ find_program(GRAINS_GIT NAMES git)
 if(GRAINS_GIT)
   add_test(NAME standalone.clone_build
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/standalone/clone_build.sh ${PROJECT_SOURCE_DIR})
-  set_tests_properties(standalone.clone_build PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)
+  # COST: started first, beside the others (a fresh build has no timings yet,
+  # and at the end of the list it ran alone: 105 of a suite's 587 s).
+  set_tests_properties(standalone.clone_build PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77 COST 1000)
 endif()
