@@ -195,7 +195,7 @@ void Runner::progress(double fraction, const Measurements& m) {
                          : fmt::format("eps2 {:.5f}", e.eps2);
   if (kind == StageKind::shear) {
     what = fmt::format("gamma {:.4f}  mu_eff {:.3f}  I {:.1e}", shear_strain(m, run_.ref),
-                       m.sigma2 != 0.0 ? -m.sigma12 / m.sigma2 : kNaN, m.inertial);
+                       effective_friction(m), m.inertial);
   }
   if (kind == StageKind::creep || run_.progress.in_state) what += fmt::format("  fmax {:.1e}", m.fmax);
   const double eta = fraction > 0.0 && fraction < 1.0 ? sec * (1.0 - fraction) / fraction : kNaN;

@@ -129,13 +129,12 @@ void RunTables::open_stages(const std::map<std::string, std::uint64_t>* bytes) {
 }
 
 void RunTables::shear(std::size_t stage, const Measurements& m, const Reference& ref) {
-  const double mu = m.sigma2 != 0.0 ? -m.sigma12 / m.sigma2 : std::numeric_limits<double>::quiet_NaN();
   const double c = 0.5 * (m.sigma1 + m.sigma2), dev = 0.5 * (m.sigma1 - m.sigma2);
   const double rad = std::hypot(dev, m.sigma12);
   double theta = 0.5 * std::atan2(m.sigma12, dev) * 180.0 / std::numbers::pi;
   if (theta <= -90.0) theta += 180.0;
   shear_table_->row(stage_row(walls_, {d(stage)}, m, ref,
-                              {shear_strain(m, ref), mu, m.inertial, m.tilt, m.shear_rate, c + rad, c - rad, theta}));
+                              {shear_strain(m, ref), effective_friction(m), m.inertial, m.tilt, m.shear_rate, c + rad, c - rad, theta}));
 }
 
 void RunTables::series(std::size_t stage, const Measurements& m, const Reference& ref) {

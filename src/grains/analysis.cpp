@@ -179,8 +179,9 @@ Measurements measure(const System& sys, double pressure) {
     d_yy += fd.y * r.y;
     wall_f[w] += wd.fn_el[c];
   }
-  double ekin = 0.0, solid = 0.0, f2 = 0.0, fmax = 0.0, tmax = 0.0;
+  double ekin = 0.0, solid = 0.0, f2 = 0.0, fmax = 0.0, tmax = 0.0, dsum = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
+    dsum += 2.0 * g.radius[k];
     d_xx += g.mass[k] * g.ux[k] * g.ux[k];
     d_yy += g.mass[k] * g.uy[k] * g.uy[k];
     ekin += 0.5 * g.mass[k] * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]);
@@ -200,11 +201,9 @@ Measurements measure(const System& sys, double pressure) {
   m.sigma1 = s_xx / area;
   m.sigma2 = s_yy / area;
   m.sigma12 = s_xy / area;
+  const double gxy = sys.velocity_gradient().xy;
   {
-    double dsum = 0.0;
-    for (std::size_t k = 0; k < n; ++k) dsum += 2.0 * g.radius[k];
     const double d_mean = n ? dsum / static_cast<double>(n) : 0.0;
-    const double gxy = sys.velocity_gradient().xy;
     m.tilt = cell.tilt + cell.tilt_remapped;
     m.shear_rate = gxy / std::sqrt(pressure);  // in 1/tau, tau = sqrt(m / P)
     m.inertial = m.sigma2 > 0.0 ? std::abs(gxy) * d_mean * std::sqrt(4.0 / std::numbers::pi / m.sigma2) : 0.0;
@@ -276,7 +275,7 @@ Measurements measure(const System& sys, double pressure) {
   // target is usually 0), the shear rate G_xy at rest.
   if (cell.tilt_control == AxisControl::stress) {
     m.stress_error = std::max(m.stress_error, std::abs(m.sigma12 - cell.target_shear) / pressure);
-    m.cell_rate = std::max(m.cell_rate, std::abs(sys.velocity_gradient().xy) * rate_unit);
+    m.cell_rate = std::max(m.cell_rate, std::abs(gxy) * rate_unit);
   }
   return m;
 }

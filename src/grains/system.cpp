@@ -346,7 +346,7 @@ long System::next_domain(Phase phase, std::size_t t) {
 }
 
 void System::compute_forces() {
-  if (std::abs(cell_.tilt) > integ_.remap_tilt * cell_.length[0]) remap();
+  remap();  // (a no-op within the bound)
   if (force_rebuild_ || needs_rebuild()) rebuild_neighbors();
   reset_claims();
   for (int a = 0; a < 2; ++a) vpred_cell_[a] = cell_.velocity[a];
@@ -422,7 +422,7 @@ void System::open_step() {
   g_.fy_prev2.swap(g_.fy_prev);
   g_.fx.swap(g_.fx_prev);
   g_.fy.swap(g_.fy_prev);
-  if (std::abs(cell_.tilt) > integ_.remap_tilt * cell_.length[0]) remap();
+  remap();  // (a no-op within the bound)
   kick_drift_cell();
   reset_claims();
 }

@@ -29,6 +29,10 @@ Strains strains(double l1, double l2, const Reference& ref) {
 
 double shear_strain(const Measurements& m, const Reference& ref) { return (m.tilt - ref.tilt) / ref.l2; }
 
+double effective_friction(const Measurements& m) {
+  return m.sigma2 != 0.0 ? -m.sigma12 / m.sigma2 : std::numeric_limits<double>::quiet_NaN();
+}
+
 namespace {
 
 // The strains (relative to ref) of a static increment's solution on net, a
@@ -213,8 +217,8 @@ void drive_axis2(System& sys, const StageSpec& s, const Reference& ref, double s
   sys.cell().drive(1, -sign * strain_rate(s) * ref.l2);
 }
 
-// Axis 1 of an SRC stage (LateralControl): sigma_1 = P, L_1 at rest, or L_1
-// driven at -gamma1 L_1^0 / tau.
+// Axis 1 of a stage (LateralControl): sigma_1 = P, L_1 at rest, or (SRC
+// only, StageSpec::validate) L_1 driven at -gamma1 L_1^0 / tau.
 void control_lateral(System& sys, const StageSpec& s, const Reference& ref) {
   switch (s.lateral) {
     case LateralControl::stress: sys.cell().hold_stress(0, s.pressure); break;
@@ -981,11 +985,7 @@ StageStatus Runner::static_method() {
     pr_.started = true;
     pr_.q_start = pr_.q_target;
     // Start from the current state's stresses in equilibrium at q_start.
-    if (s_.lateral == LateralControl::fixed) {
-      c.drive(0, 0.0);
-    } else {
-      c.hold_stress(0, s_.pressure);
-    }
+    control_lateral(sys_, s_, ref_);
     c.hold_stress(1, s_.pressure * (1.0 + pr_.q_start));
     sys_.compute_forces();
     obs_.series(m());
@@ -1113,11 +1113,7 @@ StageStatus Runner::shear() {
     pr_.started = true;
     store_eps(pr_.eps_stage);
     pr_.gamma_start = shear_strain(m(), ref_);
-    if (s_.lateral == LateralControl::fixed) {
-      c.drive(0, 0.0);
-    } else {
-      c.hold_stress(0, s_.pressure);
-    }
+    control_lateral(sys_, s_, ref_);
     c.hold_stress(1, s_.pressure);
     obs_.series(m());
   }

@@ -91,6 +91,8 @@ struct Reference {
 // The engineering shear strain of the cell since the reference: the change
 // of its shear displacement (tilt, remaps included) over L_2^0.
 double shear_strain(const Measurements& m, const Reference& ref);
+// mu_eff = -sigma_12 / sigma_22 (positive for a forward shear; NaN at sigma_22 = 0).
+double effective_friction(const Measurements& m);
 
 struct Strains {
   double eps1 = 0.0, eps2 = 0.0, epsv = 0.0;
