@@ -18,6 +18,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "grains/core/random.hpp"
+#include "grains/protocols/preparation.hpp"
 #include "physics_helpers.hpp"
 
 namespace grains {
@@ -190,6 +192,120 @@ TEST(ObjectivitySystem, DrivenRotationContactPointVersusRadius) {
   EXPECT_LT(drift / drift_fine, 5.0);
   // and the force turns with the pair (its angle to the normal is kept).
   EXPECT_LT(cp.max_angle_misfit, 2e-3);  // 7.6e-4 from the O(dt^2) drift above
+}
+
+// Objectivity of the whole model under a rotation of the frame (the contact
+// law, the sheared periodic cell, its images and bins). A packing in the cell
+// h = [[L_1, T], [0, L_2]], rotated by the angle that turns its side vector
+// a_2 = (T, L_2) onto axis 1, is a packing in the cell of side vectors R a_2
+// and -R a_1, h' = [[|a_2|, -L_1 T / |a_2|], [0, L_1 L_2 / |a_2|]]: the same
+// grains and contacts, in another cell (another tilt, other sides, other bins
+// and neighbour order). Its forces are the rotated forces, its stress tensor
+// R sigma R^T, its pressure and energies the same; and, the cell at rest, its
+// dynamics (the grains thrown at random, contacts made, broken and sliding) is
+// the rotated dynamics, to the rounding of another summation order.
+TEST(ObjectivityCell, RotatedShearedPackingIsTheRotatedPacking) {
+  const ContactParams c = test::contact_params(1e4, 1e4, 0.3, 0.5, LeverArm::contact_point);
+  System prep(make_gas(150, 0.2, 8), c, test::serial_integration());
+  PreparationParams pp;
+  pp.mu_prep = pp.mu_test = 0.3;  // (tilt "auto": sigma_12 held at 0, the cell ends sheared)
+  ASSERT_TRUE(prepare_isotropic(prep, pp).equilibrium);
+  SampleState s = prep.export_state();
+  ASSERT_GT(std::abs(s.tilt), 1e-3 * s.lx);
+  s.vlx = s.vly = s.vtilt = 0.0;
+  for (double& y : s.y) y *= 1.0 - 2e-4;  // an axial strain: an anisotropic stress to rotate
+  s.ly *= 1.0 - 2e-4;
+  Random rng(5);
+  for (std::size_t k = 0; k < s.size(); ++k) {  // of order 0.03 sqrt(P/m): collisions, sliding
+    s.vx[k] = 0.03 * rng.uniform(-1.0, 1.0);
+    s.vy[k] = 0.03 * rng.uniform(-1.0, 1.0);
+    s.omega[k] = 0.03 * rng.uniform(-1.0, 1.0) / s.radius[k];
+  }
+  const double a2 = std::hypot(s.tilt, s.ly);
+  const double cs = s.tilt / a2, sn = -s.ly / a2;  // R a_2 = (|a_2|, 0)
+  const auto rot = [&](Vec2 v) { return Vec2{cs * v.x - sn * v.y, sn * v.x + cs * v.y}; };
+  SampleState r = s;
+  r.lx = a2;
+  r.ly = s.lx * s.ly / a2;
+  r.tilt = -s.lx * s.tilt / a2;
+  for (std::size_t k = 0; k < s.size(); ++k) {
+    const Vec2 p = rot({s.x[k], s.y[k]});
+    double fy = p.y / r.ly;
+    double fx = (p.x - r.tilt * fy) / r.lx;  // (fractional coordinates in h', then wrapped)
+    fy -= std::floor(fy);
+    fx -= std::floor(fx);
+    r.x[k] = r.lx * fx + r.tilt * fy;
+    r.y[k] = r.ly * fy;
+    const Vec2 v = rot({s.vx[k], s.vy[k]});
+    r.vx[k] = v.x;
+    r.vy[k] = v.y;
+  }
+  const auto at_rest = [&](const SampleState& st) {
+    auto sys = std::make_unique<System>(st, c, test::serial_integration());
+    for (int a = 0; a < 2; ++a) {
+      sys->cell().control[a] = AxisControl::strain;
+      sys->cell().velocity[a] = 0.0;
+    }
+    sys->cell().tilt_control = AxisControl::strain;
+    sys->cell().tilt_velocity = 0.0;
+    sys->compute_forces();
+    return sys;
+  };
+  auto a = at_rest(s), b = at_rest(r);
+  ASSERT_EQ(a->dt(), b->dt());
+  ASSERT_NE(a->cell().tilt, b->cell().tilt);
+  const auto ia = a->index_of_id(), ib = b->index_of_id();
+  double fscale = 0.0;
+  for (double f : a->grains().fx) fscale = std::max(fscale, std::abs(f));
+  // Largest misfit of the rotated forces and of the rotated real positions
+  // (modulo the lattice of images of b's cell).
+  const auto misfit = [&] {
+    double df = 0.0, dx = 0.0;
+    for (std::size_t id = 0; id < s.size(); ++id) {
+      const Grains& ga = a->grains();
+      const Grains& gb = b->grains();
+      const std::uint32_t ka = ia[id], kb = ib[id];
+      const Vec2 f = rot({ga.fx[ka], ga.fy[ka]});
+      df = std::max({df, std::abs(f.x - gb.fx[kb]), std::abs(f.y - gb.fy[kb]),
+                     std::abs(ga.torque[ka] - gb.torque[kb])});
+      const Vec2 d = rot(test::position(*a, ka)) - test::position(*b, kb);
+      double ny = d.y / b->cell().length[1];
+      ny -= std::round(ny);
+      double nx = (d.x - b->cell().tilt * (d.y / b->cell().length[1])) / b->cell().length[0];
+      nx -= std::round(nx);
+      dx = std::max(dx, std::hypot(nx * b->cell().length[0] + b->cell().tilt * ny, ny * b->cell().length[1]));
+    }
+    return std::pair{df / fscale, dx};
+  };
+  const auto [df0, dx0] = misfit();
+  EXPECT_LT(df0, 1e-10);  // (1e-11: the rounding of the rotated positions, 1e-15 a, on overlaps of 1e-4 a)
+  EXPECT_LT(dx0, 1e-12);
+  const Measurements ma = measure(*a), mb = measure(*b);
+  ASSERT_GT(ma.sigma2 - ma.sigma1, 0.1);
+  const double sxx = cs * cs * ma.sigma1 - 2.0 * cs * sn * ma.sigma12 + sn * sn * ma.sigma2;
+  const double syy = sn * sn * ma.sigma1 + 2.0 * cs * sn * ma.sigma12 + cs * cs * ma.sigma2;
+  const double sxy = cs * sn * (ma.sigma1 - ma.sigma2) + (cs * cs - sn * sn) * ma.sigma12;
+  EXPECT_NEAR(mb.sigma1, sxx, 1e-12);
+  EXPECT_NEAR(mb.sigma2, syy, 1e-12);
+  EXPECT_NEAR(mb.sigma12, sxy, 1e-12);
+  EXPECT_NEAR(mb.p_dyn, ma.p_dyn, 1e-12);
+  EXPECT_NEAR(test::kinetic_energy(*b), test::kinetic_energy(*a), 1e-12 * test::kinetic_energy(*a));
+  std::size_t sliding = 0, changed = 0;
+  const std::size_t contacts0 = ma.contacts;
+  for (int k = 0; k < 20; ++k) {
+    a->run(100);
+    b->run(100);
+    for (std::uint8_t sl : a->pairs().sliding) sliding += sl;
+    changed = std::max(changed, static_cast<std::size_t>(std::abs(
+                                    static_cast<long>(measure(*a).contacts) - static_cast<long>(contacts0))));
+  }
+  EXPECT_GT(sliding, 0u);
+  EXPECT_GT(changed, 0u);
+  ASSERT_EQ(a->flags(), 0u);
+  const auto [df, dx] = misfit();
+  EXPECT_LT(df, 1e-9) << "after 2000 steps";  // (7e-11: 414 sliding contact-steps, 12 contacts made or lost)
+  EXPECT_LT(dx, 1e-10) << "after 2000 steps";
+  EXPECT_EQ(measure(*b).contacts, measure(*a).contacts);
 }
 
 }  // namespace
