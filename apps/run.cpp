@@ -557,6 +557,15 @@ int Runner::resume() {
   io::Checkpoint cp = io::read_checkpoint(out_ / "checkpoint.h5");
   log_.open(true);
   run_ = std::move(cp.run);
+  if (cp.rectangle_run) {
+    // A run begun before the tilt's default became "auto" (sigma_12 held at 0
+    // in a periodic cell) finishes as it began, in a rectangle.
+    auto rectangle = [](TiltControl& t) {
+      if (t == TiltControl::automatic) t = TiltControl::fixed;
+    };
+    rectangle(study_.preparation.tilt);
+    for (StageSpec& st : study_.stages) rectangle(st.tilt);
+  }
   // The friction in force comes from the state (mu_prep while preparing), the
   // damping from the progress (zeta_prep until the test's law is set).
   ContactParams contact = io::contact_params(study_);

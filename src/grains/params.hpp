@@ -81,13 +81,15 @@ struct IntegrationParams {
 // The control of a periodic cell's tilt (its shear, docs/model.md §5a) in a
 // preparation or a stage: fixed (strain controlled at rest: the rectangle of
 // the biaxial tests keeps its shape) or stress (sigma_12 held at 0 by the
-// tilt's equation of motion; the equilibrium criterion then includes it).
-enum class TiltControl { fixed, stress };
+// tilt's equation of motion; the equilibrium criterion then includes it), or
+// automatic, the default: stress in a periodic cell, fixed between walls (a
+// walled box does not shear).
+enum class TiltControl { automatic, fixed, stress };
 
 template <>
 struct EnumNames<TiltControl> {
-  static constexpr std::array<std::pair<TiltControl, std::string_view>, 2> values{
-      {{TiltControl::fixed, "fixed"}, {TiltControl::stress, "stress"}}};
+  static constexpr std::array<std::pair<TiltControl, std::string_view>, 3> values{
+      {{TiltControl::automatic, "auto"}, {TiltControl::fixed, "fixed"}, {TiltControl::stress, "stress"}}};
 };
 
 // Equilibrium criterion (docs/model.md §7e): the two of the original studies.

@@ -323,6 +323,7 @@ Checkpoint read_checkpoint(const std::filesystem::path& path) {
   }
   Checkpoint c;
   for (const Entry& e : checkpoint_fields()) get(e, f, c, path);
+  c.rectangle_run = !f.attributes.count("engine_cell_shear_control") && !f.arrays.count("engine_cell_shear_control");
   Grains& g = c.engine.grains;
   g.for_each_array([&](const GrainArrayInfo& info, auto& v) {
     if (info.role == GrainArrayRole::state) read_array(f, std::string("engine_") + info.name, v, path);

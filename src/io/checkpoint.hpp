@@ -45,6 +45,10 @@ struct RunProgress {
 struct Checkpoint {
   EngineState engine;
   RunProgress run;
+  // Written before the cell could shear (no engine_cell_shear_control: grains
+  // before 2026-12-18): its run began as a rectangle, and a resume finishes it
+  // as one (read only; not written).
+  bool rectangle_run = false;
 };
 
 void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c);

@@ -207,7 +207,8 @@ const std::vector<Key<Study>>& study_key_table() {
       {"preparation", "zeta", RealRule<S>{GRAINS_FIELD(S, preparation.zeta_prep), PP::kZeta}, "",
        "normal damping during the compression, fraction of critical (absent: contact.zeta)"},
       {"preparation", "tilt", EnumRule<S>{GRAINS_ENUM_FIELD(S, preparation.tilt)}, "",
-       "the cell's tilt: fixed (a rectangle) or stress (sigma_12 held at 0; periodic samples)"},
+       "the cell's tilt: fixed (a rectangle), stress (sigma_12 held at 0; periodic samples) or auto "
+       "(stress where periodic, fixed between walls)"},
       {"preparation", "phi_gas", RealRule<S>{GRAINS_FIELD(S, sample.phi_gas), kGasSolidFraction}, "",
        "solid fraction of the initial gas"},
       {"preparation", "pressure", RealRule<S>{GRAINS_FIELD(S, preparation.pressure), PP::kPressure},
@@ -301,8 +302,8 @@ const std::vector<StageKey>& stage_key_table() {
                 "axis 1: stress (sigma_1 = P; creep, perturb: the stress it has), fixed (L_1 at "
                 "rest: oedometric), rate (src: L_1 driven at gamma1)"),
       stage_key("tilt", EnumRule<C>{GRAINS_ENUM_FIELD(C, tilt)}, "src sic creep perturb static", "",
-                "the cell's tilt during the stage: fixed (at rest) or stress (sigma_12 held at 0; "
-                "periodic samples)"),
+                "the cell's tilt during the stage: fixed (at rest), stress (sigma_12 held at 0; "
+                "periodic samples) or auto (stress where periodic, fixed between walls)"),
       stage_key("gamma", RealRule<C>{GRAINS_FIELD(C, gamma), C::kGamma}, "src", "",
                 "inertia parameter: strain rate |d eps_2/dt| times sqrt(m/P)"),
       stage_key("gamma1", RealRule<C>{GRAINS_FIELD(C, gamma1), C::kGamma1}, "src", "",

@@ -43,7 +43,7 @@ class EnergyConservation : public ::testing::Test {
   // amplitude amp sqrt(P/m) (and spins of amp sqrt(P/m)/R).
   static std::unique_ptr<System> make_system(double dt_factor, double amp) {
     SampleState s = *packing_;
-    s.vlx = s.vly = 0.0;
+    s.vlx = s.vly = s.vtilt = 0.0;  // a fixed cell (the preparation held sigma_12 = 0)
     Random rng(99);
     for (std::size_t k = 0; k < s.size(); ++k) {
       s.vx[k] = amp * rng.uniform(-1.0, 1.0);

@@ -48,6 +48,7 @@ class StiffnessOfAPacking : public ::testing::Test {
     PreparationParams pp;
     pp.mu_prep = 0.3;
     pp.mu_test = 0.3;
+    pp.tilt = TiltControl::fixed;  // a rectangle: the two sides' unknowns (the tilt's: ShearUnknown...)
     ok_ = prepare_isotropic(*sys_, pp).equilibrium;
   }
   static void TearDownTestSuite() { sys_.reset(); }

@@ -198,11 +198,11 @@ TEST(Preparation, OwnDampingThenTheTestsDamping) {
   EXPECT_EQ(half->contact().zeta, 1.0);
 }
 
-// preparation.tilt: the rectangle keeps the residual shear stress the
-// compression froze in (of order 10^-2 P for a few hundred disks); with the
-// tilt stress controlled sigma_12 is brought within tol_stress of 0 (and
-// the criterion asks it), the cell ending sheared. Between walls only the
-// rectangle.
+// preparation.tilt: the rectangle ("fixed") keeps the residual shear stress
+// the compression froze in (of order 10^-2 P for a few hundred disks); with
+// the tilt stress controlled (the default "auto" in a periodic cell)
+// sigma_12 is brought within tol_stress of 0 (and the criterion asks it),
+// the cell ending sheared. Between walls only the rectangle ("auto" gives it).
 TEST(Preparation, StressControlledTiltHoldsSigma12AtZero) {
   IntegrationParams ip;
   ip.threads = 1;
@@ -210,12 +210,13 @@ TEST(Preparation, StressControlledTiltHoldsSigma12AtZero) {
   c.kn = c.kt = 1e4;
   PreparationParams pp;
   pp.max_steps = 3'000'000;
+  pp.tilt = TiltControl::fixed;
   System fixed(make_gas(300, 0.2, 4), c, ip);
   ASSERT_TRUE(prepare_isotropic(fixed, pp).equilibrium);
   const double residual = std::abs(measure(fixed).sigma12);
   EXPECT_GT(residual, 1e-3);
   EXPECT_EQ(fixed.cell().tilt, 0.0);
-  pp.tilt = TiltControl::stress;
+  pp.tilt = TiltControl::automatic;  // the default: stress in a periodic cell
   System held(make_gas(300, 0.2, 4), c, ip);
   const PreparationResult r = prepare_isotropic(held, pp);
   ASSERT_TRUE(r.equilibrium);
@@ -223,6 +224,9 @@ TEST(Preparation, StressControlledTiltHoldsSigma12AtZero) {
   EXPECT_NE(held.cell().tilt, 0.0);
   EXPECT_EQ(held.cell().tilt_control, AxisControl::stress);
   System walled(make_gas_in_walls(100, 0.2, 4), c, ip);
+  set_tilt_control(walled, TiltControl::automatic, "preparation.tilt");  // auto between walls: fixed
+  EXPECT_EQ(walled.cell().tilt_control, AxisControl::strain);
+  pp.tilt = TiltControl::stress;
   try {
     prepare_isotropic(walled, pp);
     ADD_FAILURE() << "a walled box prepared with a stress-controlled tilt";

@@ -115,12 +115,43 @@ class Stages : public ::testing::Test {
     PreparationParams pp;
     pp.mu_prep = 0.15;
     pp.mu_test = 0.5;
-    ok_ = prepare_isotropic(sys, pp).equilibrium;
+    ok_ = prepare_isotropic(sys, pp).equilibrium;  // sigma_12 held at 0 (tilt = "auto")
     engine_ = std::make_unique<EngineState>(sys.save());
   }
   static void TearDownTestSuite() {
     engine_.reset();
     rest_.reset();
+    rectangle_.reset();
+  }
+
+  // The prepared state relaxed to force, torque and stress tolerances of
+  // 1e-6 (a perturbation of no force: the comparisons' own equilibrium).
+  std::unique_ptr<System> relaxed() const {
+    auto s = prepared();
+    StageSpec rest;
+    rest.kind = StageKind::perturb;
+    rest.f0 = 0.0;
+    rest.repeats = 1;
+    rest.tol.force = rest.tol.torque = rest.tol.stress = 1e-6;
+    Recorder rec;
+    StageProgress pr;
+    if (run(*s, rest, reference(*s), rec, pr) != StageStatus::done) return nullptr;
+    return s;
+  }
+
+  // The same gas prepared in a rectangle (tilt = "fixed"), with the residual
+  // sigma_12 its compression froze in.
+  std::unique_ptr<System> rectangle() const {
+    if (!rectangle_) {
+      System sys(make_gas(200, 0.2, 3), contact(), integration());
+      PreparationParams pp;
+      pp.mu_prep = 0.15;
+      pp.mu_test = 0.5;
+      pp.tilt = TiltControl::fixed;
+      if (!prepare_isotropic(sys, pp).equilibrium) return nullptr;
+      rectangle_ = std::make_unique<EngineState>(sys.save());
+    }
+    return std::make_unique<System>(*rectangle_, contact(), integration());
   }
 
   std::unique_ptr<System> prepared() const {
@@ -147,7 +178,9 @@ class Stages : public ::testing::Test {
     }
     return std::make_unique<System>(*rest_, contact(), integration());
   }
-  static Reference reference(const System& s) { return {s.cell().length[0], s.cell().length[1]}; }
+  static Reference reference(const System& s) {
+    return {s.cell().length[0], s.cell().length[1], s.cell().tilt + s.cell().tilt_remapped};
+  }
   static StageStatus run(System& sys, const StageSpec& spec, const Reference& ref,
                          Recorder& rec, StageProgress& pr, double q_prev = NAN) {
     return run_stage(sys, spec, "stage.1", ref, q_prev, pr, rec);
@@ -156,10 +189,12 @@ class Stages : public ::testing::Test {
   static bool ok_;
   static std::unique_ptr<EngineState> engine_;
   static std::unique_ptr<EngineState> rest_;
+  static std::unique_ptr<EngineState> rectangle_;
 };
 bool Stages::ok_ = false;
 std::unique_ptr<EngineState> Stages::engine_;
 std::unique_ptr<EngineState> Stages::rest_;
+std::unique_ptr<EngineState> Stages::rectangle_;
 
 TEST_F(Stages, SrcHoldsLateralStressAndDrivesAxialStrainExactly) {
   ASSERT_TRUE(ok_);
@@ -399,7 +434,8 @@ TEST_F(Stages, SimpleShearHoldsSigma22AndDrivesTheShearStrainExactly) {
 TEST_F(Stages, SicWithTheTiltStressControlledHoldsSigma12AtZero) {
   ASSERT_TRUE(ok_);
   for (StateMethod method : {StateMethod::dynamic, StateMethod::hybrid}) {
-    auto sys = prepared();
+    auto sys = rectangle();
+    ASSERT_TRUE(sys);
     const Reference ref = reference(*sys);
     const double residual = std::abs(measure(*sys).sigma12);
     ASSERT_GT(residual, 1e-3);
@@ -609,16 +645,20 @@ TEST_F(Stages, SicJudgesEachStateAndRestartsTheStaticMethodAfterRearrangements) 
 // dq = 0.0025). The hybrid states lie below the dynamic ones by less than
 // that spread (2% and 10% below at q = 0.4) and within 1% of them over the
 // first states, every one an equilibrium at its target reached without
-// dynamic steps.
+// dynamic steps. Measured in a rectangle (tilt = "fixed", as before
+// 2026-12-18): the same gas prepared and tested with sigma_12 held at 0
+// (the default since) takes another path, whose dynamics depends far less on
+// the cell mass (0.7%), with the hybrid states up to 1.6% below.
 TEST_F(Stages, HybridSicStatesLieWithinTheDynamicSensitivityToTheCellMass) {
   ASSERT_TRUE(ok_);
   StageSpec spec;
   spec.kind = StageKind::sic;
+  spec.tilt = TiltControl::fixed;
   spec.dq = 0.01;
   spec.q_max = 0.4;
   spec.tol.force = spec.tol.torque = spec.tol.stress = 1e-6;
   const auto dynamic = [&](double cell_mass, Recorder& rec) {
-    auto sys = prepared();
+    auto sys = rectangle();
     double total = 0.0;
     for (double m : sys->grains().mass) total += m;
     sys->cell().mass = cell_mass * total;
@@ -629,7 +669,7 @@ TEST_F(Stages, HybridSicStatesLieWithinTheDynamicSensitivityToTheCellMass) {
   dynamic(0.01, light);  // (the default cell mass)
   dynamic(0.1, heavy);
   spec.method = StateMethod::hybrid;
-  auto b = prepared();
+  auto b = rectangle();
   const Reference ref = reference(*b);
   Recorder rb;
   StageProgress pb;
@@ -663,7 +703,7 @@ TEST_F(Stages, HybridSicStatesLieWithinTheDynamicSensitivityToTheCellMass) {
     EXPECT_GE(e, lo - (spread + 0.01) * e) << k;
   }
   // A few polishing steps at most: against 5e5 dynamic ones.
-  EXPECT_EQ(b->steps() - prepared()->steps(), polish);
+  EXPECT_EQ(b->steps() - rectangle()->steps(), polish);
   EXPECT_LT(polish, 2000u);
 }
 
@@ -678,7 +718,7 @@ TEST_F(Stages, HybridSicFallsBackToTheDynamicsWhereTheNetworkRearranges) {
   spec.q_max = 0.9;
   spec.tol.force = spec.tol.torque = spec.tol.stress = 1e-6;
   spec.method = StateMethod::hybrid;
-  auto b = prepared();
+  auto b = rectangle();
   const Reference ref = reference(*b);
   Recorder rb;
   StageProgress pb;
@@ -756,10 +796,15 @@ TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {
 TEST_F(Stages, StaticIncrementMatchesTheDynamicSicIncrement) {
   ASSERT_TRUE(ok_);
   const double dq = 0.01;
-  auto sys = prepared();
+  // From the prepared state relaxed to the comparison's own tolerances (the
+  // dynamic SIC would otherwise carry that relaxation too, 2% of this step:
+  // the sigma_12 the preparation left within tol_stress).
+  auto sys = relaxed();
+  ASSERT_TRUE(sys);
   const Reference ref = reference(*sys);
   StaticNetwork net = static_network(*sys);
   ASSERT_TRUE(net.cell_dof[0] && net.cell_dof[1]);
+  ASSERT_TRUE(net.shear_dof);
   const double dsigma[2] = {0.0, dq};
   const IncrementResult st = static_increment(net, dsigma);
   ASSERT_TRUE(st.converged) << st.message;
@@ -783,7 +828,7 @@ TEST_F(Stages, StaticIncrementMatchesTheDynamicSicIncrement) {
 
   // The static increment applied to the state: the dynamic code finds it in
   // equilibrium at the new load (to the default tolerances).
-  auto moved = prepared();
+  auto moved = relaxed();
   StaticNetwork net2 = static_network(*moved);
   const IncrementResult st2 = static_increment(net2, dsigma);
   ASSERT_TRUE(st2.converged);
@@ -895,15 +940,16 @@ TEST_F(Stages, RattlerClosingAGapWithANegligibleForceDoesNotEndTheStaticRange) {
   auto guest = std::make_unique<System>(host->save(), contact(), integration());
   const Grains& g = guest->grains();
   const double l[2] = {guest->cell().length[0], guest->cell().length[1]};
+  const double tilt = guest->cell().tilt;  // (the cell is sheared: sigma_12 held at 0)
   const std::size_t n = g.size();
   const std::vector<std::uint8_t> rattler =
       state_rattlers(*guest, contact_data(*guest), wall_contact_data(*guest));
-  // (the real separation b - a, nearest periodic image)
+  // (the real separation b - a, nearest periodic image: r = h s)
   const auto sep = [&](double ax, double ay, std::size_t b) {
     double dx = g.sx[b] - ax, dy = g.sy[b] - ay;
-    dx -= std::round(dx);
     dy -= std::round(dy);
-    return Vec2{dx * l[0], dy * l[1]};
+    dx -= std::round(dx + tilt * dy / l[0]);
+    return Vec2{dx * l[0] + tilt * dy, dy * l[1]};
   };
   const double delta = 1e-9;
   bool placed = false;
@@ -932,7 +978,7 @@ TEST_F(Stages, RattlerClosingAGapWithANegligibleForceDoesNotEndTheStaticRange) {
           }
         }
         if (best_d > 0.25 * g.radius[k] * g.radius[k]) continue;  // near where it rattles
-        const double px = g.sx[i] + best.x / l[0], py = g.sy[i] + best.y / l[1];
+        const double py = g.sy[i] + best.y / l[1], px = g.sx[i] + (best.x - tilt * best.y / l[1]) / l[0];
         bool free = true;
         for (std::size_t m = 0; m < n && free; ++m) {
           if (m == k || m == i || m == j) continue;
@@ -1598,7 +1644,7 @@ TEST_F(Stages, EquilibriumStatesDoNotDependOnTheCellMass) {
     ASSERT_EQ(rec.states.size(), 1u);
     got.push_back(strains(rec.states[0].l1, rec.states[0].l2, ref));
   }
-  ASSERT_GT(got[0].eps2, 1e-5);  // the load did deform the sample
+  ASSERT_GT(got[0].eps2, 5e-6);  // the load did deform the sample (about 1e-5 at dq = 0.05)
   EXPECT_NEAR(got[1].eps2, got[0].eps2, 0.05 * got[0].eps2);
   EXPECT_NEAR(got[1].eps1, got[0].eps1, 0.05 * got[0].eps2);
 }

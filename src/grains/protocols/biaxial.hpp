@@ -115,8 +115,8 @@ struct StageSpec {
   EquilibriumTolerances tol;
   LateralControl lateral = LateralControl::stress;  // axis 1 (all kinds; rate: src)
   // The cell's tilt during the stage (not shear: it drives the tilt), set at
-  // the stage's start: fixed, or sigma_12 held at 0.
-  TiltControl tilt = TiltControl::fixed;
+  // the stage's start: fixed, or sigma_12 held at 0 (automatic: where periodic).
+  TiltControl tilt = TiltControl::automatic;
   // src
   double gamma = 1e-3;                // |d eps_2/dt| in units of 1/tau, tau = sqrt(m/P)
   // The end of the stage: eps_2 grows to it (compression) or, below the

@@ -94,6 +94,7 @@ void check_stable(const System& sys) {
 
 void set_tilt_control(System& sys, TiltControl control, const std::string& key) {
   Cell& cell = sys.cell();
+  if (control == TiltControl::automatic) control = cell.walls ? TiltControl::fixed : TiltControl::stress;
   if (control == TiltControl::stress) {
     require(!cell.walls, key, std::string("\"stress\""), "\"fixed\" between walls (a walled box does not shear)");
     cell.tilt_control = AxisControl::stress;

@@ -26,7 +26,7 @@ struct PreparationParams {
   double zeta_prep = ContactParams{}.zeta;
   double zeta_test = ContactParams{}.zeta;
   EquilibriumTolerances tol;
-  TiltControl tilt = TiltControl::fixed;  // the cell's tilt (periodic samples)
+  TiltControl tilt = TiltControl::automatic;  // the cell's tilt: sigma_12 = 0 where periodic
   std::uint64_t max_steps = 20'000'000;
   std::uint64_t check_every = 200;   // steps between equilibrium checks
   std::uint64_t record_every = 2000; // steps between recorded measurements
@@ -75,7 +75,8 @@ PreparationResult prepare_isotropic(System& sys, const PreparationParams& params
                                     const std::function<bool()>& stop);
 
 // The tilt of sys's cell fixed (at rest) or stress controlled at sigma_12 =
-// 0 (key names the parameter in the message refusing a walled box).
+// 0, or automatic (stress where periodic, fixed between walls); key names the
+// parameter in the message refusing "stress" for a walled box.
 void set_tilt_control(System& sys, TiltControl control, const std::string& key);
 
 // Text describing the step flags raised (empty if none).
