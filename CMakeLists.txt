@@ -89,11 +89,60 @@ target_include_directories(grains_io PUBLIC src ${HDF5_INCLUDE_DIRS})
 target_link_libraries(grains_io PUBLIC grains_core fmt::fmt PkgConfig::TOMLPP ${HDF5_C_LIBRARIES})
 target_compile_options(grains_io PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
 
-add_executable(grains apps/grains.cpp apps/commands.cpp apps/common.cpp apps/run.cpp apps/ensemble.cpp apps/aggregate.cpp apps/render.cpp
-  apps/snapshot.cpp apps/run_tables.cpp)
-target_link_libraries(grains PRIVATE grains_io CLI11::CLI11)
+# The commands (run, resume, ensemble, aggregate, render) as a library: the
+# command line (apps/grains.cpp: CLI11) and the Python module call the same.
+add_library(grains_app apps/commands.cpp apps/common.cpp apps/run.cpp apps/ensemble.cpp apps/aggregate.cpp
+  apps/render.cpp apps/snapshot.cpp apps/run_tables.cpp)
+target_include_directories(grains_app PUBLIC apps)
+target_link_libraries(grains_app PUBLIC grains_io)
+target_compile_options(grains_app PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
+target_compile_definitions(grains_app PRIVATE GRAINS_PYTHON_DIR="${PROJECT_SOURCE_DIR}/python")
+
+add_executable(grains apps/grains.cpp)
+target_link_libraries(grains PRIVATE grains_app CLI11::CLI11)
 target_compile_options(grains PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
-target_compile_definitions(grains PRIVATE GRAINS_PYTHON_DIR="${PROJECT_SOURCE_DIR}/python")
+
+# The libraries go into the Python module too (a shared object): position
+# independent code, without interposition of their own functions (the calls
+# inside them bind and inline as in the executable's code; docs/performance.md).
+set_target_properties(grains_core grains_io grains_app PROPERTIES POSITION_INDEPENDENT_CODE ON)
+foreach(t grains_core grains_io grains_app)
+  target_compile_options(${t} PRIVATE -fno-semantic-interposition)
+endforeach()
+
+# The Python module `grains` (pybind11; docs/python.md): build/python/grains,
+# importable with PYTHONPATH=build/python, installed for /usr/bin/python3.
+# Debian's /usr/bin/python3 (numpy, scipy, matplotlib, h5py come from its
+# packages), not another python3 first on PATH.
+set(GRAINS_PYTHON "/usr/bin/python3" CACHE FILEPATH "the Python interpreter the module is built for")
+set(Python3_EXECUTABLE ${GRAINS_PYTHON})
+find_package(Python3 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(pybind11 CONFIG REQUIRED)
+set(GRAINS_PY_DIR ${CMAKE_BINARY_DIR}/python/grains)
+pybind11_add_module(grains_python python/module/module.cpp)
+set_target_properties(grains_python PROPERTIES OUTPUT_NAME _core LIBRARY_OUTPUT_DIRECTORY ${GRAINS_PY_DIR})
+target_link_libraries(grains_python PRIVATE grains_app)
+target_compile_options(grains_python PRIVATE ${GRAINS_WARNINGS} ${GRAINS_OPT})
+# The package's Python files, and render.py (the pictures' drawing) as grains._render.
+set(GRAINS_PY_FILES python/grains/__init__.py python/grains/_toml.py python/grains/outputs.py)
+set(GRAINS_PY_COPIES)
+foreach(f ${GRAINS_PY_FILES} python/render.py)
+  get_filename_component(name ${f} NAME)
+  if(name STREQUAL "render.py")
+    set(name _render.py)
+  endif()
+  add_custom_command(OUTPUT ${GRAINS_PY_DIR}/${name}
+                     COMMAND ${CMAKE_COMMAND} -E copy ${PROJECT_SOURCE_DIR}/${f} ${GRAINS_PY_DIR}/${name}
+                     DEPENDS ${PROJECT_SOURCE_DIR}/${f})
+  list(APPEND GRAINS_PY_COPIES ${GRAINS_PY_DIR}/${name})
+endforeach()
+add_custom_target(grains_python_files ALL DEPENDS ${GRAINS_PY_COPIES})
+add_dependencies(grains_python grains_python_files)
+set(GRAINS_PYTHON_INSTALL_DIR "lib/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/dist-packages" CACHE STRING
+    "where cmake --install puts the Python package, under the prefix (Debian's /usr/bin/python3 reads /usr/local/lib/python3.X/dist-packages)")
+install(TARGETS grains RUNTIME DESTINATION bin)
+install(TARGETS grains_python LIBRARY DESTINATION ${GRAINS_PYTHON_INSTALL_DIR}/grains)
+install(FILES ${GRAINS_PY_COPIES} DESTINATION ${GRAINS_PYTHON_INSTALL_DIR}/grains)
 
 add_executable(bench_step bench/bench_step.cpp)
 target_link_libraries(bench_step PRIVATE grains_io benchmark::benchmark)

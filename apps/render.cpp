@@ -63,24 +63,15 @@ std::string attr_text(const io::Attributes& a, const char* name, const std::stri
 
 }  // namespace
 
-void write_render_data(const fs::path& sample, const fs::path& data) {
-  if (!fs::exists(sample)) throw ParameterError(sample.string() + ": file does not exist");
-  if (!fs::is_regular_file(sample)) throw ParameterError(sample.string() + ": not a file");
-  const io::SampleFile file = io::read_sample_h5(sample);
-  const io::Attributes& at = file.attributes;
-  // The model of the file (its attributes; the study defaults where absent).
-  const io::Study model = io::model_from_attributes(file.attributes);
-  const double pressure = model.preparation.pressure;
-  const ContactParams cp = io::contact_params(model);
-  IntegrationParams ip = io::integration_params(model);
-  ip.threads = 1;
-  const System sys(file.state, cp, ip);
+RenderData render_data(const System& sys, double pressure, double ref_l2, const std::string& source,
+                       const std::string& label) {
   const Measurements m = measure(sys, pressure);
   const Snapshot snap = make_snapshot(sys);
   const SampleState& st = snap.state;
   const std::size_t n = snap.size();
 
-  io::Arrays arrays;
+  RenderData out;
+  io::Arrays& arrays = out.arrays;
   std::vector<double> x(n), y(n), speed(n);
   for (std::size_t k = 0; k < n; ++k) {
     x[k] = st.walls ? st.x[k] : st.x[k] - st.lx * std::floor(st.x[k] / st.lx);
@@ -119,8 +110,7 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
   arrays["wall_sliding"] = snap.wall_sliding;
 
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  const double ref_l2 = attr_real(at, "ref_l2", nan);
-  io::Attributes a;
+  io::Attributes& a = out.attributes;
   a["periodic"] = static_cast<std::int64_t>(st.walls ? 0 : 1);
   a["box_x0"] = st.walls ? st.wall_position[kLeft] : 0.0;
   a["box_x1"] = st.walls ? st.wall_position[kRight] : st.lx;
@@ -135,9 +125,25 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
   a["x0"] = m.x0;
   a["q"] = m.q;
   a["eps2"] = std::isfinite(ref_l2) && ref_l2 > 0.0 ? 1.0 - m.l2 / ref_l2 : nan;
-  a["source"] = sample.filename().string();
-  a["label"] = attr_text(at, "label", "");
-  io::write_arrays_h5(data, arrays, a);
+  a["source"] = source;
+  a["label"] = label;
+  return out;
+}
+
+void write_render_data(const fs::path& sample, const fs::path& data) {
+  if (!fs::exists(sample)) throw ParameterError(sample.string() + ": file does not exist");
+  if (!fs::is_regular_file(sample)) throw ParameterError(sample.string() + ": not a file");
+  const io::SampleFile file = io::read_sample_h5(sample);
+  const io::Attributes& at = file.attributes;
+  // The model of the file (its attributes; the study defaults where absent).
+  const io::Study model = io::model_from_attributes(file.attributes);
+  IntegrationParams ip = io::integration_params(model);
+  ip.threads = 1;
+  const System sys(file.state, io::contact_params(model), ip);
+  const RenderData d = render_data(sys, model.preparation.pressure,
+                                   attr_real(at, "ref_l2", std::numeric_limits<double>::quiet_NaN()),
+                                   sample.filename().string(), attr_text(at, "label", ""));
+  io::write_arrays_h5(data, d.arrays, d.attributes);
 }
 
 std::string render_pictures(const std::vector<std::pair<fs::path, fs::path>>& jobs,

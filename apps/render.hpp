@@ -9,6 +9,9 @@
 #include <utility>
 #include <vector>
 
+#include "grains/system.hpp"
+#include "io/hdf5_sample.hpp"
+
 namespace grains::app {
 
 struct RenderOptions {
@@ -18,6 +21,16 @@ struct RenderOptions {
   // ParameterError naming the option, its value and what is allowed.
   void validate() const;
 };
+
+// The picture data of a system's state (docs/file-formats.md, "render data"):
+// pressure the stress unit, ref_l2 L_2^0 of eps_2 in the caption (NaN:
+// none), source and label the caption's head.
+struct RenderData {
+  io::Arrays arrays;
+  io::Attributes attributes;
+};
+RenderData render_data(const System& sys, double pressure, double ref_l2, const std::string& source,
+                       const std::string& label);
 
 // The picture data of a sample or snapshot file (docs/file-formats.md, "render
 // data"). Throws ParameterError if the file does not exist, io::IoError if it

@@ -601,7 +601,11 @@ io::Study load_run_study(const std::string& file, const std::vector<std::string>
 
 int run(const RunOptions& o) {
   const bool is_default = o.study.empty();
-  io::Study study = load_run_study(o.study, o.overrides);
+  return run_study(load_run_study(o.study, o.overrides), is_default, o);
+}
+
+int run_study(io::Study study, bool is_default, const RunOptions& o) {
+  io::validate(study);
   const fs::path out = !o.out.empty() ? fs::path(o.out) : fs::path("results") / "default";
   if (o.out.empty() && !is_default) {
     throw ParameterError("--out is required with a study file");

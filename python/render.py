@@ -24,7 +24,8 @@ import numpy as np
 
 import matplotlib
 
-matplotlib.use("Agg")
+if __name__ == "__main__":  # (imported as grains._render: the caller's backend)
+    matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.collections import EllipseCollection, LineCollection  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
@@ -177,7 +178,22 @@ def render(data, out, color_by, contacts, size):
     ext = os.path.splitext(out)[1].lower().lstrip(".")
     if ext not in ("png", "svg", "pdf"):
         raise SystemExit(f"render.py: {out}: the picture must end in .png, .svg or .pdf")
-    d = read(data)
+    fig, summary = draw(read(data), color_by, contacts, size)
+    meta = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}[ext]
+    tmp = f"{out}.tmp-{os.getpid()}"
+    try:
+        fig.savefig(tmp, format=ext, dpi=DPI, metadata=meta)
+        os.replace(tmp, out)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    print(f"{out}: {summary}")
+
+
+def draw(d, color_by="force", contacts=True, size=""):
+    """The picture of render data d (a dict: the render data file's datasets
+    and attributes) as a matplotlib figure, and its summary line."""
     periodic = int(d["periodic"]) == 1
     tilt = float(d.get("tilt", 0.0))  # a sheared cell (files before it: a rectangle)
     bx0, bx1, by0, by1 = (float(d[k]) for k in ("box_x0", "box_x1", "box_y0", "box_y1"))
@@ -283,19 +299,11 @@ def render(data, out, color_by, contacts, size):
     fig.text(12 / w, 30 / h, head, fontsize=8, color="#555555", va="bottom")
     fig.text(12 / w, 10 / h, body, fontsize=9, va="bottom")
 
-    meta = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}[ext]
-    tmp = f"{out}.tmp-{os.getpid()}"
-    try:
-        fig.savefig(tmp, format=ext, dpi=DPI, metadata=meta)
-        os.replace(tmp, out)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    print(f"{out}: {len(x)} disks ({len(gi) - len(x)} images at the edges), {len(ci)} contacts"
-          f"{f' and {nwall} with walls' if nwall else ''}, {segments} segments"
-          f" ({crossings} across the edges), {sliding} sliding, {int(np.count_nonzero(rattler))}"
-          f" rattlers, {w}x{h} px")
+    summary = (f"{len(x)} disks ({len(gi) - len(x)} images at the edges), {len(ci)} contacts"
+               f"{f' and {nwall} with walls' if nwall else ''}, {segments} segments"
+               f" ({crossings} across the edges), {sliding} sliding, {int(np.count_nonzero(rattler))}"
+               f" rattlers, {w}x{h} px")
+    return fig, summary
 
 
 def main(argv):

@@ -8,6 +8,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libsuitesparse-dev libtomlplusplus-dev libcli11-dev libfmt-dev libhdf5-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  pybind11-dev python3-dev python3-scipy python3-pytest python3-nbconvert python3-ipykernel
   python3 python3-numpy python3-matplotlib python3-h5py
   openmpi-bin
 )

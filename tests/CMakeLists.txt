@@ -85,6 +85,26 @@ if(GRAINS_SYSTEM_PYTHON)
   add_test(NAME python.shear_scripts
            COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_shear_scripts.py)
   set_tests_properties(python.shear_scripts PROPERTIES TIMEOUT 300)
+  # The module grains (docs/python.md): its pytest suite, the example script
+  # and the notebook, from the build tree.
+  set(GRAINS_PY_ENV "PYTHONPATH=${CMAKE_BINARY_DIR}/python" "GRAINS_BIN=$<TARGET_FILE:grains>"
+      "PYDEVD_DISABLE_FILE_VALIDATION=1")
+  add_test(NAME python.api
+           COMMAND ${GRAINS_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python/api)
+  add_test(NAME python.quickstart
+           COMMAND ${GRAINS_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/examples/python/quickstart.py
+                   ${CMAKE_CURRENT_BINARY_DIR}/quickstart)
+  add_test(NAME python.notebook
+           COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/api/run_notebook.py
+                   ${PROJECT_SOURCE_DIR}/examples/python/quickstart.ipynb
+           WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(python.api python.quickstart python.notebook PROPERTIES TIMEOUT 600 ENVIRONMENT "${GRAINS_PY_ENV}")
+  set_property(TEST python.api python.quickstart APPEND PROPERTY ENVIRONMENT "MPLBACKEND=Agg")
+  set_tests_properties(python.api PROPERTIES COST 100)
+  # cmake --install puts a module that imports on its own (no build tree on the path).
+  set(GRAINS_PY_PREFIX ${CMAKE_CURRENT_BINARY_DIR}/install_prefix)
+  add_test(NAME python.install
+           COMMAND sh -c "rm -rf '${GRAINS_PY_PREFIX}' && '${CMAKE_COMMAND}' --install '${CMAKE_BINARY_DIR}' --prefix '${GRAINS_PY_PREFIX}' > /dev/null && cd / && PYTHONPATH='${GRAINS_PY_PREFIX}/${GRAINS_PYTHON_INSTALL_DIR}' '${GRAINS_SYSTEM_PYTHON}' -c \"import grains; assert grains.__file__.startswith('${GRAINS_PY_PREFIX}'), grains.__file__; s = grains.Study(); print(grains.__file__, s, grains.Sample.gas(10))\"")
 endif()
 
 # The pair loop vectorizes (GCC's report; tests/build/pair_loop_vectorized.sh),
@@ -92,7 +112,8 @@ endif()
 # without AVX2 (the baseline x86-64 of -DGRAINS_NATIVE=OFF: no gathers, and
 # GCC 12 leaves the loop scalar).
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  set(GRAINS_SYSTEM_CPP_FLAGS -O3 -DNDEBUG ${GRAINS_OPT} ${GRAINS_STEP_OPT} ${OpenMP_CXX_FLAGS} -std=c++20
+  set(GRAINS_SYSTEM_CPP_FLAGS -O3 -DNDEBUG ${GRAINS_OPT} ${GRAINS_STEP_OPT} -fPIC -fno-semantic-interposition
+      ${OpenMP_CXX_FLAGS} -std=c++20
       "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>")
   add_test(NAME build.pair_loop_vectorized
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/build/pair_loop_vectorized.sh ${PROJECT_SOURCE_DIR}
