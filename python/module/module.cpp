@@ -37,6 +37,7 @@
 #include "io/config.hpp"
 #include "io/hdf5_sample.hpp"
 #include "io/output.hpp"
+#include "io/records.hpp"
 #include "io/study_params.hpp"
 #include "io/text_sample.hpp"
 #include "render.hpp"
@@ -74,41 +75,25 @@ std::vector<T> vector_of(const py::array_t<T, py::array::c_style | py::array::fo
   return std::vector<T>(a.data(), a.data() + n);
 }
 
+// The measurements under the column names of series.csv (io/records: their
+// one list), counts as integers, plus what the tables keep elsewhere (the
+// shear's, the rattlers, the stress misfit).
 py::dict measurements_dict(const Measurements& m) {
   py::dict d;
-  d["step"] = m.step;
-  d["time"] = m.time;
-  d["l1"] = m.l1;
-  d["l2"] = m.l2;
-  d["phi"] = m.phi;
-  d["sigma1"] = m.sigma1;
-  d["sigma2"] = m.sigma2;
-  d["sigma12"] = m.sigma12;
+  const std::vector<std::string> names = io::measurement_columns(true);
+  const std::vector<double> values = io::measurement_row(m, true);
+  for (std::size_t c = 0; c < names.size(); ++c) {
+    const std::string& n = names[c];
+    if (n == "step" || n == "contacts" || n == "sliding" || n == "wall_contacts") {
+      d[py::str(n)] = static_cast<std::int64_t>(values[c]);
+    } else {
+      d[py::str(n)] = values[c];
+    }
+  }
   d["tilt"] = m.tilt;
   d["shear_rate"] = m.shear_rate;
   d["inertial"] = m.inertial;
-  d["q"] = m.q;
-  d["p"] = m.p;
-  d["sigma1_dyn"] = m.sigma1_dyn;
-  d["sigma2_dyn"] = m.sigma2_dyn;
-  d["p_dyn"] = m.p_dyn;
-  d["contacts"] = m.contacts;
-  d["sliding"] = m.sliding;
   d["rattlers"] = m.rattlers;
-  d["z"] = m.z;
-  d["z_inner"] = m.z_inner;
-  d["wall_contacts"] = m.wall_contacts;
-  d["sigma1_wall"] = m.sigma1_wall;
-  d["sigma2_wall"] = m.sigma2_wall;
-  d["x0"] = m.x0;
-  d["xs"] = m.xs;
-  d["ec"] = m.ec;
-  d["erot"] = m.erot;
-  d["erot_rattlers"] = m.erot_rattlers;
-  d["cell_rate"] = m.cell_rate;
-  d["f2"] = m.f2;
-  d["fmax"] = m.fmax;
-  d["torque_max"] = m.torque_max;
   d["stress_error"] = m.stress_error;
   return d;
 }

@@ -126,8 +126,10 @@ def test_system_arrays_measurements_and_contacts(prepared):
     np.testing.assert_array_equal(system.radius(), sample.radius)  # id order
     np.testing.assert_allclose(system.positions()[:, 1], sample.y % sample.ly, rtol=0, atol=1e-12)
     m = system.measure()
-    for k in ("phi", "z", "x0", "xs", "ec", "f2", "sigma1", "sigma2", "sigma12", "q", "p", "contacts"):
+    for k in ("phi", "z", "x0", "xs", "ec", "f2", "sigma1", "sigma2", "sigma12", "q", "p", "contacts", "t",
+              "rattlers", "tilt", "inertial"):
         assert k in m
+    assert isinstance(m["contacts"], int) and isinstance(m["step"], int) and isinstance(m["phi"], float)
     assert m["phi"] > 0.8 and abs(m["p"] - 1.0) < 1e-3
     s = system.stress()
     assert s.shape == (2, 2) and s[0, 1] == s[1, 0]
