@@ -181,6 +181,23 @@ def test_stepping_changing_the_cell_and_the_forces(prepared):
         system.set_side(1, "loose", 1.0)
 
 
+def test_damping_tilt_and_cell(prepared):
+    system = fresh(prepared)
+    assert system.zeta == 1.0
+    system.zeta = 0.2
+    assert system.zeta == 0.2
+    with pytest.raises(ValueError, match="zeta = 2"):
+        system.zeta = 2.0
+    system.set_tilt("stress", 0.0)
+    c = system.cell
+    assert c["tilt_control"] == "stress" and c["target_shear"] == 0.0 and not c["walls"]
+    walled = grains.System(grains.Sample.gas(40, boundary="walls"))
+    with pytest.raises(ValueError, match="walled box"):
+        walled.set_tilt("stress", 0.0)
+    with pytest.raises(ValueError, match="periodic"):
+        walled.set_side(1, "stress", 1.0)
+
+
 def test_instability_raises_simulation_error():
     s = grains.Sample.gas(30, 0.2, 2)
     study = grains.Study.from_dict({"integration": {"dt_factor": 1.0}})  # far too large a step
@@ -336,8 +353,12 @@ def test_a_study_from_python_and_from_grains_run_gives_the_same_bytes(tmp_path):
     assert s["eps2"].dtype == np.float64 and s["stage"].dtype == np.int64
     assert s["eps2"][-1] == pytest.approx(0.002, abs=1e-4) and len(s["q"]) == len(s["eps2"])
     assert run.snapshots and all(p.endswith(".h5") for p in run.snapshots)
+    t = grains.read_table(cli / "series.csv")
+    assert set(t) == set(run.series) and len(t["q"]) == len(run.series["q"])
     with pytest.raises(ValueError, match="--force"):
         grains.run(study, tmp_path / "py")  # nothing overwritten without being asked
+    with pytest.raises(FileNotFoundError):
+        grains.read_run(tmp_path / "nothing")
     assert grains.run(study, tmp_path / "py", force=True, pictures=False).complete
 
 
