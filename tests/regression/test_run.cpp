@@ -31,12 +31,15 @@ using test::slurp;
 using test::write_file;
 
 // Three stages of different kinds, each with events (states, a creep episode,
-// snapshots, perturbation repeats): about 540 000 steps of 120 disks.
+// snapshots, perturbation repeats): about 540 000 steps of 120 disks, on one
+// thread (two threads on 120 disks only wait at their barriers, and two such
+// runs side by side under ctest -j2 took five times as long; the results do not
+// depend on the thread count: Determinism.*).
 const char* const kStudy = R"([sample]
 n = 120
 seed = 4
 [integration]
-threads = 2
+threads = 1
 [preparation]
 record_every = 1000
 # Damped less than the tests: a resume inside the preparation must take its zeta.
