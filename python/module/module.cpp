@@ -710,13 +710,16 @@ pass it again to continue an interrupted stage.)")
       .def_property_readonly("steps", [](const PyStageRun& r) { return r.progress.steps; })
       .def_property_readonly("no_equilibrium", [](const PyStageRun& r) { return r.progress.no_equilibrium; })
       .def_property_readonly("range_end", [](const PyStageRun& r) { return r.progress.range_end; })
+      .def_property_readonly("q_target", [](const PyStageRun& r) { return r.progress.q_target; },
+                             "SIC and static stages: the current (at the end: the last) target q; "
+                             "pass it as q_prev to the next stage's run_stage, as grains run does")
       .def_property_readonly("reference", [](const PyStageRun& r) {
         return py::make_tuple(r.ref.l1, r.ref.l2, r.ref.tilt);
       });
   m.def(
       "run_stage",
       [](PySystem& ps, std::size_t index, py::object callback, PyStageRun* run, bool progress,
-         std::optional<py::tuple> reference) {
+         std::optional<py::tuple> reference, std::optional<double> q_prev) {
         const io::Study& st = ps.study;
         if (index < 1 || index > st.stages.size()) {
           throw ParameterError("index = " + std::to_string(index) + ": must be in [1, " +
@@ -738,20 +741,23 @@ pass it again to continue an interrupted stage.)")
         {
           py::gil_scoped_release release;
           status = run_stage(ps.get(), spec, "stage." + std::to_string(index), r.ref,
-                             std::numeric_limits<double>::quiet_NaN(), r.progress, obs);
+                             q_prev.value_or(std::numeric_limits<double>::quiet_NaN()), r.progress, obs);
         }
         cb.raise_if_error();
         return status == StageStatus::done ? "done" : "interrupted";
       },
       py::arg("system"), py::arg("index"), py::arg("callback") = py::none(), py::arg("run") = nullptr,
-      py::arg("progress") = false, py::arg("reference") = std::nullopt,
+      py::arg("progress") = false, py::arg("reference") = std::nullopt, py::arg("q_prev") = std::nullopt,
       R"(Stage index (1, 2, ...) of the system's study on the system (docs/model.md §7).
 callback(event) gets a dict per report: "event" = "series", "state", "creep", "perturb",
 "static_state", "snapshot", ("progress" with progress=True) with the measurements and
 the event's values; returning False, or an exception (Ctrl-C), stops the stage after
 the completed step ("interrupted"; the exception is raised again). run: a StageRun to
 continue an interrupted stage. reference: (L_1^0, L_2^0, T^0) of the strains (default:
-the cell at the stage's start). Returns "done" or "interrupted".)");
+the cell at the stage's start; pass the first stage's run.reference to the later ones,
+as grains run does). q_prev: where a SIC or static stage starts its staircase (an
+earlier stage's run.q_target; default: the measured q rounded to a multiple of dq).
+Returns "done" or "interrupted".)");
 
   // ------------------------------------------------------------ static method
   m.def(

@@ -294,6 +294,29 @@ def test_ctrl_c_stops_a_preparation():
     assert system.steps > 0 and np.isfinite(system.measure()["p"])
 
 
+def test_stages_chained_as_grains_run_chains_them(tmp_path):
+    # Loading by SIC to q = 0.2, then unloading to 0.1: the second staircase
+    # starts at the first one's last target, the strains from the first
+    # stage's reference, and the states are those of grains run.
+    d = {"sample": {"n": 150, "seed": 3}, "integration": {"threads": 1},
+         "stage": [{"kind": "sic", "dq": 0.1, "q_max": 0.2}, {"kind": "sic", "dq": -0.05, "q_min": 0.1}]}
+    study = grains.Study.from_dict(d)
+    ran = grains.run(study, tmp_path / "run", pictures=False)
+    system = grains.System(grains.Sample.from_study(study), study, preparing=True)
+    assert grains.prepare(system)["equilibrium"]
+    states = []
+    keep = lambda e: states.append(e) if e["event"] == "state" else None  # noqa: E731
+    first = grains.StageRun()
+    assert grains.run_stage(system, 1, callback=keep, run=first) == "done"
+    assert first.q_target == pytest.approx(0.2)
+    second = grains.StageRun()
+    assert grains.run_stage(system, 2, callback=keep, run=second, reference=first.reference,
+                            q_prev=first.q_target) == "done"
+    assert [round(e["q_target"], 9) for e in states] == [0.1, 0.2, 0.15, 0.1]
+    np.testing.assert_array_equal([e["q_target"] for e in states], ran.states["q_target"])
+    np.testing.assert_array_equal([e["phi"] for e in states], ran.states["phi"])
+
+
 def test_an_exception_in_the_callback_stops_the_stage_and_is_raised(prepared):
     system = fresh(prepared)
 
