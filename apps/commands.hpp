@@ -42,8 +42,10 @@ struct RunOptions {
   bool pictures = true;                // false (--no-pictures): no snapshots/*.png at the end
 };
 int run(const RunOptions& o);
-// The same with the study given (o.study and o.overrides unused; is_default:
-// the built-in default study, whose output may be replaced without force).
+// The same with the study given, already checked (load_run_study, or a
+// grains.Study of the Python module; o.study and o.overrides unused;
+// is_default: the built-in default study, whose output may be replaced
+// without force).
 int run_study(io::Study study, bool is_default, const RunOptions& o);
 
 // The study of `grains run` (a file, or the built-in default when file is

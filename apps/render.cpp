@@ -130,7 +130,7 @@ RenderData render_data(const System& sys, double pressure, double ref_l2, const 
   return out;
 }
 
-void write_render_data(const fs::path& sample, const fs::path& data) {
+RenderData render_data(const fs::path& sample) {
   if (!fs::exists(sample)) throw ParameterError(sample.string() + ": file does not exist");
   if (!fs::is_regular_file(sample)) throw ParameterError(sample.string() + ": not a file");
   const io::SampleFile file = io::read_sample_h5(sample);
@@ -140,9 +140,13 @@ void write_render_data(const fs::path& sample, const fs::path& data) {
   IntegrationParams ip = io::integration_params(model);
   ip.threads = 1;
   const System sys(file.state, io::contact_params(model), ip);
-  const RenderData d = render_data(sys, model.preparation.pressure,
-                                   attr_real(at, "ref_l2", std::numeric_limits<double>::quiet_NaN()),
-                                   sample.filename().string(), attr_text(at, "label", ""));
+  return render_data(sys, model.preparation.pressure,
+                     attr_real(at, "ref_l2", std::numeric_limits<double>::quiet_NaN()),
+                     sample.filename().string(), attr_text(at, "label", ""));
+}
+
+void write_render_data(const fs::path& sample, const fs::path& data) {
+  const RenderData d = render_data(sample);
   io::write_arrays_h5(data, d.arrays, d.attributes);
 }
 

@@ -32,6 +32,10 @@ struct RenderData {
 RenderData render_data(const System& sys, double pressure, double ref_l2, const std::string& source,
                        const std::string& label);
 
+// The same of a sample or snapshot file (its model and caption from its
+// attributes); ParameterError, io::IoError as write_render_data.
+RenderData render_data(const std::filesystem::path& sample);
+
 // The picture data of a sample or snapshot file (docs/file-formats.md, "render
 // data"). Throws ParameterError if the file does not exist, io::IoError if it
 // is not a readable sample file.

@@ -605,7 +605,6 @@ int run(const RunOptions& o) {
 }
 
 int run_study(io::Study study, bool is_default, const RunOptions& o) {
-  io::validate(study);
   const fs::path out = !o.out.empty() ? fs::path(o.out) : fs::path("results") / "default";
   if (o.out.empty() && !is_default) {
     throw ParameterError("--out is required with a study file");

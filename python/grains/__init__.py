@@ -76,7 +76,7 @@ def _finish(rc, out):
     if os.path.isfile(summary):
         import json
 
-        why = json.load(open(summary)).get("failure", "")
+        why = json.load(open(summary)).get("error", "")
     raise SimulationError(f"grains: the run in {out} failed{': ' + why if why else ''} (see {out}/log.txt)")
 
 
@@ -103,12 +103,7 @@ def render(what, color_by="force", contacts=True, size="", label="", ref_l2=floa
     if color_by not in ("force", "rotation", "velocity", "none"):
         raise ValueError(f"color_by = {color_by!r}: must be one of \"force\", \"rotation\", \"velocity\", \"none\"")
     if isinstance(what, (str, os.PathLike)):
-        import tempfile
-
-        with tempfile.TemporaryDirectory() as tmp:
-            data = os.path.join(tmp, "data.h5")
-            _core._write_render_data(os.fspath(what), data)
-            d = _render.read(data)
+        d = _core.render_file_data(os.fspath(what))
     else:
         system = what if isinstance(what, System) else System(what)
         d = _core.render_data(system, ref_l2, label)

@@ -56,6 +56,13 @@ py::array_t<T> copy_of(const std::vector<T>& v) {
   return a;
 }
 
+// Flags (0/1 bytes) as a numpy bool array.
+py::array_t<bool> bools_of(const std::vector<std::uint8_t>& v) {
+  py::array_t<bool> a(static_cast<py::ssize_t>(v.size()));
+  for (std::size_t k = 0; k < v.size(); ++k) a.mutable_data()[k] = v[k] != 0;
+  return a;
+}
+
 // A writable view of a vector owned by the Python object base (its size fixed).
 template <class T>
 py::array_t<T> view_of(std::vector<T>& v, py::handle base) {
@@ -137,8 +144,8 @@ struct PySystem {
   System& get() { return *sys; }
 };
 
+// (study was checked when it was made: a Study cannot be changed from Python)
 PySystem make_system(const SampleState& sample, const io::Study& study, bool preparing) {
-  study.preparation.validate();
   const ContactParams c =
       preparing ? io::contact_params(study, study.preparation.mu_prep) : io::contact_params(study);
   return PySystem{std::make_unique<System>(sample, c, io::integration_params(study)), study};
@@ -185,58 +192,24 @@ py::dict contacts_dict(const System& sys) {
   d["normal"] = normal;
   d["fn"] = copy_of(s.fn);
   d["ft"] = copy_of(s.ft);
-  py::array_t<bool> sliding(static_cast<py::ssize_t>(nc));
-  for (std::size_t c = 0; c < nc; ++c) sliding.mutable_data()[c] = s.sliding[c] != 0;
-  d["sliding"] = sliding;
+  d["sliding"] = bools_of(s.sliding);
   d["wall_grain"] = copy_of(s.wall_grain);
   d["wall"] = copy_of(s.wall);
   d["wall_distance"] = copy_of(s.wall_d);
   d["wall_fn"] = copy_of(s.wall_fn);
-  py::array_t<bool> wsl(static_cast<py::ssize_t>(s.wall_sliding.size()));
-  for (std::size_t c = 0; c < s.wall_sliding.size(); ++c) wsl.mutable_data()[c] = s.wall_sliding[c] != 0;
-  d["wall_sliding"] = wsl;
-  py::array_t<bool> rattler(static_cast<py::ssize_t>(s.rattler.size()));
-  for (std::size_t k = 0; k < s.rattler.size(); ++k) rattler.mutable_data()[k] = s.rattler[k] != 0;
-  d["rattler"] = rattler;
+  d["wall_sliding"] = bools_of(s.wall_sliding);
+  d["rattler"] = bools_of(s.rattler);
   return d;
 }
 
-// Per-grain values in id order, two columns (x, y) or one.
-py::array_t<double> by_id(const System& sys, const std::vector<double>& a, const std::vector<double>* b) {
-  const Grains& g = sys.grains();
-  const std::size_t n = g.size();
-  py::array_t<double> out = b ? py::array_t<double>({static_cast<py::ssize_t>(n), py::ssize_t{2}})
-                              : py::array_t<double>(static_cast<py::ssize_t>(n));
-  double* p = out.mutable_data();
-  for (std::size_t k = 0; k < n; ++k) {
-    const std::uint32_t id = g.id[k];
-    if (b) {
-      p[2 * id] = a[k];
-      p[2 * id + 1] = (*b)[k];
-    } else {
-      p[id] = a[k];
-    }
-  }
-  return out;
-}
-
-py::array_t<double> positions(const System& sys) {
-  const Grains& g = sys.grains();
-  const Cell& c = sys.cell();
-  const std::size_t n = g.size();
+// Two per-grain vectors in id order as an N x 2 array.
+py::array_t<double> columns(const std::vector<double>& a, const std::vector<double>& b) {
+  const std::size_t n = a.size();
   py::array_t<double> out({static_cast<py::ssize_t>(n), py::ssize_t{2}});
   double* p = out.mutable_data();
   for (std::size_t k = 0; k < n; ++k) {
-    const std::uint32_t id = g.id[k];
-    if (c.walls) {
-      p[2 * id] = g.sx[k];
-      p[2 * id + 1] = g.sy[k];
-    } else {
-      const double sy = g.sy[k] - std::floor(g.sy[k]);
-      double sx = g.sx[k] - std::floor(g.sx[k]);
-      p[2 * id] = c.length[0] * sx + c.tilt * sy;
-      p[2 * id + 1] = c.length[1] * sy;
-    }
+    p[2 * k] = a[k];
+    p[2 * k + 1] = b[k];
   }
   return out;
 }
@@ -447,6 +420,19 @@ class PyObserver final : public StageObserver {
   bool progress_;
 };
 
+// Render data as the dict render.py's draw() takes (the render data file's
+// datasets and attributes).
+py::dict render_dict(const app::RenderData& r) {
+  py::dict d;
+  for (const auto& [name, value] : r.arrays) {
+    std::visit([&](const auto& v) { d[py::str(name)] = copy_of(v); }, value);
+  }
+  for (const auto& [name, value] : r.attributes) {
+    std::visit([&](const auto& v) { d[py::str(name)] = v; }, value);
+  }
+  return d;
+}
+
 struct PyStageRun {
   StageProgress progress;
   Reference ref;
@@ -617,15 +603,26 @@ study (docs/model.md). Its per-grain arrays come out in stable-id order, as copi
       .def("contacts", [](const PySystem& s) { return contacts_dict(*s.sys); },
            "The contacts (h > 0) in id order: i, j, branch (n x 2, from i to j's image), normal, "
            "fn, ft (elastic), sliding; the grain-wall contacts; the rattler flags.")
-      .def("positions", [](const PySystem& s) { return positions(*s.sys); },
-           "Real positions (N x 2), wrapped into the cell, id order (a copy).")
+      .def("positions",
+           [](const PySystem& s) {
+             const SampleState st = s.sys->export_state();
+             return columns(st.x, st.y);
+           },
+           "Real positions (N x 2), wrapped into the cell as in a sample, id order (a copy).")
       .def("velocities",
-           [](const PySystem& s) { return by_id(*s.sys, s.sys->grains().ux, &s.sys->grains().uy); },
+           [](const PySystem& s) {
+             const SampleState st = s.sys->export_state();
+             return columns(st.vx, st.vy);
+           },
            "Fluctuating velocities u (N x 2; v = u + G r), id order (a copy).")
-      .def("forces", [](const PySystem& s) { return by_id(*s.sys, s.sys->grains().fx, &s.sys->grains().fy); },
+      .def("forces",
+           [](const PySystem& s) {
+             const app::Snapshot snap = app::make_snapshot(*s.sys);
+             return columns(snap.fx, snap.fy);
+           },
            "Net forces (N x 2), id order (a copy).")
-      .def("omega", [](const PySystem& s) { return by_id(*s.sys, s.sys->grains().omega, nullptr); })
-      .def("radius", [](const PySystem& s) { return by_id(*s.sys, s.sys->grains().radius, nullptr); })
+      .def("omega", [](const PySystem& s) { return copy_of(s.sys->export_state().omega); })
+      .def("radius", [](const PySystem& s) { return copy_of(s.sys->export_state().radius); })
       .def("sample", [](const PySystem& s) { return s.sys->export_state(); },
            "The state as a Sample (id order, contact histories included).")
       .def("set_external_forces",
@@ -839,21 +836,13 @@ Returns "done" or "interrupted".)");
   m.def(
       "render_data",
       [](const PySystem& ps, double ref_l2, const std::string& label) {
-        const app::RenderData r = app::render_data(*ps.sys, ps.pressure(), ref_l2, "", label);
-        py::dict d;
-        for (const auto& [name, value] : r.arrays) {
-          std::visit([&](const auto& v) { d[py::str(name)] = copy_of(v); }, value);
-        }
-        for (const auto& [name, value] : r.attributes) {
-          std::visit([&](const auto& v) { d[py::str(name)] = v; }, value);
-        }
-        return d;
+        return render_dict(app::render_data(*ps.sys, ps.pressure(), ref_l2, "", label));
       },
       py::arg("system"), py::arg("ref_l2") = std::numeric_limits<double>::quiet_NaN(), py::arg("label") = "",
       "The data of a picture of the system (docs/file-formats.md, \"render data\").");
-  m.def("_write_render_data", [](const fs::path& sample, const fs::path& data) {
-    app::write_render_data(sample, data);
-  });
+  m.def(
+      "render_file_data", [](const fs::path& sample) { return render_dict(app::render_data(sample)); },
+      py::arg("path"), "The data of a picture of a sample or snapshot file, as grains render draws it.");
   m.def(
       "_run",
       [](const io::Study& study, const std::string& out, bool force, bool quiet, bool pictures,

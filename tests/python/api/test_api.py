@@ -124,7 +124,11 @@ def test_system_arrays_measurements_and_contacts(prepared):
     assert system.positions().shape == (n, 2) and system.velocities().shape == (n, 2)
     assert system.forces().shape == (n, 2) and system.radius().shape == (n,)
     np.testing.assert_array_equal(system.radius(), sample.radius)  # id order
-    np.testing.assert_allclose(system.positions()[:, 1], sample.y % sample.ly, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(system.positions(), np.column_stack([sample.x, sample.y]))
+    walled = grains.System(grains.Sample.gas(40, boundary="walls", seed=2))
+    ws = walled.sample()
+    np.testing.assert_array_equal(walled.positions(), np.column_stack([ws.x, ws.y]))  # real, not fractional
+    assert walled.positions()[:, 0].max() > 1.5
     m = system.measure()
     for k in ("phi", "z", "x0", "xs", "ec", "f2", "sigma1", "sigma2", "sigma12", "q", "p", "contacts", "t",
               "rattlers", "tilt", "inertial"):
@@ -383,6 +387,12 @@ def test_a_study_from_python_and_from_grains_run_gives_the_same_bytes(tmp_path):
     with pytest.raises(FileNotFoundError):
         grains.read_run(tmp_path / "nothing")
     assert grains.run(study, tmp_path / "py", force=True, pictures=False).complete
+
+
+def test_a_failed_run_raises_simulation_error_with_its_diagnosis(tmp_path):
+    study = grains.Study.from_dict({**SMALL, "integration": {"threads": 1, "dt_factor": 0.6}})
+    with pytest.raises(grains.SimulationError, match="too large for the stiffness"):
+        grains.run(study, tmp_path / "unstable", pictures=False)
 
 
 def test_an_interrupted_run_resumes_to_the_same_bytes(tmp_path):
