@@ -111,12 +111,8 @@ std::string fmt_q(double q) {
 class Stages : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    System sys(make_gas(200, 0.2, 3), contact(), integration());
-    PreparationParams pp;
-    pp.mu_prep = 0.15;
-    pp.mu_test = 0.5;
-    ok_ = prepare_isotropic(sys, pp).equilibrium;  // sigma_12 held at 0 (tilt = "auto")
-    engine_ = std::make_unique<EngineState>(sys.save());
+    engine_ = prepare(TiltControl::automatic);  // sigma_12 held at 0
+    ok_ = engine_ != nullptr;
   }
   static void TearDownTestSuite() {
     engine_.reset();
@@ -124,34 +120,44 @@ class Stages : public ::testing::Test {
     rectangle_.reset();
   }
 
-  // The prepared state relaxed to force, torque and stress tolerances of
-  // 1e-6 (a perturbation of no force: the comparisons' own equilibrium).
-  std::unique_ptr<System> relaxed() const {
-    auto s = prepared();
+  // The fixture's gas of 200 disks prepared (mu 0.15, then 0.5) with the
+  // cell's tilt so controlled; null if it missed equilibrium.
+  static std::unique_ptr<EngineState> prepare(TiltControl tilt) {
+    System sys(make_gas(200, 0.2, 3), contact(), integration());
+    PreparationParams pp;
+    pp.mu_prep = 0.15;
+    pp.mu_test = 0.5;
+    pp.tilt = tilt;
+    if (!prepare_isotropic(sys, pp).equilibrium) return nullptr;
+    return std::make_unique<EngineState>(sys.save());
+  }
+
+  // sys after a perturbation of no force run to tol (null if it missed it).
+  static std::unique_ptr<System> rested(std::unique_ptr<System> sys, const EquilibriumTolerances& tol) {
     StageSpec rest;
     rest.kind = StageKind::perturb;
     rest.f0 = 0.0;
     rest.repeats = 1;
-    rest.tol.force = rest.tol.torque = rest.tol.stress = 1e-6;
+    rest.tol = tol;
     Recorder rec;
     StageProgress pr;
-    if (run(*s, rest, reference(*s), rec, pr) != StageStatus::done) return nullptr;
-    return s;
+    if (run(*sys, rest, reference(*sys), rec, pr) != StageStatus::done) return nullptr;
+    return sys;
+  }
+
+  // The prepared state relaxed to force, torque and stress tolerances of
+  // 1e-6 (the comparisons' own equilibrium).
+  std::unique_ptr<System> relaxed() const {
+    EquilibriumTolerances tol;
+    tol.force = tol.torque = tol.stress = 1e-6;
+    return rested(prepared(), tol);
   }
 
   // The same gas prepared in a rectangle (tilt = "fixed"), with the residual
   // sigma_12 its compression froze in.
   std::unique_ptr<System> rectangle() const {
-    if (!rectangle_) {
-      System sys(make_gas(200, 0.2, 3), contact(), integration());
-      PreparationParams pp;
-      pp.mu_prep = 0.15;
-      pp.mu_test = 0.5;
-      pp.tilt = TiltControl::fixed;
-      if (!prepare_isotropic(sys, pp).equilibrium) return nullptr;
-      rectangle_ = std::make_unique<EngineState>(sys.save());
-    }
-    return std::make_unique<System>(*rectangle_, contact(), integration());
+    if (!rectangle_) rectangle_ = prepare(TiltControl::fixed);
+    return rectangle_ ? std::make_unique<System>(*rectangle_, contact(), integration()) : nullptr;
   }
 
   std::unique_ptr<System> prepared() const {
@@ -161,19 +167,13 @@ class Stages : public ::testing::Test {
   // stresses within 1e-7): nothing moving in it, not even the rattlers.
   std::unique_ptr<System> at_rest() const {
     if (!rest_) {
-      auto sys = prepared();
-      StageSpec rest;
-      rest.kind = StageKind::perturb;
-      rest.f0 = 0.0;
-      rest.repeats = 1;
-      rest.tol.criterion = EquilibriumCriterion::f2_ec;
-      rest.tol.f2 = 1e-9;
-      rest.tol.ec = 1e-10;
-      rest.tol.stress = 1e-7;
-      Recorder rec;
-      StageProgress pr;
-      const Reference ref{sys->cell().length[0], sys->cell().length[1]};
-      if (run_stage(*sys, rest, "stage.1", ref, NAN, pr, rec) != StageStatus::done) return nullptr;
+      EquilibriumTolerances tol;
+      tol.criterion = EquilibriumCriterion::f2_ec;
+      tol.f2 = 1e-9;
+      tol.ec = 1e-10;
+      tol.stress = 1e-7;
+      const auto sys = rested(prepared(), tol);
+      if (!sys) return nullptr;
       rest_ = std::make_unique<EngineState>(sys->save());
     }
     return std::make_unique<System>(*rest_, contact(), integration());
