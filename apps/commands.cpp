@@ -4,6 +4,7 @@
 #include "common.hpp"
 
 #include <fmt/core.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -109,6 +110,38 @@ int prepare(const PrepareOptions& o) {
   return 0;
 }
 
+namespace {
+// The engine's memory per disk, grouped (per-grain arrays, pair list,
+// rebuild and re-sort buffers, the rest), and the process's peak resident set.
+void report_memory(const System& sys, bool each) {
+  const double n = static_cast<double>(sys.grains().size());
+  double grain = 0.0, pairs = 0.0, rebuild = 0.0, other = 0.0;
+  for (const System::MemoryUse& m : sys.memory_use()) {
+    const std::string& s = m.name;
+    const double b = static_cast<double>(m.bytes);
+    if (s.starts_with("pairs.")) {
+      pairs += b;
+    } else if (s.starts_with("rebuild.") || s.starts_with("sort.")) {
+      rebuild += b;
+    } else if (s == "domains" || s == "blocks") {
+      other += b;
+    } else {
+      grain += b;
+    }
+    if (each && m.bytes > 0) std::printf("  %-20s %8.1f B/disk\n", s.c_str(), b / n);
+  }
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  const double peak = static_cast<double>(ru.ru_maxrss) * 1024.0;  // (kB on Linux)
+  std::printf("memory: %.1f B/disk held by the engine (grains %.1f, pairs %.1f = %.2f per disk, "
+              "rebuild and sort buffers %.1f, domains and blocks %.1f); peak resident set "
+              "%.1f MB = %.1f B/disk\n",
+              (grain + pairs + rebuild + other) / n, grain / n, pairs / n,
+              static_cast<double>(sys.pairs().size()) / n, rebuild / n, other / n, peak / 1e6,
+              peak / n);
+}
+}  // namespace
+
 int bench(const BenchOptions& o) {
   // The workload of bench/data/README.md: K_N = K_T = 1e4, mu = 0.5, critical
   // damping, dt = 5e-4, axis 2 shortened at engineering rate 1e-4, axis 1 fixed.
@@ -139,17 +172,30 @@ int bench(const BenchOptions& o) {
     sys.run(o.steps);
     const double sec = seconds_since(t0);
     check_stable(sys);
-    const Measurements m = measure(sys);
+    // p and the contact count from the engine's own state (measure() builds
+    // the contact tables: memory the step does not need).
+    const double p = 0.5 * (sys.stress().xx + sys.stress().yy);
+    std::size_t contacts = 0;
+    const Grains& g = sys.grains();
+    for (std::uint32_t i = 0; i + 1 < sys.pairs().start.size(); ++i) {
+      for (std::size_t q = sys.pairs().start[i]; q < sys.pairs().start[i + 1]; ++q) {
+        const Vec2 r = sys.branch(i, q);
+        const double rs = g.radius[i] + g.radius[sys.pairs().j[q]];
+        contacts += dot(r, r) < rs * rs;
+      }
+    }
     const double rate = static_cast<double>(sample.size() * o.steps) / sec;
     best = std::max(best, rate);
     std::printf("run %d: %llu steps of %zu disks in %.3f s, %d thread(s), %zu force domains, "
-                "%llu rebuilds; final p = %.5f, contacts = %zu, L2 = %.6f\n",
+                "%llu rebuilds; final p (engine stress) = %.5f, contacts = %zu, L2 = %.6f\n",
                 r + 1, static_cast<unsigned long long>(o.steps), sample.size(), sec, sys.threads(),
                 sys.force_domains(),
-                static_cast<unsigned long long>(sys.rebuilds()), m.p, m.contacts, sys.cell().length[1]);
+                static_cast<unsigned long long>(sys.rebuilds()), p, contacts, sys.cell().length[1]);
+    if (r + 1 == o.repeat) report_memory(sys, o.memory);
   }
   std::printf("particle_steps_per_second: %.6g\n", best);
   return 0;
 }
+
 
 }  // namespace grains::app

@@ -28,6 +28,7 @@ struct BenchOptions {
   int repeat = 1;
   double skin = 0.1;
   int domain_grains = 0;  // 0: the default of integration.domain_grains
+  bool memory = false;    // print what each of the System's arrays holds
 };
 int bench(const BenchOptions& o);
 

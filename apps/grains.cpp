@@ -97,6 +97,8 @@ int main(int argc, char** argv) {
   cmd_bench->add_option("--threads", bench.threads, "OpenMP threads")->default_val(1);
   cmd_bench->add_option("--repeat", bench.repeat, "runs; the best is reported")->default_val(1);
   cmd_bench->add_option("--skin", bench.skin, "Verlet skin")->default_val(0.1);
+  cmd_bench->add_flag("--memory", bench.memory,
+                      "print the bytes per disk of each of the engine's arrays");
   cmd_bench->add_option("--domain-grains", bench.domain_grains,
                         "grains per force domain (default: that of integration.domain_grains)");
 

@@ -58,7 +58,7 @@ WallContactData wall_contact_data(const System& sys) {
       if (!(h > 0.0)) continue;
       const Vec2 dv = relative_to_wall(w, {g.ux[k], g.uy[k]}, cell.wall[w].velocity);
       const double vn = dot(dv, wall_normal(w));
-      const double c = 2.0 * sys.contact().zeta * std::sqrt(kn * g.mass[k]);
+      const double c = 2.0 * sys.contact().zeta * std::sqrt(kn * disk_mass(g.radius[k]));
       const double fn_el = kn * h;
       const double ft = g.wall_ft[w][k];
       wd.grain.push_back(k);
@@ -131,7 +131,7 @@ Measurements measure(const System& sys, double pressure) {
   const ContactData cd = contact_data(sys);
   const LeverArm lever = sys.contact().lever_arm;
 
-  std::vector<double> fx(g.ext_fx), fy(g.ext_fy), tq(n, 0.0);
+  std::vector<double> fx(g.ext_fx.begin(), g.ext_fx.end()), fy(g.ext_fy.begin(), g.ext_fy.end()), tq(n, 0.0);
   double s_xx = 0.0, s_yy = 0.0, s_xy = 0.0, d_xx = 0.0, d_yy = 0.0;
   std::size_t sliding = 0;
   for (std::size_t c = 0; c < cd.i.size(); ++c) {
@@ -182,9 +182,10 @@ Measurements measure(const System& sys, double pressure) {
   double ekin = 0.0, solid = 0.0, f2 = 0.0, fmax = 0.0, tmax = 0.0, dsum = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
     dsum += 2.0 * g.radius[k];
-    d_xx += g.mass[k] * g.ux[k] * g.ux[k];
-    d_yy += g.mass[k] * g.uy[k] * g.uy[k];
-    ekin += 0.5 * g.mass[k] * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]);
+    const double m = disk_mass(g.radius[k]);
+    d_xx += m * g.ux[k] * g.ux[k];
+    d_yy += m * g.uy[k] * g.uy[k];
+    ekin += 0.5 * m * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]);
     solid += std::numbers::pi * g.radius[k] * g.radius[k];
     const double f = fx[k] * fx[k] + fy[k] * fy[k];
     f2 += f;

@@ -19,8 +19,8 @@
 namespace grains {
 
 namespace {
-template <class T>
-void permute(std::vector<T>& v, const std::vector<std::uint32_t>& order, std::vector<T>& tmp) {
+template <class V>
+void permute(V& v, const std::vector<std::uint32_t>& order, V& tmp) {
   tmp.resize(v.size());
   for (std::size_t k = 0; k < order.size(); ++k) tmp[k] = v[order[k]];
   v.swap(tmp);
@@ -36,7 +36,8 @@ inline std::uint32_t bin_index(double s, int nb) {
 void System::sort_grains(const std::vector<std::uint32_t>& order) {
   // Every per-grain array (derived ones too: they stay valid).
   g_.for_each_array([&](const GrainArrayInfo&, auto& v) {
-    if constexpr (std::is_same_v<std::decay_t<decltype(v)>, std::vector<double>>) {
+    if (v.size() != order.size()) return;  // (wall histories: empty without walls)
+    if constexpr (std::is_same_v<std::decay_t<decltype(v)>, StaggeredVector<double>>) {
       permute(v, order, sort_tmp_);
     } else {
       permute(v, order, sort_itmp_);
@@ -52,6 +53,45 @@ void System::sort_grains(const std::vector<std::uint32_t>& order) {
     c.j = b;
   }
   std::sort(carry_.begin(), carry_.end(), by_pair);
+}
+
+std::vector<System::MemoryUse> System::memory_use() const {
+  std::vector<MemoryUse> out;
+  auto add = [&](std::string name, const auto& v) {
+    out.push_back({std::move(name), v.capacity() * sizeof(v[0])});
+  };
+  g_.for_each_array([&](const GrainArrayInfo& a, const auto& v) { add(a.name, v); });
+  add("pairs.start", pairs_.start);
+  add("pairs.i", pairs_.i);
+  add("pairs.j", pairs_.j);
+  add("pairs.shift_x", pairs_.shift_x);
+  add("pairs.shift_y", pairs_.shift_y);
+  add("pairs.damp", pairs_.damp);
+  add("pairs.ft", pairs_.ft);
+  add("pairs.sliding", pairs_.sliding);
+  add("rebuild.carry", carry_);
+  add("rebuild.candidates", candidates_);
+  add("rebuild.bin_of", bin_of_);
+  add("rebuild.bin_start", bin_start_);
+  add("rebuild.bin_members", bin_members_);
+  add("rebuild.row_buf", row_buf_);
+  add("sort.order", sort_order_);
+  add("sort.inverse", sort_inv_);
+  add("sort.tmp_index", sort_itmp_);
+  add("sort.tmp", sort_tmp_);
+  std::size_t dom = 0;
+  for (const auto* v : {&domains_.grain, &domains_.block, &domains_.cross, &domains_.in_start,
+                        &domains_.in_grain, &domains_.in_slot}) {
+    dom += v->capacity() * sizeof(std::uint32_t);
+  }
+  dom += domains_.cross_force.capacity() * sizeof(double);
+  out.push_back({"domains", dom});
+  std::size_t blocks = (block_stress_.capacity() + block_umax_.capacity() + block_kinetic_.capacity() +
+                        block_wall_.capacity()) * sizeof(double) +
+                       (block_flags_.capacity() + block_wall_flags_.capacity() + wall_cand_.capacity() +
+                        wall_cand_start_.capacity()) * sizeof(std::uint32_t);
+  out.push_back({"blocks", blocks});
+  return out;
 }
 
 #if defined(GRAINS_HEAVY_CHECKS)
@@ -205,6 +245,14 @@ void System::rebuild_neighbors() {
   }
 
   const std::size_t np = pl.j.size();
+  // The list grew by doubling: give back what a list of this size does not
+  // need (once; a list that stays about this size keeps its capacity).
+  if (pl.j.capacity() > np + np / 8 + 1024) {
+    pl.i.shrink_to_fit();
+    pl.j.shrink_to_fit();
+    pl.shift_x.shrink_to_fit();
+    pl.shift_y.shrink_to_fit();
+  }
   pl.ft.assign(np, 0.0);
   pl.sliding.assign(np, 0);
   pl.damp.resize(np);
@@ -240,15 +288,6 @@ void System::rebuild_neighbors() {
 void System::derive_pair_data() {
   const std::size_t n = g_.size();
   PairList& pl = pairs_;
-  pl.damp.resize(pl.size());
-  pl.ri.resize(pl.size());
-  pl.rj.resize(pl.size());
-  for (std::uint32_t i = 0; i < n; ++i) {
-    for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
-      pl.ri[p] = g_.radius[i];
-      pl.rj[p] = g_.radius[pl.j[p]];
-    }
-  }
   set_pair_damping();
   build_domains();
   const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;
@@ -264,7 +303,7 @@ void System::set_pair_damping() {
   pl.damp.resize(pl.size());
   for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
-      const double mi = g_.mass[i], mj = g_.mass[pl.j[p]];
+      const double mi = disk_mass(g_.radius[i]), mj = disk_mass(g_.radius[pl.j[p]]);
       pl.damp[p] = 2.0 * contact_.zeta * std::sqrt(contact_.kn * mi * mj / (mi + mj));
     }
   }

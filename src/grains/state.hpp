@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "grains/core/staggered.hpp"
 #include "grains/core/vec2.hpp"
 
 namespace grains {
@@ -30,27 +31,28 @@ struct GrainArrayInfo {
 };
 
 struct Grains {
-  std::vector<double> sx, sy;          // fractional coordinates
-  std::vector<double> ux, uy;          // fluctuating velocity (half step inside a step)
-  std::vector<double> vpx, vpy;        // predicted velocity at the force evaluation
-  std::vector<double> omega, theta;    // angular velocity, rotation angle
-  std::vector<double> fx, fy, torque;  // net force and torque (contacts + external)
-  std::vector<double> fx_prev, fy_prev;    // net force of the step before (velocity predictor)
-  std::vector<double> fx_prev2, fy_prev2;  // and of the step before that
-  std::vector<double> ext_fx, ext_fy;  // constant external forces (perturbation tests)
-  std::vector<double> radius, mass, inv_mass, inv_inertia;
-  std::vector<std::uint32_t> id;       // stable id: index in the input order
+  StaggeredVector<double> sx, sy;          // fractional coordinates
+  StaggeredVector<double> ux, uy;          // fluctuating velocity (half step inside a step)
+  StaggeredVector<double> vpx, vpy;        // predicted velocity at the force evaluation
+  StaggeredVector<double> omega, theta;    // angular velocity, rotation angle
+  StaggeredVector<double> fx, fy, torque;  // net force and torque (contacts + external)
+  StaggeredVector<double> fx_prev, fy_prev;    // net force of the step before (velocity predictor)
+  StaggeredVector<double> fx_prev2, fy_prev2;  // and of the step before that
+  StaggeredVector<double> ext_fx, ext_fy;  // constant external forces (perturbation tests)
+  StaggeredVector<double> radius, inv_mass, inv_inertia;  // (mass: disk_mass(radius))
+  StaggeredVector<std::uint32_t> id;       // stable id: index in the input order
   // Tangential history of each grain's contact with each wall (kLeft ... kTop);
-  // stays 0 without walls or without wall friction.
-  std::vector<double> wall_ft[4];
+  // stays 0 without wall friction; empty in a System without walls (no
+  // memory for them), n zeros in its saved EngineState.
+  StaggeredVector<double> wall_ft[4];
 
   std::size_t size() const { return radius.size(); }
   // Every array n values: 0, and id[k] = k.
   void resize(std::size_t n);
 
   // The one list of the per-grain arrays: f(const GrainArrayInfo&, v) for each,
-  // v a std::vector<double>& (a const& on a const Grains), or for id a
-  // std::vector<std::uint32_t>&; in the order of the members. Re-sorts,
+  // v a StaggeredVector<double>& (a const& on a const Grains), or for id a
+  // StaggeredVector<std::uint32_t>&; in the order of the members. Re-sorts,
   // resizes and checkpoints go through it, so an array added here (and
   // declared above) is carried by all of them.
   template <class F>
@@ -80,7 +82,6 @@ struct Grains {
     f(GrainArrayInfo{"ext_fx", S}, g.ext_fx);
     f(GrainArrayInfo{"ext_fy", S}, g.ext_fy);
     f(GrainArrayInfo{"radius", S}, g.radius);
-    f(GrainArrayInfo{"mass", D}, g.mass);
     f(GrainArrayInfo{"inv_mass", D}, g.inv_mass);
     f(GrainArrayInfo{"inv_inertia", D}, g.inv_inertia);
     f(GrainArrayInfo{"id", S}, g.id);
@@ -195,14 +196,13 @@ struct Cell {
 // A grain-grain pair of the Verlet list (half list, i < j, CSR by i).
 // The pair table is the single owner of the tangential history ft.
 struct PairList {
-  std::vector<std::uint32_t> start;  // row i occupies [start[i], start[i+1])
-  std::vector<std::uint32_t> i;  // row of each pair (for the flat loop over pairs)
-  std::vector<std::uint32_t> j;
-  std::vector<std::int8_t> shift_x, shift_y;  // periodic image of j: s_j + shift
-  std::vector<double> damp;   // 2 zeta sqrt(K_N m_i m_j / (m_i + m_j))
-  std::vector<double> ri, rj;  // radii of i and j (read in order by the force loop, not gathered)
-  std::vector<double> ft;     // tangential force history (scalar along t)
-  std::vector<std::uint8_t> sliding;  // Coulomb projection applied in the last step
+  StaggeredVector<std::uint32_t> start;  // row i occupies [start[i], start[i+1])
+  StaggeredVector<std::uint32_t> i;  // row of each pair (for the flat loop over pairs)
+  StaggeredVector<std::uint32_t> j;
+  StaggeredVector<std::int8_t> shift_x, shift_y;  // periodic image of j: s_j + shift
+  StaggeredVector<double> damp;   // 2 zeta sqrt(K_N m_i m_j / (m_i + m_j))
+  StaggeredVector<double> ft;     // tangential force history (scalar along t)
+  StaggeredVector<std::uint8_t> sliding;  // Coulomb projection applied in the last step
   std::size_t size() const { return j.size(); }
 };
 

@@ -79,8 +79,8 @@ System::System(const SampleState& sample, const ContactParams& contact,
   }
   set_mass_properties();
   for (std::size_t k = 0; k < n; ++k) {
-    total_mass += g_.mass[k];
-    min_mass = std::min(min_mass, g_.mass[k]);
+    total_mass += disk_mass(g_.radius[k]);
+    min_mass = std::min(min_mass, disk_mass(g_.radius[k]));
   }
   cell_.length[0] = sample.lx;
   cell_.length[1] = sample.ly;
@@ -104,6 +104,8 @@ System::System(const SampleState& sample, const ContactParams& contact,
         for (int w = 0; w < 4; ++w) g_.wall_ft[w][k] = sample.wall_ft[4 * k + w];
       }
     }
+  } else {
+    for (auto& v : g_.wall_ft) StaggeredVector<double>().swap(v);
   }
   threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();
   const double tc = contact_period(contact_.kn, min_mass);
@@ -127,13 +129,11 @@ System::System(const SampleState& sample, const ContactParams& contact,
 // (docs/model.md §2), and the largest radius.
 void System::set_mass_properties() {
   const std::size_t n = g_.size();
-  g_.mass.resize(n);
   g_.inv_mass.resize(n);
   g_.inv_inertia.resize(n);
   rmax_ = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
     const double r = g_.radius[k];
-    g_.mass[k] = disk_mass(r);
     g_.inv_mass[k] = 1.0 / disk_mass(r);
     g_.inv_inertia[k] = 1.0 / disk_inertia(r);
     rmax_ = std::max(rmax_, r);
@@ -153,7 +153,13 @@ System::System(const EngineState& st, const ContactParams& contact,
     if (a.role == GrainArrayRole::derived) v.resize(n);
   });
   set_mass_properties();
-  for (auto& v : g_.wall_ft) v.resize(n, 0.0);
+  for (auto& v : g_.wall_ft) {
+    if (cell_.walls) {
+      v.resize(n, 0.0);
+    } else {
+      StaggeredVector<double>().swap(v);
+    }
+  }
   threads_ = integ_.threads > 0 ? integ_.threads : omp_get_max_threads();
   dt_ = st.dt;
   time_ = st.time;
@@ -187,6 +193,7 @@ void System::restore(const EngineState& st) { *this = System(st, contact_, integ
 EngineState System::save() const {
   EngineState st;
   st.grains = g_;
+  for (auto& v : st.grains.wall_ft) v.resize(g_.size(), 0.0);  // (empty without walls)
   st.cell = cell_;
   st.pairs.start = pairs_.start;
   st.pairs.i = pairs_.i;
@@ -220,7 +227,7 @@ EngineState System::save() const {
 void System::set_pair_forces(const std::vector<double>& ft) {
   require(ft.size() == pairs_.ft.size(), "pair forces", ft.size(),
           "one per listed pair (" + std::to_string(pairs_.ft.size()) + ")");
-  pairs_.ft = ft;
+  pairs_.ft.assign(ft.begin(), ft.end());
 }
 
 void System::set_mu(double mu) {
@@ -665,8 +672,7 @@ void System::evaluate_forces_impl(bool wall_candidates) {
   const std::int8_t* __restrict shx = pairs_.shift_x.data();
   const std::int8_t* __restrict shy = pairs_.shift_y.data();
   const double* __restrict damp = pairs_.damp.data();
-  const double* __restrict pri = pairs_.ri.data();
-  const double* __restrict prj = pairs_.rj.data();
+  const double* __restrict rad = g_.radius.data();
   double* __restrict ft = pairs_.ft.data();
   std::uint8_t* __restrict sliding = pairs_.sliding.data();
   double* __restrict bs = block_stress_.data();
@@ -674,6 +680,10 @@ void System::evaluate_forces_impl(bool wall_candidates) {
 
   const std::size_t nt = static_cast<std::size_t>(omp_get_num_threads());
   const std::size_t t = static_cast<std::size_t>(omp_get_thread_num());
+  // One thread (one claim slot) takes the domains in order: each domain is
+  // closed right after its pairs, while its grains are still in cache (the
+  // same sums in the same order as after the barrier).
+  const bool fused = nt == 1 && claims_.size() == kPhases;
 
   for (long dl; (dl = next_domain(kPairPhase, t)) >= 0;) {
     const std::size_t d = static_cast<std::size_t>(dl);
@@ -697,8 +707,6 @@ void System::evaluate_forces_impl(bool wall_candidates) {
       const std::int8_t* __restrict qsx = shx + lo;
       const std::int8_t* __restrict qsy = shy + lo;
       const double* __restrict qc = damp + lo;
-      const double* __restrict qri = pri + lo;
-      const double* __restrict qrj = prj + lo;
       double* __restrict qft = ft + lo;
       std::uint8_t* __restrict qsl = sliding + lo;
       alignas(64) double bfx[kPairBlock], bfy[kPairBlock], bti[kPairBlock], btj[kPairBlock],
@@ -709,7 +717,7 @@ void System::evaluate_forces_impl(bool wall_candidates) {
         const std::uint32_t i = qi[q], j = qj[q];
         Vec2 r{l0 * (sx[j] + qsx[q] - sx[i]), l1 * (sy[j] + qsy[q] - sy[i])};
         if constexpr (Sheared) r.x += tilt * (sy[j] + qsy[q] - sy[i]);
-        const double ri = qri[q], rj = qrj[q];
+        const double ri = rad[i], rj = rad[j];
         Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
         Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
         if constexpr (Sheared) {
@@ -755,33 +763,45 @@ void System::evaluate_forces_impl(bool wall_candidates) {
       bs[3 * b + 2] = sxy;
       bflag[b] = flags;
     }
+    if (fused) close_domain<Lever>(d, wall_candidates);
   }
 
   barrier_.wait(static_cast<unsigned>(nt));
 
-  // Forces from other domains' rows, then the closing kick (blocks of kRowBlock
-  // grains never straddle two domains).
-  const double* __restrict cross_force = domains_.cross_force.data();
+  if (fused) return;
+  // Forces from other domains' rows, then the closing kick.
   for (long dl; (dl = next_domain(kClosingPhase, t)) >= 0;) {
-    const std::size_t d = static_cast<std::size_t>(dl);
-    for (std::uint32_t q = domains_.in_start[d]; q < domains_.in_start[d + 1]; ++q) {
-      const std::uint32_t k = domains_.in_grain[q];
-      const double* c = cross_force + 3 * domains_.in_slot[q];
-      fx[k] += c[0];
-      fy[k] += c[1];
-      tq[k] += c[2];
+    close_domain<Lever>(static_cast<std::size_t>(dl), wall_candidates);
+  }
+}
+
+// Domain d's forces from other domains' rows (in pair order), then the
+// closing kick of its grains (blocks of kRowBlock grains never straddle two
+// domains): once the pair forces of every domain before d are done (the only
+// ones with pairs into d, i < j).
+template <LeverArm Lever>
+void System::close_domain(std::size_t d, bool wall_candidates) {
+  double* __restrict fx = g_.fx.data();
+  double* __restrict fy = g_.fy.data();
+  double* __restrict tq = g_.torque.data();
+  const double* __restrict cross_force = domains_.cross_force.data();
+  for (std::uint32_t q = domains_.in_start[d]; q < domains_.in_start[d + 1]; ++q) {
+    const std::uint32_t k = domains_.in_grain[q];
+    const double* c = cross_force + 3 * domains_.in_slot[q];
+    fx[k] += c[0];
+    fy[k] += c[1];
+    tq[k] += c[2];
+  }
+  const std::size_t g_begin = domains_.grain[d], g_end = domains_.grain[d + 1];
+  for (std::size_t lo = g_begin; lo < g_end; lo += kRowBlock) {
+    const std::size_t hi = std::min(g_end, lo + kRowBlock);
+    if (cell_.walls) {
+      const std::size_t b = lo / kRowBlock;
+      wall_contacts<Lever>(lo, hi, block_wall_.data() + 4 * b, block_wall_flags_[b], wall_candidates);
     }
-    const std::size_t g_begin = domains_.grain[d], g_end = domains_.grain[d + 1];
-    for (std::size_t lo = g_begin; lo < g_end; lo += kRowBlock) {
-      const std::size_t hi = std::min(g_end, lo + kRowBlock);
-      if (cell_.walls) {
-        const std::size_t b = lo / kRowBlock;
-        wall_contacts<Lever>(lo, hi, block_wall_.data() + 4 * b, block_wall_flags_[b], wall_candidates);
-      }
-      Kinetic kin;
-      for (std::size_t k = lo; k < hi; ++k) closing_kick(k, fx[k], fy[k], tq[k], kin);
-      store_kinetic(static_cast<long>(lo / kRowBlock), kin);
-    }
+    Kinetic kin;
+    for (std::size_t k = lo; k < hi; ++k) closing_kick(k, fx[k], fy[k], tq[k], kin);
+    store_kinetic(static_cast<long>(lo / kRowBlock), kin);
   }
 }
 
@@ -819,7 +839,7 @@ void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, uns
     const Vec2 nw = wall_normal(w);
     const Vec2 dvh = relative_to_wall(w, {g_.ux[k], g_.uy[k]}, wl.velocity);
     const Vec2 dvp = relative_to_wall(w, {g_.vpx[k], g_.vpy[k]}, wl.vpred);
-    const double visc = zeta2 * std::sqrt(kn * g_.mass[k]);
+    const double visc = zeta2 * std::sqrt(kn * disk_mass(r));
     const PairForce pf =
         wall_force<Lever, true>(nw, d, r, dvh, dvp, g_.omega[k], kn, kt, mu, visc, dt, ft);
     const double fn = pf.fn_el + pf.fn_v;
@@ -905,7 +925,7 @@ inline void System::closing_kick(std::size_t k, double fx, double fy, double tq,
   g_.ux[k] = ux;
   g_.uy[k] = uy;
   g_.omega[k] += hdt * tq * g_.inv_inertia[k];
-  const double m = g_.mass[k];
+  const double m = disk_mass(g_.radius[k]);
   kin.xx += m * ux * ux;
   kin.yy += m * uy * uy;
   kin.xy += m * ux * uy;

@@ -16,6 +16,7 @@
 #pragma once
 #include <atomic>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "grains/core/spin_barrier.hpp"
@@ -121,6 +122,16 @@ class System {
   // (after construction or after a by-hand change); keeps the contact history.
   void compute_forces();
 
+  // What the System holds, container by container (bytes of their
+  // capacity): the per-grain arrays by name, the pair list's arrays
+  // ("pairs.j", ...), the neighbour search's and re-sort's buffers, the force
+  // domains. For memory accounting (grains bench, docs/performance.md).
+  struct MemoryUse {
+    std::string name;
+    std::size_t bytes = 0;
+  };
+  std::vector<MemoryUse> memory_use() const;
+
   // Grain index (after internal re-sorting) of stable id k.
   std::vector<std::uint32_t> index_of_id() const;
   // Plain-data copy in stable-id order, with contact histories.
@@ -182,6 +193,8 @@ class System {
   void evaluate_forces(bool wall_candidates = false);
   template <LeverArm Lever, bool Sheared>
   void evaluate_forces_impl(bool wall_candidates);
+  template <LeverArm Lever>
+  void close_domain(std::size_t d, bool wall_candidates);
   void build_domains();
   void derive_pair_data();
   void set_pair_damping();
@@ -275,8 +288,9 @@ class System {
   };
   std::vector<Candidate> candidates_;
   std::vector<std::uint32_t> bin_of_, bin_start_, bin_members_, row_buf_;
-  std::vector<std::uint32_t> sort_order_, sort_inv_, sort_itmp_;
-  std::vector<double> sort_tmp_;
+  std::vector<std::uint32_t> sort_order_, sort_inv_;
+  StaggeredVector<std::uint32_t> sort_itmp_;
+  StaggeredVector<double> sort_tmp_;
 };
 
 // T_c = 2 pi sqrt(m_min / (2 K_N)): contact period of the two lightest grains.

@@ -283,12 +283,18 @@ void get(const Entry& e, const ArraysFile& f, C& c, const std::filesystem::path&
       e.ref);
 }
 
-template <class T>
-void read_array(const ArraysFile& f, const std::string& name, std::vector<T>& out,
+template <class T, class A>
+void read_array(const ArraysFile& f, const std::string& name, std::vector<T, A>& out,
                 const std::filesystem::path& path) {
   const std::vector<T>* v = find_array<T>(f, name.c_str());
   if (!v) bad(path, fmt::format("entry '{}' is missing or of the wrong type", name));
-  out = *v;
+  out.assign(v->begin(), v->end());
+}
+
+// A plain copy of an engine array, for the file's table of arrays.
+template <class V>
+std::vector<typename V::value_type> plain(const V& v) {
+  return {v.begin(), v.end()};
 }
 
 }  // namespace
@@ -299,9 +305,9 @@ void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c) {
   Attributes at;
   for (const Entry& e : checkpoint_fields()) put(e, cc, a, at);
   c.engine.grains.for_each_array([&](const GrainArrayInfo& info, const auto& v) {
-    if (info.role == GrainArrayRole::state) a[std::string("engine_") + info.name] = v;
+    if (info.role == GrainArrayRole::state) a[std::string("engine_") + info.name] = plain(v);
   });
-  pair_arrays(c.engine.pairs, [&](const char* name, const auto& v) { a[name] = v; });
+  pair_arrays(c.engine.pairs, [&](const char* name, const auto& v) { a[name] = plain(v); });
   for (const auto& [table, bytes] : c.run.table_bytes) {
     at[kTableBytes + table] = static_cast<std::int64_t>(bytes);
   }

@@ -7,6 +7,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <algorithm>
 #include <cstring>
 #include <iterator>
 #include <string>
@@ -25,6 +26,8 @@ std::string read_whole_file(const fs::path& path) {
   if (f == nullptr)
     throw IoError(fmt::format("{}: cannot open: {}", path.string(), std::strerror(errno)));
   std::string data;
+  std::error_code ec;
+  if (const auto size = fs::file_size(path, ec); !ec) data.reserve(size);  // (no doubling)
   char buf[1 << 16];
   std::size_t n;
   while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) data.append(buf, n);
@@ -87,6 +90,11 @@ SampleState read_text_sample(const fs::path& path) {
   const std::string data = read_whole_file(path);
   const LineParser parser(path);
   SampleState s;
+  // One line per disk at most: no doubling of the arrays while they fill.
+  const std::size_t lines = static_cast<std::size_t>(std::count(data.begin(), data.end(), '\n')) + 1;
+  s.x.reserve(lines);
+  s.y.reserve(lines);
+  s.radius.reserve(lines);
   bool have_cell = false;
   std::size_t line_no = 0;
   std::size_t pos = 0;

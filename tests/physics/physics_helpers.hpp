@@ -59,9 +59,9 @@ inline Momentum linear_momentum(const System& sys) {
   const Grains& g = sys.grains();
   Momentum m;
   for (std::size_t k = 0; k < g.size(); ++k) {
-    m.px += g.mass[k] * g.ux[k];
-    m.py += g.mass[k] * g.uy[k];
-    m.scale += g.mass[k] * std::hypot(g.ux[k], g.uy[k]);
+    m.px += disk_mass(g.radius[k]) * g.ux[k];
+    m.py += disk_mass(g.radius[k]) * g.uy[k];
+    m.scale += disk_mass(g.radius[k]) * std::hypot(g.ux[k], g.uy[k]);
   }
   return m;
 }
@@ -71,7 +71,7 @@ inline double kinetic_energy(const System& sys) {
   const Grains& g = sys.grains();
   double e = 0.0;
   for (std::size_t k = 0; k < g.size(); ++k) {
-    e += 0.5 * g.mass[k] * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]) +
+    e += 0.5 * disk_mass(g.radius[k]) * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]) +
          0.5 / g.inv_inertia[k] * g.omega[k] * g.omega[k];
   }
   return e;

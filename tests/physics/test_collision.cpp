@@ -178,7 +178,7 @@ TEST(Damping, LightDiskCagedByHeavyOnesComesToRest) {
   // At rest relative to the chain, which carries the initial momentum.
   const test::Momentum p = test::linear_momentum(sys);
   double mass = 0.0;
-  for (double m : sys.grains().mass) mass += m;
+  for (double r : sys.grains().radius) mass += disk_mass(r);
   EXPECT_LT(std::abs(sys.grains().ux[light] - p.px / mass), 1e-12);
   EXPECT_LT(std::abs(sys.grains().fx[light]), 1e-9 * early);
 }

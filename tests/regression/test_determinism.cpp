@@ -1,6 +1,7 @@
 // Determinism (STYLE.md, Tests): the same seed and inputs give the same bits,
 // whatever the number of threads; another seed gives another run.
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <bit>
 #include <cstdint>
@@ -183,7 +184,10 @@ TEST(Determinism, OneAndTwoThreadsGiveTheSameBitsOnADenseSample) {
   const Deformed a = deform(s, 1);
   EXPECT_GT(a.rebuilds, 10u);
   EXPECT_GT(a.resorted, 50u);
-  for (int threads : {2, 8}) {  // 8: more threads than force domains
+  // 8: more threads than force domains; 2 P + 1 (P the cores this process
+  // may use): more threads than cores, spinning and yielding at the barriers
+  // (and one thread, the reference, closes each domain right after its pairs).
+  for (int threads : {2, 8, 2 * omp_get_num_procs() + 1}) {
     const Deformed b = deform(s, threads);
     EXPECT_EQ(a.rebuilds, b.rebuilds) << threads << " threads";
     expect_identical(a.state, b.state);

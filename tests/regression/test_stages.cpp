@@ -660,7 +660,7 @@ TEST_F(Stages, HybridSicStatesLieWithinTheDynamicSensitivityToTheCellMass) {
   const auto dynamic = [&](double cell_mass, Recorder& rec) {
     auto sys = rectangle();
     double total = 0.0;
-    for (double m : sys->grains().mass) total += m;
+    for (double r : sys->grains().radius) total += disk_mass(r);
     sys->cell().mass = cell_mass * total;
     StageProgress pr;
     ASSERT_EQ(run(*sys, spec, reference(*sys), rec, pr), StageStatus::done);
@@ -1631,7 +1631,7 @@ TEST_F(Stages, EquilibriumStatesDoNotDependOnTheCellMass) {
   for (double factor : {0.003, 0.1}) {
     auto sys = prepared();
     double total = 0.0;
-    for (double m : sys->grains().mass) total += m;
+    for (double r : sys->grains().radius) total += disk_mass(r);
     sys->cell().mass = factor * total;
     const Reference ref = reference(*sys);
     StageSpec spec;

@@ -77,7 +77,7 @@ void check_stable(const System& sys) {
       << worst << " of the smaller radius)";
   }
   double min_mass = 1e300;
-  for (double m : g.mass) min_mass = std::min(min_mass, m);
+  for (double r : g.radius) min_mass = std::min(min_mass, disk_mass(r));
   const double tc = contact_period(sys.contact().kn, min_mass);
   s << ". Likely cause: ";
   if (sys.flags() & (kFlagNonFinite | kFlagOverlap)) {
