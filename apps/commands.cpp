@@ -51,14 +51,25 @@ int prepare(const PrepareOptions& o) {
   std::uint64_t steps0 = sys.steps();
   PreparationResult res;
   std::string failure;
+  // SIGINT or SIGTERM: the compression stops at its next check and the state
+  // reached is written (as not in equilibrium: sample.failed.h5), nothing lost.
+  const SignalScope signals(true);
+  PreparationProgress prep_progress;
   try {
-    res = prepare_isotropic(sys, pp, [&](const Measurements& m, bool) {
-      series.row(io::measurement_row(m, sample.walls));
-      const double sec = seconds_since(t0);
-      const double rate = sec > 0 ? static_cast<double>(n * (m.step - steps0)) / sec : 0.0;
-      progress.update(fmt::format("prepare  step {:>9}  phi {:.4f}  p {:.4f}  fmax {:.2e}  {:.3g} p-steps/s",
-                                  m.step, m.phi, m.p, m.fmax, rate));
-    });
+    res = prepare_isotropic(
+        sys, pp,
+        [&](const Measurements& m, bool) {
+          series.row(io::measurement_row(m, sample.walls));
+          const double sec = seconds_since(t0);
+          const double rate = sec > 0 ? static_cast<double>(n * (m.step - steps0)) / sec : 0.0;
+          progress.update(fmt::format("prepare  step {:>9}  phi {:.4f}  p {:.4f}  fmax {:.2e}  {:.3g} p-steps/s",
+                                      m.step, m.phi, m.p, m.fmax, rate));
+        },
+        prep_progress, [] { return signal_received() != 0; });
+    if (res.interrupted) {
+      failure = fmt::format("interrupted by signal {} after {} steps", signal_received(), res.steps);
+      res.final = measure(sys, pp.pressure);
+    }
   } catch (const SimulationError& e) {
     failure = e.what();
     res.final = measure(sys, pp.pressure);
@@ -87,6 +98,11 @@ int prepare(const PrepareOptions& o) {
   if (!failure.empty()) summary.set("error", failure);
   io::write_file_atomic(out / "summary.json", summary.dump() + "\n");
 
+  if (res.interrupted) {
+    std::fprintf(stderr, "grains prepare: %s; the state reached (not in equilibrium) is in %s\n",
+                 failure.c_str(), sample_file.string().c_str());
+    return 130;
+  }
   if (!failure.empty()) {
     std::fprintf(stderr, "grains prepare: %s\n", failure.c_str());
     return 3;

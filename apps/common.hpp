@@ -24,23 +24,37 @@ using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0);
 
 // One updating line on a terminal (stderr); nothing when quiet or not a tty.
+// On a terminal, one line rewritten in place; otherwise (a log file, a
+// pipe) the line as a new line at most once a minute, so that a long run
+// written to a file still shows that it goes on.
 class Progress {
  public:
-  explicit Progress(bool quiet) : on_(!quiet && isatty(fileno(stderr))) {}
+  explicit Progress(bool quiet) : on_(!quiet), tty_(isatty(fileno(stderr)) != 0) {}
   void update(const std::string& line) {
     if (!on_) return;
+    if (!tty_) {
+      const auto now = std::chrono::steady_clock::now();
+      if (printed_ && now - last_ < std::chrono::seconds(60)) return;
+      std::fprintf(stderr, "%s\n", line.c_str());
+      std::fflush(stderr);
+      last_ = now;
+      printed_ = true;
+      return;
+    }
     std::fprintf(stderr, "\r%-100s", line.c_str());
     std::fflush(stderr);
     dirty_ = true;
   }
   void done() {
-    if (on_ && dirty_) std::fprintf(stderr, "\n");
+    if (on_ && tty_ && dirty_) std::fprintf(stderr, "\n");
     dirty_ = false;
   }
 
  private:
-  bool on_;
+  bool on_, tty_;
   bool dirty_ = false;
+  bool printed_ = false;
+  std::chrono::steady_clock::time_point last_{};
 };
 
 // SIGINT and SIGTERM recorded for the lifetime of a command (the handler only

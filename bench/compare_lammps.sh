@@ -3,7 +3,7 @@
 # reference workload of bench/data/README.md, alternating the two codes
 # (the machines are shared and noisy: only the ratio in one run is meaningful).
 #
-# Usage: bench/compare_lammps.sh [--rounds R] [--steps S] [--threads T] [--pin CORE]
+# Usage: bench/compare_lammps.sh [--rounds R] [--steps S] [--threads T] [--pin CORE] [--size N]
 #        bench/compare_lammps.sh --targets [--rounds R] [--steps S]
 # Installs lammps and openmpi-bin if missing (scripts/deps.sh --with-lammps),
 # builds grains if needed. Prints each run, the medians, their ratios and the
@@ -11,6 +11,11 @@
 # --pin CORE (one thread only) runs both codes on that core (taskset): the
 # cores of a shared VM may differ in speed by 25% for minutes (docs/performance.md),
 # and an unpinned one-thread run lands on either.
+# --size N runs the workload on the reference packing tiled to at least N
+# disks (bench/make_tiled.sh: 89600 -> 4 x 4, 1000000 -> 13 x 14 = 1,019,200),
+# made in a temporary folder, not kept; --steps then defaults to
+# 20000 x 5600 / N (at least 100), the same work per run. On one thread it also
+# prints each code's peak resident set per disk (/usr/bin/time).
 # --targets checks grains's speed targets (docs/performance.md) against the best
 # LAMMPS style (gran/hooke/history) measured in the same rounds: in each
 # round LAMMPS and grains on one thread pinned to core 0, then to core 1,
@@ -21,7 +26,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rounds=3
-steps=20000
+steps=""
+size=""
 threads=1
 pin=""
 targets=0
@@ -32,10 +38,13 @@ while [[ $# -gt 0 ]]; do
     --steps) steps="$2"; shift 2 ;;
     --threads) threads="$2"; shift 2 ;;
     --pin) pin="$2"; shift 2 ;;
+    --size) size="$2"; shift 2 ;;
     *) echo "unknown option $1" >&2; exit 2 ;;
   esac
 done
 if [[ -n $pin && $threads -ne 1 ]]; then echo "--pin needs --threads 1" >&2; exit 2; fi
+if [[ -n $size && $targets -eq 1 ]]; then echo "--targets is for the reference packing (no --size)" >&2; exit 2; fi
+if [[ -n $size && ! $size =~ ^[0-9]+$ ]]; then echo "--size = $size: must be a whole number" >&2; exit 2; fi
 on_core=()
 [[ -n $pin ]] && on_core=(taskset -c "$pin")
 bench_dir=bench/data
@@ -46,26 +55,38 @@ scripts/deps.sh --with-lammps
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cp "$bench_dir/in.bench_granular" "$work/"
-"$bench_dir/make_lammps_data.sh" "$bench_dir/dense_5600.txt" > "$work/dense_5600.data"
+sample="$bench_dir/dense_5600.txt"
+if [[ -n $size ]]; then
+  bench/make_tiled.sh "$sample" --size "$size" > "$work/tiled.txt"
+  sample="$work/tiled.txt"
+fi
+n=$(($(grep -cv '^[[:space:]]*\(#\|$\)' "$sample") - 1))
+[[ -n $steps ]] || steps=$(( n > 5600 ? 20000 * 5600 / n : 20000 ))
+[[ $steps -ge 100 ]] || steps=100
+"$bench_dir/make_lammps_data.sh" "$sample" > "$work/sample.data"
+# Peak resident set of one-thread runs, where /usr/bin/time is there.
+timer=()
+[[ $threads -eq 1 && -x /usr/bin/time ]] && timer=(/usr/bin/time -f "peak_rss_kb %M" -o "$work/rss")
+rss_per_disk() { [[ -s $work/rss ]] && awk -v n="$n" '/^peak_rss_kb/ {printf "%.0f", $2 * 1024 / n}' "$work/rss" || echo "-"; }
 # The faster LAMMPS style of the README: gran/hooke/history (damping per unit
 # effective mass: gamma_n = 2 sqrt(K_N / m_eff) for two disks of diameter 0.75,
 # i.e. critical for the mean pair; no tangential damping; same K_N, K_T, mu).
 sed -e 's#^pair_style .*#pair_style      gran/hooke/history 1.0e4 1.0e4 377.1 0.0 0.5 1#' \
     -e '/^pair_coeff/s#.*#pair_coeff      * *#' "$work/in.bench_granular" > "$work/in.bench_hooke"
-n=5600
+echo "$n disks, $steps steps per run"
 
 lammps_run() {
   local cmd=(lmp -nocite -log none -in "$1" -var newt off -var skin 0.1
-             -var nsteps "$steps" -var data dense_5600.data)
+             -var nsteps "$steps" -var data sample.data)
   if [[ $threads -gt 1 ]]; then
     cmd=(mpirun --allow-run-as-root --bind-to core -np "$threads" "${cmd[@]}")
   fi
-  (cd "$work" && OMP_NUM_THREADS=1 "${on_core[@]}" "${cmd[@]}" 2>&1) | awk -v n=$n -v s=$steps \
+  (cd "$work" && OMP_NUM_THREADS=1 "${on_core[@]}" "${timer[@]}" "${cmd[@]}" 2>&1) | awk -v n=$n -v s=$steps \
     '/^Loop time of/ {printf "%.6g\n", n*s/$4}'
 }
 
 grains_run() {
-  "${on_core[@]}" build/bin/grains bench --sample "$bench_dir/dense_5600.txt" --steps "$steps" --threads "$threads" |
+  "${on_core[@]}" "${timer[@]}" build/bin/grains bench --sample "$sample" --steps "$steps" --threads "$threads" |
     awk '/^particle_steps_per_second:/ {print $2}'
 }
 
@@ -96,8 +117,10 @@ fi
 
 : > "$work/g" ; : > "$work/l" ; : > "$work/h" ; : > "$work/rl" ; : > "$work/rh"
 for r in $(seq "$rounds"); do
-  g=$(grains_run); l=$(lammps_run in.bench_granular); h=$(lammps_run in.bench_hooke)
+  g=$(grains_run); mg=$(rss_per_disk); l=$(lammps_run in.bench_granular); ml=$(rss_per_disk)
+  h=$(lammps_run in.bench_hooke); mh=$(rss_per_disk)
   echo "round $r ($threads thread(s)): grains $g  lammps-granular $l  lammps-gran/hooke/history $h particle-steps/s"
+  [[ ${#timer[@]} -gt 0 ]] && echo "  peak resident set per disk: grains $mg B, lammps-granular $ml B, lammps-gran/hooke/history $mh B"
   echo "$g" >> "$work/g"; echo "$l" >> "$work/l"; echo "$h" >> "$work/h"
   awk -v g="$g" -v l="$l" 'BEGIN {printf "%.6g\n", g/l}' >> "$work/rl"
   awk -v g="$g" -v h="$h" 'BEGIN {printf "%.6g\n", g/h}' >> "$work/rh"

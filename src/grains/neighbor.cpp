@@ -61,14 +61,7 @@ std::vector<System::MemoryUse> System::memory_use() const {
     out.push_back({std::move(name), v.capacity() * sizeof(v[0])});
   };
   g_.for_each_array([&](const GrainArrayInfo& a, const auto& v) { add(a.name, v); });
-  add("pairs.start", pairs_.start);
-  add("pairs.i", pairs_.i);
-  add("pairs.j", pairs_.j);
-  add("pairs.shift_x", pairs_.shift_x);
-  add("pairs.shift_y", pairs_.shift_y);
-  add("pairs.damp", pairs_.damp);
-  add("pairs.ft", pairs_.ft);
-  add("pairs.sliding", pairs_.sliding);
+  pairs_.for_each_array([&](const GrainArrayInfo& a, const auto& v) { add(std::string("pairs.") + a.name, v); });
   add("rebuild.carry", carry_);
   add("rebuild.candidates", candidates_);
   add("rebuild.bin_of", bin_of_);
@@ -287,7 +280,6 @@ void System::rebuild_neighbors() {
 
 void System::derive_pair_data() {
   const std::size_t n = g_.size();
-  PairList& pl = pairs_;
   set_pair_damping();
   build_domains();
   const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;

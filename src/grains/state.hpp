@@ -204,6 +204,28 @@ struct PairList {
   StaggeredVector<double> ft;     // tangential force history (scalar along t)
   StaggeredVector<std::uint8_t> sliding;  // Coulomb projection applied in the last step
   std::size_t size() const { return j.size(); }
+
+  // The one list of the pair arrays, as Grains::for_each_array: f(info, v)
+  // for each, in the order of the members (checkpoints keep those of role
+  // state; damp is derived from the masses at every build).
+  template <class F>
+  void for_each_array(F&& f) { visit_arrays(*this, f); }
+  template <class F>
+  void for_each_array(F&& f) const { visit_arrays(*this, f); }
+
+ private:
+  template <class P, class F>
+  static void visit_arrays(P& p, F& f) {
+    constexpr GrainArrayRole S = GrainArrayRole::state, D = GrainArrayRole::derived;
+    f(GrainArrayInfo{"start", S}, p.start);
+    f(GrainArrayInfo{"i", S}, p.i);
+    f(GrainArrayInfo{"j", S}, p.j);
+    f(GrainArrayInfo{"shift_x", S}, p.shift_x);
+    f(GrainArrayInfo{"shift_y", S}, p.shift_y);
+    f(GrainArrayInfo{"damp", D}, p.damp);
+    f(GrainArrayInfo{"ft", S}, p.ft);
+    f(GrainArrayInfo{"sliding", S}, p.sliding);
+  }
 };
 
 }  // namespace grains

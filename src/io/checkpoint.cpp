@@ -184,15 +184,12 @@ const std::vector<Entry>& checkpoint_fields() {
 #undef GRAINS_CONTROL
 
 // The Verlet list's arrays, each with its name in the file.
+// (PairList::for_each_array: those of role state, as "engine_pair_<name>".)
 template <class P, class F>
 void pair_arrays(P& pairs, F&& f) {
-  f("engine_pair_start", pairs.start);
-  f("engine_pair_i", pairs.i);
-  f("engine_pair_j", pairs.j);
-  f("engine_pair_shift_x", pairs.shift_x);
-  f("engine_pair_shift_y", pairs.shift_y);
-  f("engine_pair_ft", pairs.ft);
-  f("engine_pair_sliding", pairs.sliding);
+  pairs.for_each_array([&](const GrainArrayInfo& info, auto& v) {
+    if (info.role == GrainArrayRole::state) f((std::string("engine_pair_") + info.name).c_str(), v);
+  });
 }
 
 constexpr const char* kTableBytes = "bytes_";  // + the table's file name

@@ -338,6 +338,34 @@ std::set<Pair> sliding_pairs(const System& sys) {
   return out;
 }
 
+// Mean index distance |j - i| over the listed pairs: about a row of bins in
+// the bins' order, about n / 3 in a random one.
+double mean_index_distance(const System& sys) {
+  const PairList& pl = sys.pairs();
+  double sum = 0.0;
+  for (std::size_t p = 0; p < pl.size(); ++p) sum += static_cast<double>(pl.j[p] - pl.i[p]);
+  return pl.size() > 0 ? sum / static_cast<double>(pl.size()) : 0.0;
+}
+
+TEST(SpatialOrder, EverySampleIsInTheBinsOrderBeforeItsFirstForces) {
+  // 3000 disks in random order (a gas: every loader, text or HDF5, hands the
+  // engine a SampleState in the file's order): sorted by the first build.
+  const SampleState s = make_gas(3000, 0.5, 21);
+  const System sorted(s, soft_contact(), serial());
+  const System unsorted(s, soft_contact(), serial(0.1, 0));  // sort_every = 0: never
+  const double d_sorted = mean_index_distance(sorted), d_unsorted = mean_index_distance(unsorted);
+  EXPECT_GT(d_unsorted, 3000.0 / 5) << "the gas is not in a random order";
+  EXPECT_LT(d_sorted, 3000.0 / 20) << "not sorted before the first force evaluation";
+  // Stable ids leave the library as they came: the export is in the input order.
+  const SampleState e = sorted.export_state();
+  ASSERT_EQ(e.size(), s.size());
+  for (std::size_t k = 0; k < s.size(); ++k) EXPECT_EQ(e.radius[k], s.radius[k]) << k;
+  // A restored engine state keeps its (sorted) order and its list.
+  const System restored(sorted.save(), soft_contact(), serial());
+  EXPECT_EQ(restored.index_of_id(), sorted.index_of_id());
+  EXPECT_EQ(mean_index_distance(restored), d_sorted);
+}
+
 TEST(TangentialHistory, SurvivesAForcedRebuild) {
   const SampleState s = loaded_packing(51);
   System sys(s, soft_contact(), serial(0.1, 0));
