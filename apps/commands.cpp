@@ -31,7 +31,7 @@ int prepare(const PrepareOptions& o) {
   const io::Study study = o.study.empty() ? io::parse_study("", o.overrides, "default study")
                                           : io::load_study(o.study, o.overrides);
   if (study.sample.from.empty()) io::check_memory(study, static_cast<std::size_t>(study.sample.n));
-  const SampleState sample = io::study_sample(study);
+  SampleState sample = io::study_sample(study);
   io::check_memory(study, sample.size());
   const PreparationParams pp = io::preparation_params(study);
 
@@ -40,7 +40,9 @@ int prepare(const PrepareOptions& o) {
   io::write_file_atomic(out / "study.toml", io::to_toml(study, GRAINS_VERSION));
 
   System sys(sample, io::contact_params(study, study.preparation.mu_prep), io::integration_params(study));
-  io::CsvWriter series(out / "series.csv", io::measurement_columns(sample.walls));
+  const bool walls = sample.walls;
+  sample = SampleState{};  // the engine has it (56 bytes per disk less at the peak)
+  io::CsvWriter series(out / "series.csv", io::measurement_columns(walls));
   Progress progress(o.quiet);
   const auto t0 = Clock::now();
   const std::size_t n = sys.grains().size();
@@ -59,7 +61,7 @@ int prepare(const PrepareOptions& o) {
     res = prepare_isotropic(
         sys, pp,
         [&](const Measurements& m, bool) {
-          series.row(io::measurement_row(m, sample.walls));
+          series.row(io::measurement_row(m, walls));
           const double sec = seconds_since(t0);
           const double rate = sec > 0 ? static_cast<double>(n * (m.step - steps0)) / sec : 0.0;
           progress.update(fmt::format("prepare  step {:>9}  phi {:.4f}  p {:.4f}  fmax {:.2e}  {:.3g} p-steps/s",
