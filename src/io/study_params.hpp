@@ -43,7 +43,8 @@ SampleState study_sample(const Study& s);
 // kRunBytesPerGrain covers the engine's arrays, the Verlet list of a dense
 // packing (about four pairs per grain within the skin), the measurements'
 // contact tables and a snapshot's copy (measured: 340 bytes per grain in a
-// gas, about 600 in a dense packing; docs/performance.md).
+// gas, the engine about 280 in a dense packing, a run of 10^6 disks
+// 1085 at its peak (output writing); docs/performance.md).
 inline constexpr std::uint64_t kRunBytesPerGrain = 1000;
 inline constexpr std::uint64_t kRunBaseBytes = 64ull << 20;
 std::uint64_t estimated_run_bytes(std::size_t n);
