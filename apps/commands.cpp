@@ -194,12 +194,9 @@ int bench(const BenchOptions& o) {
     // the contact tables: memory the step does not need).
     const double p = 0.5 * (sys.stress().xx + sys.stress().yy);
     std::size_t contacts = 0;
-    const Grains& g = sys.grains();
     for (std::uint32_t i = 0; i + 1 < sys.pairs().start.size(); ++i) {
       for (std::size_t q = sys.pairs().start[i]; q < sys.pairs().start[i + 1]; ++q) {
-        const Vec2 r = sys.branch(i, q);
-        const double rs = g.radius[i] + g.radius[sys.pairs().j[q]];
-        contacts += dot(r, r) < rs * rs;
+        contacts += sys.touching(i, q);
       }
     }
     const double rate = static_cast<double>(sample.size() * o.steps) / sec;
@@ -214,6 +211,5 @@ int bench(const BenchOptions& o) {
   std::printf("particle_steps_per_second: %.6g\n", best);
   return 0;
 }
-
 
 }  // namespace grains::app

@@ -23,8 +23,8 @@ namespace grains::app {
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0);
 
-// One updating line on a terminal (stderr); nothing when quiet or not a tty.
-// On a terminal, one line rewritten in place; otherwise (a log file, a
+// A progress line on stderr, nothing when quiet. On a terminal, one line
+// rewritten in place; otherwise (a log file, a
 // pipe) the line as a new line at most once a minute, so that a long run
 // written to a file still shows that it goes on.
 class Progress {

@@ -30,7 +30,18 @@ struct GrainArrayInfo {
   GrainArrayRole role;
 };
 
-struct Grains {
+// The const and non-const for_each_array of a table of arrays D (Grains,
+// PairList): D::visit_arrays(d, f) calls f(const GrainArrayInfo&, array) for
+// each of its arrays, in the order of the members.
+template <class D>
+struct ArrayTable {
+  template <class F>
+  void for_each_array(F&& f) { D::visit_arrays(static_cast<D&>(*this), f); }
+  template <class F>
+  void for_each_array(F&& f) const { D::visit_arrays(static_cast<const D&>(*this), f); }
+};
+
+struct Grains : ArrayTable<Grains> {
   StaggeredVector<double> sx, sy;          // fractional coordinates
   StaggeredVector<double> ux, uy;          // fluctuating velocity (half step inside a step)
   StaggeredVector<double> vpx, vpy;        // predicted velocity at the force evaluation
@@ -54,13 +65,10 @@ struct Grains {
   // v a StaggeredVector<double>& (a const& on a const Grains), or for id a
   // StaggeredVector<std::uint32_t>&; in the order of the members. Re-sorts,
   // resizes and checkpoints go through it, so an array added here (and
-  // declared above) is carried by all of them.
-  template <class F>
-  void for_each_array(F&& f) { visit_arrays(*this, f); }
-  template <class F>
-  void for_each_array(F&& f) const { visit_arrays(*this, f); }
+  // declared above) is carried by all of them. (for_each_array: ArrayTable.)
 
  private:
+  friend struct ArrayTable<Grains>;
   template <class G, class F>
   static void visit_arrays(G& g, F& f) {
     constexpr GrainArrayRole S = GrainArrayRole::state, D = GrainArrayRole::derived;
@@ -195,7 +203,7 @@ struct Cell {
 
 // A grain-grain pair of the Verlet list (half list, i < j, CSR by i).
 // The pair table is the single owner of the tangential history ft.
-struct PairList {
+struct PairList : ArrayTable<PairList> {
   StaggeredVector<std::uint32_t> start;  // row i occupies [start[i], start[i+1])
   StaggeredVector<std::uint32_t> i;  // row of each pair (for the flat loop over pairs)
   StaggeredVector<std::uint32_t> j;
@@ -205,15 +213,12 @@ struct PairList {
   StaggeredVector<std::uint8_t> sliding;  // Coulomb projection applied in the last step
   std::size_t size() const { return j.size(); }
 
-  // The one list of the pair arrays, as Grains::for_each_array: f(info, v)
-  // for each, in the order of the members (checkpoints keep those of role
-  // state; damp is derived from the masses at every build).
-  template <class F>
-  void for_each_array(F&& f) { visit_arrays(*this, f); }
-  template <class F>
-  void for_each_array(F&& f) const { visit_arrays(*this, f); }
+  // The one list of the pair arrays for for_each_array (ArrayTable), as
+  // Grains's: checkpoints keep those of role state; damp is derived from the
+  // masses at every build.
 
  private:
+  friend struct ArrayTable<PairList>;
   template <class P, class F>
   static void visit_arrays(P& p, F& f) {
     constexpr GrainArrayRole S = GrainArrayRole::state, D = GrainArrayRole::derived;

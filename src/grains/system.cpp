@@ -295,9 +295,7 @@ SampleState System::export_state() const {
   std::vector<Carry> contacts;  // by stable ids, independent of the internal order
   for (std::uint32_t i = 0; i < n; ++i) {
     for (std::size_t p = pairs_.start[i]; p < pairs_.start[i + 1]; ++p) {
-      const Vec2 r = branch(i, p);
-      const double rs = g_.radius[i] + g_.radius[pairs_.j[p]];
-      if (dot(r, r) >= rs * rs) continue;
+      if (!touching(i, p)) continue;
       std::uint32_t a = g_.id[i], b = g_.id[pairs_.j[p]];
       if (a > b) std::swap(a, b);  // F_T is invariant under the swap (t flips with n)
       contacts.push_back({a, b, pairs_.ft[p]});

@@ -144,6 +144,12 @@ class System {
     return {cell_.length[0] * (g_.sx[pairs_.j[p]] + pairs_.shift_x[p] - g_.sx[i]) + cell_.tilt * dsy,
             cell_.length[1] * dsy};
   }
+  // Whether listed pair p (row i) is a contact: |r_ij| < R_i + R_j.
+  bool touching(std::uint32_t i, std::size_t p) const {
+    const Vec2 r = branch(i, p);
+    const double rs = g_.radius[i] + g_.radius[pairs_.j[p]];
+    return dot(r, r) < rs * rs;
+  }
   // The affine velocity gradient G = h' h^-1 of the cell (xx, xy, yy; yx = 0).
   struct Gradient {
     double xx = 0.0, xy = 0.0, yy = 0.0;
