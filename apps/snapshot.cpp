@@ -24,7 +24,7 @@ Snapshot make_snapshot(const System& sys) {
   const std::size_t nc = cd.i.size();
   for (auto* v : {&s.branch_x, &s.branch_y, &s.fn, &s.ft}) v->reserve(nc);
   for (std::size_t c = 0; c < nc; ++c) {
-    const double d = g.radius[cd.i[c]] + g.radius[cd.j[c]] - cd.h[c];  // |r_ij|
+    const double d = g.radius()[cd.i[c]] + g.radius()[cd.j[c]] - cd.h[c];  // |r_ij|
     s.contact_i.push_back(g.id[cd.i[c]]);
     s.contact_j.push_back(g.id[cd.j[c]]);
     s.branch_x.push_back(cd.nx[c] * d);

@@ -24,6 +24,7 @@ grains_test(unit_tests
   unit/test_spin_barrier.cpp
   unit/test_sweep.cpp
   unit/test_study_params.cpp
+  unit/test_grain_storage.cpp
 )
 
 grains_test(physics_tests

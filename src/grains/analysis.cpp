@@ -24,12 +24,12 @@ ContactData contact_data(const System& sys) {
     for (std::size_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
       const std::uint32_t j = pl.j[p];
       const Vec2 r = sys.branch(i, p);
-      const double rs = g.radius[i] + g.radius[j];
+      const double rs = g.radius()[i] + g.radius()[j];
       const double d2 = dot(r, r);
       if (d2 >= rs * rs) continue;
       const double d = std::sqrt(d2);
       const Vec2 n = (1.0 / d) * r;
-      const Vec2 dv{g.ux[j] - g.ux[i] + d0 * r.x + d01 * r.y, g.uy[j] - g.uy[i] + d1 * r.y};
+      const Vec2 dv{g.ux()[j] - g.ux()[i] + d0 * r.x + d01 * r.y, g.uy()[j] - g.uy()[i] + d1 * r.y};
       cd.i.push_back(i);
       cd.j.push_back(j);
       cd.h.push_back(rs - d);
@@ -53,12 +53,12 @@ WallContactData wall_contact_data(const System& sys) {
   for (std::uint32_t k = 0; k < g.size(); ++k) {
     for (int w = 0; w < 4; ++w) {
       // The time step's geometry and law (contact.hpp), at the full-step velocities.
-      const double d = wall_distance(cell, w, g.sx[k], g.sy[k]);
-      const double h = g.radius[k] - d;
+      const double d = wall_distance(cell, w, g.sx()[k], g.sy()[k]);
+      const double h = g.radius()[k] - d;
       if (!(h > 0.0)) continue;
-      const Vec2 dv = relative_to_wall(w, {g.ux[k], g.uy[k]}, cell.wall[w].velocity);
+      const Vec2 dv = relative_to_wall(w, {g.ux()[k], g.uy()[k]}, cell.wall[w].velocity);
       const double vn = dot(dv, wall_normal(w));
-      const double c = 2.0 * sys.contact().zeta * std::sqrt(kn * disk_mass(g.radius[k]));
+      const double c = 2.0 * sys.contact().zeta * std::sqrt(kn * disk_mass(g.radius()[k]));
       const double fn_el = kn * h;
       const double ft = g.wall_ft[w][k];
       wd.grain.push_back(k);
@@ -138,7 +138,7 @@ Measurements measure(const System& sys, double pressure) {
     const std::uint32_t i = cd.i[c], j = cd.j[c];
     const Vec2 nn{cd.nx[c], cd.ny[c]};
     const Vec2 t = perp(nn);
-    const double dist = g.radius[i] + g.radius[j] - cd.h[c];
+    const double dist = g.radius()[i] + g.radius()[j] - cd.h[c];
     const Vec2 r = dist * nn;
     const Vec2 fe = cd.fn_el[c] * nn + cd.ft[c] * t;  // elastic force of i on j
     const Vec2 fd = fe + cd.fn_v[c] * nn;
@@ -146,8 +146,8 @@ Measurements measure(const System& sys, double pressure) {
     fy[j] += fe.y;
     fx[i] -= fe.x;
     fy[i] -= fe.y;
-    const double li = lever_arm(lever, g.radius[i], cd.h[c]);
-    const double lj = lever_arm(lever, g.radius[j], cd.h[c]);
+    const double li = lever_arm(lever, g.radius()[i], cd.h[c]);
+    const double lj = lever_arm(lever, g.radius()[j], cd.h[c]);
     tq[i] -= li * cd.ft[c];
     tq[j] -= lj * cd.ft[c];
     s_xx += fe.x * r.x;
@@ -171,7 +171,7 @@ Measurements measure(const System& sys, double pressure) {
     const Vec2 r = wd.d[c] * nw;
     fx[k] += fe.x;
     fy[k] += fe.y;
-    tq[k] -= lever_arm(lever, g.radius[k], wd.h[c]) * wd.ft[c];
+    tq[k] -= lever_arm(lever, g.radius()[k], wd.h[c]) * wd.ft[c];
     s_xx += fe.x * r.x;
     s_yy += fe.y * r.y;
     s_xy += 0.5 * (fe.x * r.y + fe.y * r.x);
@@ -181,12 +181,12 @@ Measurements measure(const System& sys, double pressure) {
   }
   double ekin = 0.0, solid = 0.0, f2 = 0.0, fmax = 0.0, tmax = 0.0, dsum = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
-    dsum += 2.0 * g.radius[k];
-    const double m = disk_mass(g.radius[k]);
-    d_xx += m * g.ux[k] * g.ux[k];
-    d_yy += m * g.uy[k] * g.uy[k];
-    ekin += 0.5 * m * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]);
-    solid += std::numbers::pi * g.radius[k] * g.radius[k];
+    dsum += 2.0 * g.radius()[k];
+    const double m = disk_mass(g.radius()[k]);
+    d_xx += m * g.ux()[k] * g.ux()[k];
+    d_yy += m * g.uy()[k] * g.uy()[k];
+    ekin += 0.5 * m * (g.ux()[k] * g.ux()[k] + g.uy()[k] * g.uy()[k]);
+    solid += std::numbers::pi * g.radius()[k] * g.radius()[k];
     const double f = fx[k] * fx[k] + fy[k] * fy[k];
     f2 += f;
     fmax = std::max(fmax, std::sqrt(f));
@@ -227,7 +227,7 @@ Measurements measure(const System& sys, double pressure) {
   // apart (a rattler keeps the spin it had in the gas: nothing brakes it).
   double erot = 0.0, erot_rattlers = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
-    const double e = 0.5 / g.inv_inertia[k] * g.omega[k] * g.omega[k];
+    const double e = 0.5 / g.inv_inertia[k] * g.omega()[k] * g.omega()[k];
     (rattler[k] ? erot_rattlers : erot) += e;
   }
   m.erot = erot / static_cast<double>(n) / pressure;

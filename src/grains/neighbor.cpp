@@ -25,6 +25,14 @@ void permute(V& v, const std::vector<std::uint32_t>& order, V& tmp) {
   for (std::size_t k = 0; k < order.size(); ++k) tmp[k] = v[order[k]];
   v.swap(tmp);
 }
+// A quantity of the hot records, through the same buffer (a whole copy of the
+// records would cost 64 bytes a grain at the peak).
+template <class H, double GrainHot::*M>
+void permute(HotField<H, M> v, const std::vector<std::uint32_t>& order, StaggeredVector<double>& tmp) {
+  tmp.resize(v.size());
+  for (std::size_t k = 0; k < order.size(); ++k) tmp[k] = v[order[k]];
+  for (std::size_t k = 0; k < order.size(); ++k) v[k] = tmp[k];
+}
 
 // Row-major bin of a wrapped fractional position.
 inline std::uint32_t bin_index(double s, int nb) {
@@ -37,7 +45,8 @@ void System::sort_grains(const std::vector<std::uint32_t>& order) {
   // Every per-grain array (derived ones too: they stay valid).
   g_.for_each_array([&](const GrainArrayInfo&, auto& v) {
     if (v.size() != order.size()) return;  // (wall histories: empty without walls)
-    if constexpr (std::is_same_v<std::decay_t<decltype(v)>, StaggeredVector<double>>) {
+    if constexpr (is_hot_field<std::decay_t<decltype(v)>> ||
+                  std::is_same_v<std::decay_t<decltype(v)>, StaggeredVector<double>>) {
       permute(v, order, sort_tmp_);
     } else {
       permute(v, order, sort_itmp_);
@@ -60,7 +69,7 @@ std::vector<System::MemoryUse> System::memory_use() const {
   auto add = [&](std::string name, const auto& v) {
     out.push_back({std::move(name), v.capacity() * sizeof(v[0])});
   };
-  g_.for_each_array([&](const GrainArrayInfo& a, const auto& v) { add(a.name, v); });
+  g_.for_each_storage([&](const GrainArrayInfo& a, const auto& v) { add(a.name, v); });
   pairs_.for_each_array([&](const GrainArrayInfo& a, const auto& v) { add(std::string("pairs.") + a.name, v); });
   add("rebuild.carry", carry_);
   add("rebuild.candidates", candidates_);
@@ -95,12 +104,12 @@ void System::check_list_against_brute_force() const {
   std::size_t expected = 0;
   for (std::uint32_t i = 0; i < n; ++i) {
     for (std::uint32_t j = i + 1; j < n; ++j) {
-      double dx = g_.sx[j] - g_.sx[i], dy = g_.sy[j] - g_.sy[i];
+      double dx = g_.sx()[j] - g_.sx()[i], dy = g_.sy()[j] - g_.sy()[i];
       dy -= std::round(dy);
       dx = cell_.length[0] * dx + cell_.tilt * dy;  // the nearest image (|T| <= L_1 / 2)
       dx -= cell_.length[0] * std::round(dx / cell_.length[0]);
       dy = cell_.length[1] * dy;
-      const double c = g_.radius[i] + g_.radius[j] + integ_.skin;
+      const double c = g_.radius()[i] + g_.radius()[j] + integ_.skin;
       if (dx * dx + dy * dy >= c * c) continue;
       ++expected;
       bool found = false;
@@ -124,14 +133,14 @@ void System::rebuild_neighbors() {
     }
   }
   for (std::size_t k = 0; k < n; ++k) {
-    if (!std::isfinite(g_.sx[k]) || !std::isfinite(g_.sy[k])) {
+    if (!std::isfinite(g_.sx()[k]) || !std::isfinite(g_.sy()[k])) {
       flags_ |= kFlagNonFinite;  // the driver stops the run; keep the binning defined
-      g_.sx[k] = g_.sy[k] = 0.0;
+      g_.sx()[k] = g_.sy()[k] = 0.0;
     }
-    g_.sx[k] -= std::floor(g_.sx[k]);
-    g_.sy[k] -= std::floor(g_.sy[k]);
-    if (g_.sx[k] >= 1.0) g_.sx[k] = 0.0;  // -tiny - floor(-tiny) rounds to 1
-    if (g_.sy[k] >= 1.0) g_.sy[k] = 0.0;
+    g_.sx()[k] -= std::floor(g_.sx()[k]);
+    g_.sy()[k] -= std::floor(g_.sy()[k]);
+    if (g_.sx()[k] >= 1.0) g_.sx()[k] = 0.0;  // -tiny - floor(-tiny) rounds to 1
+    if (g_.sy()[k] >= 1.0) g_.sy()[k] = 0.0;
   }
 
   const double l0 = cell_.length[0], l1 = cell_.length[1], tilt = cell_.tilt;
@@ -156,7 +165,7 @@ void System::rebuild_neighbors() {
     const std::size_t nbins = static_cast<std::size_t>(nbx) * nby;
     bin_of_.resize(n);
     for (std::size_t k = 0; k < n; ++k) {
-      bin_of_[k] = bin_index(g_.sy[k], nby) * nbx + bin_index(g_.sx[k], nbx);
+      bin_of_[k] = bin_index(g_.sy()[k], nby) * nbx + bin_index(g_.sx()[k], nbx);
     }
     // Spatial re-sort for cache locality, every sort_every rebuilds.
     if (integ_.sort_every > 0 && rebuilds_ % static_cast<std::uint64_t>(integ_.sort_every) == 0) {
@@ -169,7 +178,7 @@ void System::rebuild_neighbors() {
       for (std::size_t k = 0; k < n; ++k) order[row_buf_[bin_of_[k]]++] = static_cast<std::uint32_t>(k);
       sort_grains(order);
       for (std::size_t k = 0; k < n; ++k) {
-        bin_of_[k] = bin_index(g_.sy[k], nby) * nbx + bin_index(g_.sx[k], nbx);
+        bin_of_[k] = bin_index(g_.sy()[k], nby) * nbx + bin_index(g_.sx()[k], nbx);
       }
     }
     // Counting sort into bins; members of a bin in ascending index order.
@@ -190,11 +199,11 @@ void System::rebuild_neighbors() {
   std::vector<Candidate>& row = candidates_;
   for (std::uint32_t i = 0; i < n; ++i) {
     row.clear();
-    const double sxi = g_.sx[i], syi = g_.sy[i], ri = g_.radius[i];
+    const double sxi = g_.sx()[i], syi = g_.sy()[i], ri = g_.radius()[i];
     auto consider = [&](std::uint32_t j, std::int8_t shx, std::int8_t shy) {
-      const double dsy = g_.sy[j] + shy - syi;
-      const double rx = l0 * (g_.sx[j] + shx - sxi) + tilt * dsy, ry = l1 * dsy;
-      const double c = ri + g_.radius[j] + skin;
+      const double dsy = g_.sy()[j] + shy - syi;
+      const double rx = l0 * (g_.sx()[j] + shx - sxi) + tilt * dsy, ry = l1 * dsy;
+      const double c = ri + g_.radius()[j] + skin;
       if (rx * rx + ry * ry < c * c) row.push_back({j, shx, shy});
     };
     if (binned) {
@@ -220,10 +229,10 @@ void System::rebuild_neighbors() {
                 [](const Candidate& a, const Candidate& b) { return a.j < b.j; });
     } else {
       for (std::uint32_t j = i + 1; j < n; ++j) {
-        const double dy = g_.sy[j] - syi;
+        const double dy = g_.sy()[j] - syi;
         const std::int8_t shy = dy > 0.5 ? -1 : (dy < -0.5 ? 1 : 0);
         // The nearest image along x of that row (s_x shifted by the tilt's share).
-        const double dx = g_.sx[j] - sxi + tilt * (dy + shy) / l0;
+        const double dx = g_.sx()[j] - sxi + tilt * (dy + shy) / l0;
         const std::int8_t shx = dx > 0.5 ? -1 : (dx < -0.5 ? 1 : 0);
         consider(j, shx, shy);
       }
@@ -295,7 +304,7 @@ void System::set_pair_damping() {
   pl.damp.resize(pl.size());
   for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
-      const double mi = disk_mass(g_.radius[i]), mj = disk_mass(g_.radius[pl.j[p]]);
+      const double mi = disk_mass(g_.radius()[i]), mj = disk_mass(g_.radius()[pl.j[p]]);
       pl.damp[p] = 2.0 * contact_.zeta * std::sqrt(contact_.kn * mi * mj / (mi + mj));
     }
   }

@@ -1,4 +1,5 @@
-// State of the grains and of the periodic cell, structure-of-arrays.
+// State of the grains and of the periodic cell: structure-of-arrays, with the
+// values the pair loop reads of a grain in one record (GrainHot).
 //
 // Positions are fractional coordinates s in the periodic cell of side
 // vectors a_1 = (L_1, 0) and a_2 = (T, L_2) (T the tilt, 0 for the
@@ -9,7 +10,11 @@
 // Between neighbour-list rebuilds s is not wrapped (pair image shifts stay
 // valid); at each rebuild it is wrapped into [0, 1).
 #pragma once
+#include <algorithm>
+#include <cstddef>
 #include <cstdint>
+#include <iterator>
+#include <utility>
 #include <vector>
 
 #include "grains/core/staggered.hpp"
@@ -41,44 +46,140 @@ struct ArrayTable {
   void for_each_array(F&& f) const { D::visit_arrays(static_cast<const D&>(*this), f); }
 };
 
+// The values the pair loop reads of both grains of every pair, one 64-byte
+// record (one cache line) per grain: the hot part of a hot/cold split, as
+// Box2D v3's body state. Beyond the caches the partner's data then costs one
+// line, not eight (docs/performance.md, "One cache line per grain").
+struct alignas(64) GrainHot {
+  double sx, sy;    // fractional coordinates
+  double ux, uy;    // fluctuating velocity (half step inside a step)
+  double vpx, vpy;  // predicted velocity at the force evaluation
+  double omega;     // angular velocity
+  double radius;
+};
+static_assert(sizeof(GrainHot) == 64);
+
+// One quantity M of the hot records, indexed like an array: g.sx()[k] is
+// g.hot[k].sx. H is GrainHot, or const GrainHot for a read-only view. Valid
+// while the records are not reallocated (a view is taken, used and dropped).
+template <class H, double GrainHot::*M>
+class HotField {
+ public:
+  using value_type = double;
+  HotField(H* records, std::size_t n) : p_(records), n_(n) {}
+  auto& operator[](std::size_t k) const { return p_[k].*M; }
+  std::size_t size() const { return n_; }
+  bool empty() const { return n_ == 0; }
+
+  struct iterator {
+    using iterator_category = std::forward_iterator_tag;
+    using value_type = double;
+    using difference_type = std::ptrdiff_t;
+    using pointer = decltype(&(std::declval<H&>().*M));
+    using reference = decltype(std::declval<H&>().*M);
+    H* p = nullptr;
+    reference operator*() const { return p->*M; }
+    iterator& operator++() { ++p; return *this; }
+    iterator operator++(int) { iterator t = *this; ++p; return t; }
+    bool operator==(const iterator&) const = default;
+  };
+  using const_iterator = iterator;
+  iterator begin() const { return {p_}; }
+  iterator end() const { return {p_ + n_}; }
+  // Element by element, as std::vector's ==.
+  template <class H2>
+  bool operator==(const HotField<H2, M>& o) const {
+    return std::equal(begin(), end(), o.begin(), o.end());
+  }
+
+ private:
+  H* p_;
+  std::size_t n_;
+};
+
 struct Grains : ArrayTable<Grains> {
-  StaggeredVector<double> sx, sy;          // fractional coordinates
-  StaggeredVector<double> ux, uy;          // fluctuating velocity (half step inside a step)
-  StaggeredVector<double> vpx, vpy;        // predicted velocity at the force evaluation
-  StaggeredVector<double> omega, theta;    // angular velocity, rotation angle
+  StaggeredVector<GrainHot> hot;           // sx, sy, ux, uy, vpx, vpy, omega, radius
+  StaggeredVector<double> theta;           // rotation angle
   StaggeredVector<double> fx, fy, torque;  // net force and torque (contacts + external)
   StaggeredVector<double> fx_prev, fy_prev;    // net force of the step before (velocity predictor)
   StaggeredVector<double> fx_prev2, fy_prev2;  // and of the step before that
   StaggeredVector<double> ext_fx, ext_fy;  // constant external forces (perturbation tests)
-  StaggeredVector<double> radius, inv_mass, inv_inertia;  // (mass: disk_mass(radius))
+  StaggeredVector<double> inv_mass, inv_inertia;  // (mass: disk_mass(radius))
   StaggeredVector<std::uint32_t> id;       // stable id: index in the input order
   // Tangential history of each grain's contact with each wall (kLeft ... kTop);
   // stays 0 without wall friction; empty in a System without walls (no
   // memory for them), n zeros in its saved EngineState.
   StaggeredVector<double> wall_ft[4];
 
-  std::size_t size() const { return radius.size(); }
+  // The quantities of the hot records, each indexed like an array.
+  auto sx() { return field<&GrainHot::sx>(); }
+  auto sx() const { return field<&GrainHot::sx>(); }
+  auto sy() { return field<&GrainHot::sy>(); }
+  auto sy() const { return field<&GrainHot::sy>(); }
+  auto ux() { return field<&GrainHot::ux>(); }
+  auto ux() const { return field<&GrainHot::ux>(); }
+  auto uy() { return field<&GrainHot::uy>(); }
+  auto uy() const { return field<&GrainHot::uy>(); }
+  auto vpx() { return field<&GrainHot::vpx>(); }
+  auto vpx() const { return field<&GrainHot::vpx>(); }
+  auto vpy() { return field<&GrainHot::vpy>(); }
+  auto vpy() const { return field<&GrainHot::vpy>(); }
+  auto omega() { return field<&GrainHot::omega>(); }
+  auto omega() const { return field<&GrainHot::omega>(); }
+  auto radius() { return field<&GrainHot::radius>(); }
+  auto radius() const { return field<&GrainHot::radius>(); }
+
+  std::size_t size() const { return hot.size(); }
   // Every array n values: 0, and id[k] = k.
   void resize(std::size_t n);
 
-  // The one list of the per-grain arrays: f(const GrainArrayInfo&, v) for each,
-  // v a StaggeredVector<double>& (a const& on a const Grains), or for id a
-  // StaggeredVector<std::uint32_t>&; in the order of the members. Re-sorts,
-  // resizes and checkpoints go through it, so an array added here (and
+  // The one list of the per-grain quantities: f(const GrainArrayInfo&, v) for
+  // each, in the order of the members, v a HotField for those of the hot
+  // records (sx ... radius), a StaggeredVector<double>& (a const& on a const
+  // Grains) for the others, a StaggeredVector<std::uint32_t>& for id.
+  // Re-sorts and checkpoints go through it, so a quantity added here (and
   // declared above) is carried by all of them. (for_each_array: ArrayTable.)
+  // for_each_storage: the same with the hot records as one array, "hot", of
+  // role state (resizes and memory counts).
+  template <class F>
+  void for_each_storage(F&& f) { visit_storage(*this, f); }
+  template <class F>
+  void for_each_storage(F&& f) const { visit_storage(*this, f); }
 
  private:
+  template <double GrainHot::*M>
+  HotField<GrainHot, M> field() { return {hot.data(), hot.size()}; }
+  template <double GrainHot::*M>
+  HotField<const GrainHot, M> field() const { return {hot.data(), hot.size()}; }
+
   friend struct ArrayTable<Grains>;
   template <class G, class F>
   static void visit_arrays(G& g, F& f) {
     constexpr GrainArrayRole S = GrainArrayRole::state, D = GrainArrayRole::derived;
-    f(GrainArrayInfo{"sx", S}, g.sx);
-    f(GrainArrayInfo{"sy", S}, g.sy);
-    f(GrainArrayInfo{"ux", S}, g.ux);
-    f(GrainArrayInfo{"uy", S}, g.uy);
-    f(GrainArrayInfo{"vpx", D}, g.vpx);
-    f(GrainArrayInfo{"vpy", D}, g.vpy);
-    f(GrainArrayInfo{"omega", S}, g.omega);
+    // (views held here, so that f may take them by reference)
+    auto sx = g.sx(), sy = g.sy();
+    auto ux = g.ux(), uy = g.uy();
+    auto vpx = g.vpx(), vpy = g.vpy();
+    auto omega = g.omega();
+    auto radius = g.radius();
+    f(GrainArrayInfo{"sx", S}, sx);
+    f(GrainArrayInfo{"sy", S}, sy);
+    f(GrainArrayInfo{"ux", S}, ux);
+    f(GrainArrayInfo{"uy", S}, uy);
+    f(GrainArrayInfo{"vpx", D}, vpx);
+    f(GrainArrayInfo{"vpy", D}, vpy);
+    f(GrainArrayInfo{"omega", S}, omega);
+    f(GrainArrayInfo{"radius", S}, radius);
+    visit_cold(g, f);
+  }
+  template <class G, class F>
+  static void visit_storage(G& g, F& f) {
+    f(GrainArrayInfo{"hot", GrainArrayRole::state}, g.hot);
+    visit_cold(g, f);
+  }
+  template <class G, class F>
+  static void visit_cold(G& g, F& f) {
+    constexpr GrainArrayRole S = GrainArrayRole::state, D = GrainArrayRole::derived;
     f(GrainArrayInfo{"theta", S}, g.theta);
     f(GrainArrayInfo{"fx", S}, g.fx);
     f(GrainArrayInfo{"fy", S}, g.fy);
@@ -89,7 +190,6 @@ struct Grains : ArrayTable<Grains> {
     f(GrainArrayInfo{"fy_prev2", S}, g.fy_prev2);
     f(GrainArrayInfo{"ext_fx", S}, g.ext_fx);
     f(GrainArrayInfo{"ext_fy", S}, g.ext_fy);
-    f(GrainArrayInfo{"radius", S}, g.radius);
     f(GrainArrayInfo{"inv_mass", D}, g.inv_mass);
     f(GrainArrayInfo{"inv_inertia", D}, g.inv_inertia);
     f(GrainArrayInfo{"id", S}, g.id);
@@ -99,6 +199,12 @@ struct Grains : ArrayTable<Grains> {
     f(GrainArrayInfo{"wall_ft3", S}, g.wall_ft[3]);
   }
 };
+
+// Whether an array of a for_each_array is a view of the hot records.
+template <class V>
+inline constexpr bool is_hot_field = false;
+template <class H, double GrainHot::*M>
+inline constexpr bool is_hot_field<HotField<H, M>> = true;
 
 enum class AxisControl { strain, stress };
 

@@ -18,6 +18,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numbers>
 
 #include "grains/contact.hpp"
@@ -45,6 +46,18 @@ void in_region(int threads, F&& body) {
 constexpr double kPredict0 = 29.0 / 24.0;
 constexpr double kPredict1 = 8.0 / 24.0;
 constexpr double kPredict2 = -13.0 / 24.0;
+
+// A grain's (x, y) pair in one SSE register (sx, sy; ux, uy; vpx, vpy are
+// adjacent in its hot record): the kick updates both components with one
+// instruction each, the same operations in the same order as on scalars. (Left
+// to the compiler, the loop over the records spills through the stack.)
+using Pair2 = double __attribute__((vector_size(16)));
+inline Pair2 load2(const double* p) {
+  Pair2 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store2(double* p, Pair2 v) { std::memcpy(p, &v, sizeof v); }
 }  // namespace
 
 double contact_period(double kn, double min_mass) {
@@ -52,7 +65,7 @@ double contact_period(double kn, double min_mass) {
 }
 
 void Grains::resize(std::size_t n) {
-  for_each_array([n](const GrainArrayInfo&, auto& v) { v.assign(n, {}); });
+  for_each_storage([n](const GrainArrayInfo&, auto& v) { v.assign(n, {}); });
   for (std::size_t k = 0; k < n; ++k) id[k] = static_cast<std::uint32_t>(k);
 }
 
@@ -67,20 +80,20 @@ System::System(const SampleState& sample, const ContactParams& contact,
   double total_mass = 0.0, min_mass = 1e300;
   for (std::size_t k = 0; k < n; ++k) {
     // s = h^-1 r (a zero tilt takes +-0 from x: the rectangle's bits)
-    g_.sy[k] = sample.y[k] / sample.ly;
-    g_.sx[k] = (sample.x[k] - sample.tilt * g_.sy[k]) / sample.lx;
-    g_.ux[k] = sample.vx[k];
-    g_.uy[k] = sample.vy[k];
-    g_.vpx[k] = sample.vx[k];
-    g_.vpy[k] = sample.vy[k];
-    g_.omega[k] = sample.omega[k];
+    g_.sy()[k] = sample.y[k] / sample.ly;
+    g_.sx()[k] = (sample.x[k] - sample.tilt * g_.sy()[k]) / sample.lx;
+    g_.ux()[k] = sample.vx[k];
+    g_.uy()[k] = sample.vy[k];
+    g_.vpx()[k] = sample.vx[k];
+    g_.vpy()[k] = sample.vy[k];
+    g_.omega()[k] = sample.omega[k];
     g_.theta[k] = sample.theta[k];
-    g_.radius[k] = sample.radius[k];
+    g_.radius()[k] = sample.radius[k];
   }
   set_mass_properties();
   for (std::size_t k = 0; k < n; ++k) {
-    total_mass += disk_mass(g_.radius[k]);
-    min_mass = std::min(min_mass, disk_mass(g_.radius[k]));
+    total_mass += disk_mass(g_.radius()[k]);
+    min_mass = std::min(min_mass, disk_mass(g_.radius()[k]));
   }
   cell_.length[0] = sample.lx;
   cell_.length[1] = sample.ly;
@@ -133,7 +146,7 @@ void System::set_mass_properties() {
   g_.inv_inertia.resize(n);
   rmax_ = 0.0;
   for (std::size_t k = 0; k < n; ++k) {
-    const double r = g_.radius[k];
+    const double r = g_.radius()[k];
     g_.inv_mass[k] = 1.0 / disk_mass(r);
     g_.inv_inertia[k] = 1.0 / disk_inertia(r);
     rmax_ = std::max(rmax_, r);
@@ -149,7 +162,7 @@ System::System(const EngineState& st, const ContactParams& contact,
   const std::size_t n = g_.size();
   // Derived arrays are recomputed (the predicted velocities by the first half
   // kick before any use); wall histories are 0 where the state has none.
-  g_.for_each_array([n](const GrainArrayInfo& a, auto& v) {
+  g_.for_each_storage([n](const GrainArrayInfo& a, auto& v) {
     if (a.role == GrainArrayRole::derived) v.resize(n);
   });
   set_mass_properties();
@@ -272,18 +285,18 @@ SampleState System::export_state() const {
   s.vtilt = cell_.tilt_velocity;
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t o = g_.id[k];
-    const double fx = g_.sx[k] - std::floor(g_.sx[k]);
-    const double fy = g_.sy[k] - std::floor(g_.sy[k]);
+    const double fx = g_.sx()[k] - std::floor(g_.sx()[k]);
+    const double fy = g_.sy()[k] - std::floor(g_.sy()[k]);
     // L s may round up to L for s just below 1: that is the image at 0.
     const double x = s.lx * fx, y = s.ly * fy;
     const double yy = y < s.ly ? y : 0.0;
     // (r = h s: the tilt's row offset, +-0 for the rectangle)
     s.x[o] = (x < s.lx ? x : 0.0) + s.tilt * (yy / s.ly);
     s.y[o] = yy;
-    s.radius[o] = g_.radius[k];
-    s.vx[o] = g_.ux[k];
-    s.vy[o] = g_.uy[k];
-    s.omega[o] = g_.omega[k];
+    s.radius[o] = g_.radius()[k];
+    s.vx[o] = g_.ux()[k];
+    s.vy[o] = g_.uy()[k];
+    s.omega[o] = g_.omega()[k];
     s.theta[o] = g_.theta[k];
   }
   if (cell_.walls) {
@@ -357,8 +370,10 @@ void System::compute_forces() {
   for (int a = 0; a < 2; ++a) vpred_cell_[a] = cell_.velocity[a];
   vpred_tilt_ = cell_.tilt_velocity;
   for (Wall& w : cell_.wall) w.vpred = w.velocity;
-  g_.vpx = g_.ux;  // full-step velocities are the current ones
-  g_.vpy = g_.uy;
+  for (GrainHot& h : g_.hot) {  // full-step velocities are the current ones
+    h.vpx = h.ux;
+    h.vpy = h.uy;
+  }
   const double saved = dt_;
   // dt = 0: evaluate without advancing the tangential springs (Coulomb still applies).
   dt_ = 0.0;
@@ -449,7 +464,7 @@ bool System::remap() {
     const double sign = cell_.tilt > 0.0 ? 1.0 : -1.0;
     cell_.tilt -= sign * cell_.length[0];
     cell_.tilt_remapped += sign * cell_.length[0];
-    for (std::size_t k = 0; k < g_.size(); ++k) g_.sx[k] += sign * g_.sy[k];
+    for (std::size_t k = 0; k < g_.size(); ++k) g_.sx()[k] += sign * g_.sy()[k];
     moved = true;
   }
   if (moved) force_rebuild_ = true;  // the images' shifts are those of the old sides
@@ -561,14 +576,9 @@ void System::kick_drift_impl() {
   const double dt = dt_, hdt = 0.5 * dt_;
   const double inv_l0 = 1.0 / mid_length_[0], inv_l1 = 1.0 / mid_length_[1];
   const double c01 = -mid_tilt_ * inv_l0 * inv_l1;  // (h^-1)_xy
-  double* __restrict sx = g_.sx.data();
-  double* __restrict sy = g_.sy.data();
-  double* __restrict ux = g_.ux.data();
-  double* __restrict uy = g_.uy.data();
-  double* __restrict w = g_.omega.data();
+  const Pair2 inv_l{inv_l0, inv_l1};
+  GrainHot* __restrict hot = g_.hot.data();
   double* __restrict th = g_.theta.data();
-  double* __restrict vpx = g_.vpx.data();
-  double* __restrict vpy = g_.vpy.data();
   // Rotated by step(): F(t) in fx_prev, F(t - dt) in fx_prev2, F(t - 2dt) in fx.
   const double* __restrict fx = g_.fx_prev.data();
   const double* __restrict fy = g_.fy_prev.data();
@@ -584,28 +594,27 @@ void System::kick_drift_impl() {
     const std::size_t b = static_cast<std::size_t>(dl);
     const std::size_t lo = domains_.grain[b], hi = domains_.grain[b + 1];
     double umax2 = 0.0;
-    // max is exact in any order: let the compiler vectorize the reductions.
-#pragma omp simd reduction(max : umax2)
     for (std::size_t k = lo; k < hi; ++k) {
-      const double ax = fx[k] * im[k], ay = fy[k] * im[k];
+      GrainHot& g = hot[k];
+      const Pair2 f{fx[k], fy[k]};
+      const Pair2 a = f * im[k];
       // a over [t + dt/2, t + dt]: a(t + 3dt/4) from the straight line fitted
       // to a(t), a(t - dt), a(t - 2dt) by least squares (exact for a linear
       // a(t); an alternating a is damped by 1/3, see docs/theory.md).
-      const double px = (kPredict0 * fx[k] + kPredict1 * fxp[k] + kPredict2 * fxq[k]) * im[k];
-      const double py = (kPredict0 * fy[k] + kPredict1 * fyp[k] + kPredict2 * fyq[k]) * im[k];
-      ux[k] += hdt * ax;
-      uy[k] += hdt * ay;
-      w[k] += hdt * tq[k] * ii[k];
+      const Pair2 p = (kPredict0 * f + kPredict1 * Pair2{fxp[k], fyp[k]} +
+                       kPredict2 * Pair2{fxq[k], fyq[k]}) * im[k];
+      const Pair2 u = load2(&g.ux) + hdt * a;
+      store2(&g.ux, u);
+      g.omega += hdt * tq[k] * ii[k];
       if constexpr (Sheared) {
-        sx[k] += dt * ux[k] * inv_l0 + dt * uy[k] * c01;
+        g.sx += dt * u[0] * inv_l0 + dt * u[1] * c01;
+        g.sy += dt * u[1] * inv_l1;
       } else {
-        sx[k] += dt * ux[k] * inv_l0;
+        store2(&g.sx, load2(&g.sx) + dt * u * inv_l);
       }
-      sy[k] += dt * uy[k] * inv_l1;
-      th[k] += dt * w[k];
-      vpx[k] = ux[k] + hdt * px;
-      vpy[k] = uy[k] + hdt * py;
-      umax2 = std::max(umax2, ux[k] * ux[k] + uy[k] * uy[k]);
+      th[k] += dt * g.omega;
+      store2(&g.vpx, u + hdt * p);
+      umax2 = std::max(umax2, u[0] * u[0] + u[1] * u[1]);
     }
     block_umax_[b] = std::sqrt(umax2);
   }
@@ -652,13 +661,7 @@ void System::evaluate_forces_impl(bool wall_candidates) {
   const double dp01 = (vpred_tilt_ - tilt * dp0) / l1;
   const double kn = contact_.kn, kt = contact_.kt, mu = contact_.mu, dt = dt_;
   const double max_overlap = integ_.max_overlap;
-  const double* __restrict sx = g_.sx.data();
-  const double* __restrict sy = g_.sy.data();
-  const double* __restrict ux = g_.ux.data();
-  const double* __restrict uy = g_.uy.data();
-  const double* __restrict vpx = g_.vpx.data();
-  const double* __restrict vpy = g_.vpy.data();
-  const double* __restrict w = g_.omega.data();
+  const GrainHot* __restrict hot = g_.hot.data();
   const double* __restrict efx = g_.ext_fx.data();
   const double* __restrict efy = g_.ext_fy.data();
   double* __restrict fx = g_.fx.data();
@@ -670,7 +673,6 @@ void System::evaluate_forces_impl(bool wall_candidates) {
   const std::int8_t* __restrict shx = pairs_.shift_x.data();
   const std::int8_t* __restrict shy = pairs_.shift_y.data();
   const double* __restrict damp = pairs_.damp.data();
-  const double* __restrict rad = g_.radius.data();
   double* __restrict ft = pairs_.ft.data();
   std::uint8_t* __restrict sliding = pairs_.sliding.data();
   double* __restrict bs = block_stress_.data();
@@ -713,16 +715,18 @@ void System::evaluate_forces_impl(bool wall_candidates) {
 #pragma GCC ivdep
       for (std::size_t q = 0; q < m; ++q) {
         const std::uint32_t i = qi[q], j = qj[q];
-        Vec2 r{l0 * (sx[j] + qsx[q] - sx[i]), l1 * (sy[j] + qsy[q] - sy[i])};
-        if constexpr (Sheared) r.x += tilt * (sy[j] + qsy[q] - sy[i]);
-        const double ri = rad[i], rj = rad[j];
-        Vec2 dvh{ux[j] - ux[i] + dh0 * r.x, uy[j] - uy[i] + dh1 * r.y};
-        Vec2 dvp{vpx[j] - vpx[i] + dp0 * r.x, vpy[j] - vpy[i] + dp1 * r.y};
+        const GrainHot& gi = hot[i];
+        const GrainHot& gj = hot[j];
+        Vec2 r{l0 * (gj.sx + qsx[q] - gi.sx), l1 * (gj.sy + qsy[q] - gi.sy)};
+        if constexpr (Sheared) r.x += tilt * (gj.sy + qsy[q] - gi.sy);
+        const double ri = gi.radius, rj = gj.radius;
+        Vec2 dvh{gj.ux - gi.ux + dh0 * r.x, gj.uy - gi.uy + dh1 * r.y};
+        Vec2 dvp{gj.vpx - gi.vpx + dp0 * r.x, gj.vpy - gi.vpy + dp1 * r.y};
         if constexpr (Sheared) {
           dvh.x += dh01 * r.y;
           dvp.x += dp01 * r.y;
         }
-        const PairForce f = listed_pair_force<Lever>(r, dot(r, r), ri, rj, dvh, dvp, w[i], w[j],
+        const PairForce f = listed_pair_force<Lever>(r, dot(r, r), ri, rj, dvh, dvp, gi.omega, gj.omega,
                                                      kn, kt, mu, qc[q], dt, qft[q]);
         const Vec2 tv = perp(f.n);
         const double fn = f.fn_el + f.fn_v;
@@ -825,21 +829,21 @@ void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, uns
     const std::uint32_t code = candidates ? wall_cand_[c_begin + c] : static_cast<std::uint32_t>(4 * lo + c);
     const std::size_t k = code / 4;
     const int w = static_cast<int>(code % 4);
-    const double r = g_.radius[k];
+    const double r = g_.radius()[k];
     const Wall& wl = cell_.wall[w];
-    const double d = wall_distance(cell_, w, g_.sx[k], g_.sy[k]);
+    const double d = wall_distance(cell_, w, g_.sx()[k], g_.sy()[k]);
     double& ft = g_.wall_ft[w][k];
     // Far from the wall (the usual case): nothing, not even a velocity load.
-    if (d > r + 0.5 * dt * (std::abs(g_.vpx[k]) + std::abs(g_.vpy[k]) + std::abs(wl.vpred))) {
+    if (d > r + 0.5 * dt * (std::abs(g_.vpx()[k]) + std::abs(g_.vpy()[k]) + std::abs(wl.vpred))) {
       ft = 0.0;
       continue;
     }
     const Vec2 nw = wall_normal(w);
-    const Vec2 dvh = relative_to_wall(w, {g_.ux[k], g_.uy[k]}, wl.velocity);
-    const Vec2 dvp = relative_to_wall(w, {g_.vpx[k], g_.vpy[k]}, wl.vpred);
+    const Vec2 dvh = relative_to_wall(w, {g_.ux()[k], g_.uy()[k]}, wl.velocity);
+    const Vec2 dvp = relative_to_wall(w, {g_.vpx()[k], g_.vpy()[k]}, wl.vpred);
     const double visc = zeta2 * std::sqrt(kn * disk_mass(r));
     const PairForce pf =
-        wall_force<Lever, true>(nw, d, r, dvh, dvp, g_.omega[k], kn, kt, mu, visc, dt, ft);
+        wall_force<Lever, true>(nw, d, r, dvh, dvp, g_.omega()[k], kn, kt, mu, visc, dt, ft);
     const double fn = pf.fn_el + pf.fn_v;
     const Vec2 force = fn * nw + pf.ft * perp(nw);
     g_.torque[k] -= pf.lj * pf.ft;
@@ -854,8 +858,8 @@ void System::wall_contacts(std::size_t lo, std::size_t hi, double* wall_sum, uns
     for (int w = 0; w < 4; ++w) {
       const std::uint32_t code = static_cast<std::uint32_t>(4 * k + static_cast<std::size_t>(w));
       if (std::binary_search(wall_cand_.begin() + c_begin, wall_cand_.begin() + c_end, code)) continue;
-      const double d = wall_distance(cell_, w, g_.sx[k], g_.sy[k]);
-      GRAINS_ASSERT(d > g_.radius[k] + 0.5 * dt * (std::abs(g_.vpx[k]) + std::abs(g_.vpy[k]) +
+      const double d = wall_distance(cell_, w, g_.sx()[k], g_.sy()[k]);
+      GRAINS_ASSERT(d > g_.radius()[k] + 0.5 * dt * (std::abs(g_.vpx()[k]) + std::abs(g_.vpy()[k]) +
                                                    std::abs(cell_.wall[w].vpred)));
       GRAINS_ASSERT(g_.wall_ft[w][k] == 0.0);
     }
@@ -873,7 +877,7 @@ void System::scan_wall_candidates() {
   for (std::size_t b = 0; b < blocks; ++b) {
     for (std::size_t k = b * kRowBlock; k < std::min(n, (b + 1) * kRowBlock); ++k) {
       for (int w = 0; w < 4; ++w) {
-        if (wall_distance(cell_, w, g_.sx[k], g_.sy[k]) <= g_.radius[k] + skin) {
+        if (wall_distance(cell_, w, g_.sx()[k], g_.sy()[k]) <= g_.radius()[k] + skin) {
           wall_cand_.push_back(static_cast<std::uint32_t>(4 * k + static_cast<std::size_t>(w)));
         }
       }
@@ -918,16 +922,17 @@ void System::sum_contact_stress() {
 // once its force is complete, and its share of the kinetic stress sum m u_a u_b.
 inline void System::closing_kick(std::size_t k, double fx, double fy, double tq, Kinetic& kin) {
   const double hdt = 0.5 * dt_;
-  const double ux = g_.ux[k] + hdt * fx * g_.inv_mass[k];
-  const double uy = g_.uy[k] + hdt * fy * g_.inv_mass[k];
-  g_.ux[k] = ux;
-  g_.uy[k] = uy;
-  g_.omega[k] += hdt * tq * g_.inv_inertia[k];
-  const double m = disk_mass(g_.radius[k]);
+  GrainHot& g = g_.hot[k];
+  const double ux = g.ux + hdt * fx * g_.inv_mass[k];
+  const double uy = g.uy + hdt * fy * g_.inv_mass[k];
+  g.ux = ux;
+  g.uy = uy;
+  g.omega += hdt * tq * g_.inv_inertia[k];
+  const double m = disk_mass(g.radius);
   kin.xx += m * ux * ux;
   kin.yy += m * uy * uy;
   kin.xy += m * ux * uy;
-  kin.probe += g_.omega[k];  // NaN or inf anywhere propagates into the sums
+  kin.probe += g.omega;  // NaN or inf anywhere propagates into the sums
 }
 
 inline void System::store_kinetic(long b, const Kinetic& kin) {

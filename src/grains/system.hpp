@@ -140,14 +140,14 @@ class System {
   // Real branch vector r_ij = r_j - r_i of listed pair p (row i): h (s_j +
   // shift - s_i) (with a zero tilt, its term adds +-0: the rectangle's bits).
   Vec2 branch(std::uint32_t i, std::size_t p) const {
-    const double dsy = g_.sy[pairs_.j[p]] + pairs_.shift_y[p] - g_.sy[i];
-    return {cell_.length[0] * (g_.sx[pairs_.j[p]] + pairs_.shift_x[p] - g_.sx[i]) + cell_.tilt * dsy,
+    const double dsy = g_.sy()[pairs_.j[p]] + pairs_.shift_y[p] - g_.sy()[i];
+    return {cell_.length[0] * (g_.sx()[pairs_.j[p]] + pairs_.shift_x[p] - g_.sx()[i]) + cell_.tilt * dsy,
             cell_.length[1] * dsy};
   }
   // Whether listed pair p (row i) is a contact: |r_ij| < R_i + R_j.
   bool touching(std::uint32_t i, std::size_t p) const {
     const Vec2 r = branch(i, p);
-    const double rs = g_.radius[i] + g_.radius[pairs_.j[p]];
+    const double rs = g_.radius()[i] + g_.radius()[pairs_.j[p]];
     return dot(r, r) < rs * rs;
   }
   // The affine velocity gradient G = h' h^-1 of the cell (xx, xy, yy; yx = 0).

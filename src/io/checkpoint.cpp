@@ -287,6 +287,18 @@ void read_array(const ArraysFile& f, const std::string& name, std::vector<T, A>&
   if (!v) bad(path, fmt::format("entry '{}' is missing or of the wrong type", name));
   out.assign(v->begin(), v->end());
 }
+// Into a quantity of the hot records (sized from the radii): a longer or
+// shorter entry is left to the size check, which names it.
+template <class H, double GrainHot::*M>
+void read_array(const ArraysFile& f, const std::string& name, HotField<H, M>& out,
+                const std::filesystem::path& path) {
+  const std::vector<double>* v = find_array<double>(f, name.c_str());
+  if (!v) bad(path, fmt::format("entry '{}' is missing or of the wrong type", name));
+  if (v->size() != out.size()) {
+    bad(path, fmt::format("entry '{}' has {} values for {} grains", name, v->size(), out.size()));
+  }
+  std::copy(v->begin(), v->end(), out.begin());
+}
 
 // A plain copy of an engine array, for the file's table of arrays.
 template <class V>
@@ -328,10 +340,14 @@ Checkpoint read_checkpoint(const std::filesystem::path& path) {
   for (const Entry& e : checkpoint_fields()) get(e, f, c, path);
   c.rectangle_run = !f.attributes.count("engine_cell_shear_control") && !f.arrays.count("engine_cell_shear_control");
   Grains& g = c.engine.grains;
+  // The hot records (sx ... radius) take as many grains as there are radii.
+  const std::vector<double>* radius = find_array<double>(f, "engine_radius");
+  if (!radius) bad(path, "entry 'engine_radius' is missing or of the wrong type");
+  const std::size_t n = radius->size();
+  g.hot.resize(n);
   g.for_each_array([&](const GrainArrayInfo& info, auto& v) {
     if (info.role == GrainArrayRole::state) read_array(f, std::string("engine_") + info.name, v, path);
   });
-  const std::size_t n = g.radius.size();
   g.for_each_array([&](const GrainArrayInfo& info, const auto& v) {
     if (info.role == GrainArrayRole::state && v.size() != n) {
       bad(path, fmt::format("entry 'engine_{}' has {} values for {} grains", info.name, v.size(), n));

@@ -47,8 +47,8 @@ inline ContactParams contact_params(double kn, double kt, double mu, double zeta
 
 // Real (unwrapped between rebuilds) position of internal grain k.
 inline Vec2 position(const System& sys, std::uint32_t k) {
-  const double sy = sys.grains().sy[k];
-  return {sys.cell().length[0] * sys.grains().sx[k] + sys.cell().tilt * sy, sys.cell().length[1] * sy};
+  const double sy = sys.grains().sy()[k];
+  return {sys.cell().length[0] * sys.grains().sx()[k] + sys.cell().tilt * sy, sys.cell().length[1] * sy};
 }
 
 // Total linear momentum sum m u and its scale sum m |u|.
@@ -59,9 +59,9 @@ inline Momentum linear_momentum(const System& sys) {
   const Grains& g = sys.grains();
   Momentum m;
   for (std::size_t k = 0; k < g.size(); ++k) {
-    m.px += disk_mass(g.radius[k]) * g.ux[k];
-    m.py += disk_mass(g.radius[k]) * g.uy[k];
-    m.scale += disk_mass(g.radius[k]) * std::hypot(g.ux[k], g.uy[k]);
+    m.px += disk_mass(g.radius()[k]) * g.ux()[k];
+    m.py += disk_mass(g.radius()[k]) * g.uy()[k];
+    m.scale += disk_mass(g.radius()[k]) * std::hypot(g.ux()[k], g.uy()[k]);
   }
   return m;
 }
@@ -71,8 +71,8 @@ inline double kinetic_energy(const System& sys) {
   const Grains& g = sys.grains();
   double e = 0.0;
   for (std::size_t k = 0; k < g.size(); ++k) {
-    e += 0.5 * disk_mass(g.radius[k]) * (g.ux[k] * g.ux[k] + g.uy[k] * g.uy[k]) +
-         0.5 / g.inv_inertia[k] * g.omega[k] * g.omega[k];
+    e += 0.5 * disk_mass(g.radius()[k]) * (g.ux()[k] * g.ux()[k] + g.uy()[k] * g.uy()[k]) +
+         0.5 / g.inv_inertia[k] * g.omega()[k] * g.omega()[k];
   }
   return e;
 }

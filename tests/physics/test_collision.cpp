@@ -64,7 +64,7 @@ Collision collide(double r1, double r2, double zeta, double dt_factor, double ph
   const auto idx = sys.index_of_id();
   const std::uint32_t a = idx[0], b = idx[1];
   const Grains& g = sys.grains();
-  auto vn = [&] { return (g.ux[b] - g.ux[a]) * n.x + (g.uy[b] - g.uy[a]) * n.y; };
+  auto vn = [&] { return (g.ux()[b] - g.ux()[a]) * n.x + (g.uy()[b] - g.uy()[a]) * n.y; };
   const auto steps = static_cast<std::uint64_t>((gap / kVin + 4.0 * tc) / dt);
   const auto late = static_cast<std::uint64_t>((gap / kVin + 2.0 * tc) / dt);
   Collision out;
@@ -178,8 +178,8 @@ TEST(Damping, LightDiskCagedByHeavyOnesComesToRest) {
   // At rest relative to the chain, which carries the initial momentum.
   const test::Momentum p = test::linear_momentum(sys);
   double mass = 0.0;
-  for (double r : sys.grains().radius) mass += disk_mass(r);
-  EXPECT_LT(std::abs(sys.grains().ux[light] - p.px / mass), 1e-12);
+  for (double r : sys.grains().radius()) mass += disk_mass(r);
+  EXPECT_LT(std::abs(sys.grains().ux()[light] - p.px / mass), 1e-12);
   EXPECT_LT(std::abs(sys.grains().fx[light]), 1e-9 * early);
 }
 

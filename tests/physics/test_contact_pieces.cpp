@@ -203,7 +203,7 @@ void expect_static_wall_geometry_is_the_time_steps(LeverArm lever, double wall_m
     EXPECT_EQ(sc.d0, wd.d[c]);
     EXPECT_EQ(sc.sliding, wd.sliding[c] != 0) << "wall " << w;
     EXPECT_EQ(sc.sliding, wall_mu == 0.0) << "wall " << w;
-    const double x = sys.cell().length[a] * (a == 0 ? sys.grains().sx[k] : sys.grains().sy[k]);
+    const double x = sys.cell().length[a] * (a == 0 ? sys.grains().sx()[k] : sys.grains().sy()[k]);
     EXPECT_EQ(sc.d0, wall_sign(w) * (x - sys.cell().wall[w].position));  // docs/model.md §5b, by hand
     const WallMotion m = wall_motion(net, sc, zero);
     EXPECT_EQ(m.d, sc.d0);
@@ -220,7 +220,7 @@ void expect_static_wall_geometry_is_the_time_steps(LeverArm lever, double wall_m
     // (moving a grain by hand changes its overlap, not its tangential history).
     const double eps = 1e-6;
     Grains& g = sys.grains();
-    double& s_a = a == 0 ? g.sx[k] : g.sy[k];
+    double& s_a = a == 0 ? g.sx()[k] : g.sy()[k];
     const double s0 = s_a;
     s_a = s0 + eps / sys.cell().length[a];
     const Response up = response(sys, k);

@@ -86,8 +86,8 @@ Angular angular_momentum(const System& sys) {
   for (std::uint32_t k = 0; k < g.size(); ++k) {
     const Vec2 r = test::position(sys, k) - c;
     const double inertia = 1.0 / g.inv_inertia[k];
-    a.l += disk_mass(g.radius[k]) * (r.x * g.uy[k] - r.y * g.ux[k]) + inertia * g.omega[k];
-    a.scale += disk_mass(g.radius[k]) * norm(r) * std::hypot(g.ux[k], g.uy[k]) + inertia * std::abs(g.omega[k]);
+    a.l += disk_mass(g.radius()[k]) * (r.x * g.uy()[k] - r.y * g.ux()[k]) + inertia * g.omega()[k];
+    a.scale += disk_mass(g.radius()[k]) * norm(r) * std::hypot(g.ux()[k], g.uy()[k]) + inertia * std::abs(g.omega()[k]);
   }
   return a;
 }

@@ -132,8 +132,8 @@ SystemTurn system_turn(double omega, double dt_factor) {
   // n0 (a displacement of 1e-3; the straight motion changes h by 6e-7, and h is
   // measured after it).
   const double vload = 0.5 * kKn * kH / (20 * kKt * dt);
-  g.ux[b] = -vload * perp(n0).x;
-  g.uy[b] = -vload * perp(n0).y;
+  g.ux()[b] = -vload * perp(n0).x;
+  g.uy()[b] = -vload * perp(n0).y;
   sys.run(20);
   const double alpha = 2.0 * std::atan(0.5 * omega * dt);
   const int nsteps = static_cast<int>(std::lround(2.0 * std::numbers::pi / std::abs(alpha)));
@@ -155,9 +155,9 @@ SystemTurn system_turn(double omega, double dt_factor) {
       const Vec2 rho1{((1.0 - e * e) * rho.x - 2.0 * e * rho.y) / den,
                       (2.0 * e * rho.x + (1.0 - e * e) * rho.y) / den};
       const Vec2 mid = 0.5 * (rho + rho1);
-      g.ux[q] = -omega * mid.y;
-      g.uy[q] = omega * mid.x;
-      g.omega[q] = alpha / dt;
+      g.ux()[q] = -omega * mid.y;
+      g.uy()[q] = omega * mid.x;
+      g.omega()[q] = alpha / dt;
     }
     sys.step();
     out.max_h_change = std::max(out.max_h_change, std::abs(current_h() - h0));

@@ -35,8 +35,8 @@ double wall_restitution(double zeta, double radius, double dt_factor = 0.02) {
   // Until the disk has left the wall again (contact time ~ pi sqrt(m / kn)).
   while (sys.time() < 20.0) sys.step();
   EXPECT_EQ(sys.flags(), 0u);
-  EXPECT_NEAR(sys.grains().uy[0], 0.0, 1e-14);  // head on: no sideways motion
-  return sys.grains().ux[0] / v;
+  EXPECT_NEAR(sys.grains().uy()[0], 0.0, 1e-14);  // head on: no sideways motion
+  return sys.grains().ux()[0] / v;
 }
 
 TEST(Walls, HeadOnRestitutionUsesTheGrainMass) {

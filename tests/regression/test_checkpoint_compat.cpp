@@ -160,7 +160,7 @@ TEST(CheckpointTable, RoundTripsEveryRunField) {
   io::write_checkpoint(dir / "c.h5", c);
   const io::Checkpoint back = io::read_checkpoint(dir / "c.h5");
   EXPECT_TRUE(back.run == c.run);
-  EXPECT_EQ(back.engine.grains.sx, c.engine.grains.sx);
+  EXPECT_EQ(back.engine.grains.sx(), c.engine.grains.sx());
   EXPECT_EQ(back.engine.grains.id, c.engine.grains.id);
   EXPECT_EQ(back.engine.pairs.ft, c.engine.pairs.ft);
   EXPECT_EQ(back.engine.cell.length[1], c.engine.cell.length[1]);

@@ -182,8 +182,8 @@ TEST(Preparation, OwnDampingThenTheTestsDamping) {
   };
   const auto damped = run(1.0, 1.0, 1.0);
   const auto split = run(0.0, 1.0, 0.0);
-  EXPECT_EQ(split->grains().sx, damped->grains().sx);
-  EXPECT_EQ(split->grains().uy, damped->grains().uy);
+  EXPECT_EQ(split->grains().sx(), damped->grains().sx());
+  EXPECT_EQ(split->grains().uy(), damped->grains().uy());
   EXPECT_EQ(split->steps(), damped->steps());
   EXPECT_EQ(split->contact().zeta, 0.0);
   EXPECT_EQ(damped->contact().zeta, 1.0);
@@ -194,7 +194,7 @@ TEST(Preparation, OwnDampingThenTheTestsDamping) {
   EXPECT_GT(damp_sum, 0.0);
   const auto half = run(1.0, 0.5, 1.0);
   EXPECT_NE(half->steps(), damped->steps());
-  EXPECT_NE(half->grains().sx, damped->grains().sx);
+  EXPECT_NE(half->grains().sx(), damped->grains().sx());
   EXPECT_EQ(half->contact().zeta, 1.0);
 }
 
@@ -278,8 +278,8 @@ TEST(Preparation, StoppedAndResumedEndsWithTheSameBits) {
     EXPECT_EQ(ra[k].step, rb[k].step);
     EXPECT_EQ(ra[k].p, rb[k].p);
   }
-  EXPECT_EQ(a.grains().sx, b->grains().sx);
-  EXPECT_EQ(a.grains().omega, b->grains().omega);
+  EXPECT_EQ(a.grains().sx(), b->grains().sx());
+  EXPECT_EQ(a.grains().omega(), b->grains().omega());
   EXPECT_EQ(b->contact().mu, 0.05);
 }
 

@@ -16,9 +16,12 @@
 namespace grains {
 namespace {
 
+// Two arrays of doubles (vectors or views of the hot records), bit for bit.
 template <class A, class B>
-bool same_bits(const std::vector<double, A>& a, const std::vector<double, B>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+bool same_bits(const A& a, const B& b) {
+  return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](double x, double y) {
+           return std::memcmp(&x, &y, sizeof x) == 0;
+         });
 }
 
 void expect_same(const System& a, const System& b) {
@@ -26,10 +29,10 @@ void expect_same(const System& a, const System& b) {
   const Grains& gb = b.grains();
   EXPECT_EQ(a.steps(), b.steps());
   EXPECT_EQ(a.rebuilds(), b.rebuilds());
-  EXPECT_TRUE(same_bits(ga.sx, gb.sx));
-  EXPECT_TRUE(same_bits(ga.sy, gb.sy));
-  EXPECT_TRUE(same_bits(ga.ux, gb.ux));
-  EXPECT_TRUE(same_bits(ga.omega, gb.omega));
+  EXPECT_TRUE(same_bits(ga.sx(), gb.sx()));
+  EXPECT_TRUE(same_bits(ga.sy(), gb.sy()));
+  EXPECT_TRUE(same_bits(ga.ux(), gb.ux()));
+  EXPECT_TRUE(same_bits(ga.omega(), gb.omega()));
   EXPECT_TRUE(same_bits(ga.fx, gb.fx));
   EXPECT_TRUE(same_bits(ga.torque, gb.torque));
   EXPECT_TRUE(same_bits(a.pairs().ft, b.pairs().ft));

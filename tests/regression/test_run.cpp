@@ -307,12 +307,27 @@ q_max = 20
   std::istringstream lines(states);
   std::string header, line;
   std::getline(lines, header);
-  std::size_t rows = 0;
+  // The column "method": 1, the static method; 2 where a static increment's
+  // solve failed and the dynamics carried it (docs/file-formats.md).
+  const auto fields = [](const std::string& row) {
+    std::vector<std::string> out;
+    std::istringstream in(row);
+    for (std::string f; std::getline(in, f, ',');) out.push_back(f);
+    return out;
+  };
+  const std::vector<std::string> names = fields(header);
+  const std::size_t col = static_cast<std::size_t>(
+      std::find(names.begin(), names.end(), "method") - names.begin());
+  ASSERT_LT(col, names.size()) << header;
+  std::size_t rows = 0, by_static = 0;
   while (std::getline(lines, line)) {
     ++rows;
-    EXPECT_NE(line.find(",1,"), std::string::npos) << line;  // method = 1
+    const std::string method = fields(line).at(col);
+    EXPECT_TRUE(method == "1" || method == "2") << line;
+    by_static += method == "1";
   }
   EXPECT_GE(rows, 1u);
+  EXPECT_GE(by_static, rows - rows / 4) << "most states by the static method itself";
   const std::string summary = slurp(root_ / "st" / "summary.json");
   EXPECT_NE(summary.find("\"range_end\": \"stage 1 (static): stability range ends at q = "),
             std::string::npos)

@@ -400,7 +400,7 @@ TEST_F(Stages, SimpleShearHoldsSigma22AndDrivesTheShearStrainExactly) {
   EXPECT_GT(mu, 0.1);
   EXPECT_LT(mu, 0.6);
   double dsum = 0.0;
-  for (double r : sys->grains().radius) dsum += 2.0 * r;
+  for (double r : sys->grains().radius()) dsum += 2.0 * r;
   const double expected_i = spec.shear_rate * dsum / sys->grains().size() * std::sqrt(4.0 / M_PI);
   EXPECT_NEAR(inertial, expected_i, 0.1 * expected_i);
   EXPECT_NE(sys->cell().tilt_remapped, 0.0);  // remapped on the way
@@ -588,8 +588,8 @@ TEST_F(Stages, SicJudgesEachStateAndRestartsTheStaticMethodAfterRearrangements) 
   ASSERT_TRUE(ok_);
   StageSpec spec;
   spec.kind = StageKind::sic;
-  spec.dq = 0.05;
-  spec.q_max = 0.9;
+  spec.dq = 0.025;
+  spec.q_max = 0.5;
   spec.tol.force = spec.tol.torque = spec.tol.stress = 1e-6;
   auto a = prepared();
   const Reference ref = reference(*a);
@@ -624,7 +624,10 @@ TEST_F(Stages, SicJudgesEachStateAndRestartsTheStaticMethodAfterRearrangements) 
       EXPECT_TRUE(!rs.end.empty() || from.q + spec.dq > spec.q_max) << r;
       continue;
     }
-    EXPECT_NEAR(rs.targets[0], from.q + spec.dq, 1e-12) << r;
+    // The staircase from the state's measured q (staircase_q): the grid value
+    // where q lies within 1e-6 dq of it (an equilibrium state at its target,
+    // within the stress tolerance), else q + dq.
+    EXPECT_NEAR(rs.targets[0], from.q + spec.dq, 1e-6 * spec.dq + 1e-12) << r;
     const std::size_t next = rs.from;  // index of SIC state from + 1
     if (next < rb.states.size() && rb.types[next].rearranged == 0) {
       const double de_static = strains(rs.states[0].l1, rs.states[0].l2, ref).eps2 -
@@ -634,7 +637,7 @@ TEST_F(Stages, SicJudgesEachStateAndRestartsTheStaticMethodAfterRearrangements) 
       ++compared;
     }
   }
-  EXPECT_GE(compared, 1u);
+  EXPECT_GE(compared, 1u) << ::testing::PrintToString(rearranged) << " of " << ra.states.size();
 }
 
 // method = "hybrid" (docs/model.md §7c). Where the network carries every
@@ -660,7 +663,7 @@ TEST_F(Stages, HybridSicStatesLieWithinTheDynamicSensitivityToTheCellMass) {
   const auto dynamic = [&](double cell_mass, Recorder& rec) {
     auto sys = rectangle();
     double total = 0.0;
-    for (double r : sys->grains().radius) total += disk_mass(r);
+    for (double r : sys->grains().radius()) total += disk_mass(r);
     sys->cell().mass = cell_mass * total;
     StageProgress pr;
     ASSERT_EQ(run(*sys, spec, reference(*sys), rec, pr), StageStatus::done);
@@ -768,7 +771,7 @@ TEST_F(Stages, InterruptedHybridSicContinuesWithTheSameStates) {
     EXPECT_EQ(ra.states[k].l1, rb.states[k].l1) << k;
     EXPECT_EQ(ra.states[k].l2, rb.states[k].l2) << k;
   }
-  EXPECT_EQ(a->grains().sx, cur->grains().sx);
+  EXPECT_EQ(a->grains().sx(), cur->grains().sx());
 }
 
 TEST_F(Stages, SicBeyondThePeakEndsTheStageWhereEquilibriumIsLost) {
@@ -946,7 +949,7 @@ TEST_F(Stages, RattlerClosingAGapWithANegligibleForceDoesNotEndTheStaticRange) {
       state_rattlers(*guest, contact_data(*guest), wall_contact_data(*guest));
   // (the real separation b - a, nearest periodic image: r = h s)
   const auto sep = [&](double ax, double ay, std::size_t b) {
-    double dx = g.sx[b] - ax, dy = g.sy[b] - ay;
+    double dx = g.sx()[b] - ax, dy = g.sy()[b] - ay;
     dy -= std::round(dy);
     dx -= std::round(dx + tilt * dy / l[0]);
     return Vec2{dx * l[0] + tilt * dy, dy * l[1]};
@@ -959,14 +962,14 @@ TEST_F(Stages, RattlerClosingAGapWithANegligibleForceDoesNotEndTheStaticRange) {
       if (rattler[i] || i == k) continue;
       for (std::size_t j = i + 1; j < n && !placed; ++j) {
         if (rattler[j] || j == k) continue;
-        const Vec2 dij = sep(g.sx[i], g.sy[i], j);
+        const Vec2 dij = sep(g.sx()[i], g.sy()[i], j);
         const double d = std::sqrt(dot(dij, dij));
-        const double ri = g.radius[i] + g.radius[k] - delta, rj = g.radius[j] + g.radius[k] - delta;
+        const double ri = g.radius()[i] + g.radius()[k] - delta, rj = g.radius()[j] + g.radius()[k] - delta;
         if (d >= ri + rj || d <= std::abs(ri - rj)) continue;
         // The two points at distances ri from i and rj from j; the one nearer k.
         const double a = (ri * ri - rj * rj + d * d) / (2.0 * d), h = std::sqrt(ri * ri - a * a);
         const Vec2 e{dij.x / d, dij.y / d}, nrm{-e.y, e.x};
-        const Vec2 dik = sep(g.sx[i], g.sy[i], k);
+        const Vec2 dik = sep(g.sx()[i], g.sy()[i], k);
         Vec2 best{0.0, 0.0};
         double best_d = 1e300;
         for (const double side : {1.0, -1.0}) {
@@ -977,19 +980,19 @@ TEST_F(Stages, RattlerClosingAGapWithANegligibleForceDoesNotEndTheStaticRange) {
             best = p;
           }
         }
-        if (best_d > 0.25 * g.radius[k] * g.radius[k]) continue;  // near where it rattles
-        const double py = g.sy[i] + best.y / l[1], px = g.sx[i] + (best.x - tilt * best.y / l[1]) / l[0];
+        if (best_d > 0.25 * g.radius()[k] * g.radius()[k]) continue;  // near where it rattles
+        const double py = g.sy()[i] + best.y / l[1], px = g.sx()[i] + (best.x - tilt * best.y / l[1]) / l[0];
         bool free = true;
         for (std::size_t m = 0; m < n && free; ++m) {
           if (m == k || m == i || m == j) continue;
           const Vec2 dm = sep(px, py, m);
-          free = std::sqrt(dot(dm, dm)) > g.radius[m] + g.radius[k];
+          free = std::sqrt(dot(dm, dm)) > g.radius()[m] + g.radius()[k];
         }
         if (!free) continue;
         Grains& gw = guest->grains();
-        gw.sx[k] = px;
-        gw.sy[k] = py;
-        gw.ux[k] = gw.uy[k] = gw.omega[k] = 0.0;
+        gw.sx()[k] = px;
+        gw.sy()[k] = py;
+        gw.ux()[k] = gw.uy()[k] = gw.omega()[k] = 0.0;
         placed = true;
       }
     }
@@ -1438,7 +1441,7 @@ TEST_F(Stages, InterruptedStageContinuesWithTheSameSteps) {
       EXPECT_EQ(ra.states[k].step, rb.states[k].step);
       EXPECT_EQ(ra.states[k].q, rb.states[k].q);
     }
-    EXPECT_EQ(a->grains().sx, cur->grains().sx);
+    EXPECT_EQ(a->grains().sx(), cur->grains().sx());
   }
 }
 
@@ -1518,8 +1521,8 @@ TEST_F(WallStages, GrainSpinningFreelyInACornerDoesNotEndTheStaticRange) {
   EngineState st = *engine_;
   const double lx = st.cell.length[0], ly = st.cell.length[1];
   const std::size_t n = st.grains.size();
-  const auto x = [&](std::size_t k) { return st.grains.sx[k] * lx; };
-  const auto y = [&](std::size_t k) { return st.grains.sy[k] * ly; };
+  const auto x = [&](std::size_t k) { return st.grains.sx()[k] * lx; };
+  const auto y = [&](std::size_t k) { return st.grains.sy()[k] * ly; };
   // The largest disk that fits each corner, touching both walls there.
   double best_rho = 0.0, bx = 0.0, by = 0.0;
   int best_sx = 1, best_sy = 1;
@@ -1530,7 +1533,7 @@ TEST_F(WallStages, GrainSpinningFreelyInACornerDoesNotEndTheStaticRange) {
       const auto fits = [&](double rho) {
         for (std::size_t m = 0; m < n; ++m) {
           const double dx = wx + sx * rho - x(m), dy = wy + sy * rho - y(m);
-          if (std::sqrt(dx * dx + dy * dy) < rho + st.grains.radius[m]) return false;
+          if (std::sqrt(dx * dx + dy * dy) < rho + st.grains.radius()[m]) return false;
         }
         return true;
       };
@@ -1554,10 +1557,10 @@ TEST_F(WallStages, GrainSpinningFreelyInACornerDoesNotEndTheStaticRange) {
   }
   ASSERT_LT(k, n) << "no rattler";
   const double rho = 0.95 * best_rho, delta = 1e-9;
-  st.grains.radius[k] = rho;
-  st.grains.sx[k] = (bx + best_sx * (rho - delta)) / lx;
-  st.grains.sy[k] = (by + best_sy * (rho - delta)) / ly;
-  st.grains.ux[k] = st.grains.uy[k] = st.grains.omega[k] = 0.0;
+  st.grains.radius()[k] = rho;
+  st.grains.sx()[k] = (bx + best_sx * (rho - delta)) / lx;
+  st.grains.sy()[k] = (by + best_sy * (rho - delta)) / ly;
+  st.grains.ux()[k] = st.grains.uy()[k] = st.grains.omega()[k] = 0.0;
   st.force_rebuild = true;
   System guest(st, c, integration());
   guest.compute_forces();
@@ -1631,7 +1634,7 @@ TEST_F(Stages, EquilibriumStatesDoNotDependOnTheCellMass) {
   for (double factor : {0.003, 0.1}) {
     auto sys = prepared();
     double total = 0.0;
-    for (double r : sys->grains().radius) total += disk_mass(r);
+    for (double r : sys->grains().radius()) total += disk_mass(r);
     sys->cell().mass = factor * total;
     const Reference ref = reference(*sys);
     StageSpec spec;

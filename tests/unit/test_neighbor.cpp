@@ -62,7 +62,7 @@ Listed listed(const System& sys) {
       const Pair key = ordered(g.id[i], g.id[j]);
       out.all.insert(key);
       const Vec2 r = sys.branch(i, p);
-      const double rs = g.radius[i] + g.radius[j];
+      const double rs = g.radius()[i] + g.radius()[j];
       if (dot(r, r) < rs * rs) out.touching.insert(key);
     }
   }
@@ -417,8 +417,8 @@ TEST(TangentialHistory, SurvivesAReSortAfterARigidTranslation) {
   const std::map<Pair, double> before = history(sys.export_state());
   const std::set<Pair> slide = sliding_pairs(sys);
   const std::vector<std::uint32_t> idx0 = sys.index_of_id();
-  for (double& v : sys.grains().sx) v += 0.37;
-  for (double& v : sys.grains().sy) v += 0.61;
+  for (double& v : sys.grains().sx()) v += 0.37;
+  for (double& v : sys.grains().sy()) v += 0.61;
   sys.invalidate_neighbors();
   sys.compute_forces();
   const std::vector<std::uint32_t> idx1 = sys.index_of_id();

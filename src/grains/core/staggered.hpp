@@ -9,7 +9,8 @@
 // offsets. Each large block (at least kLarge bytes) is placed at the next of
 // kSlots offsets, 64 + 64 s bytes into a page-aligned allocation (s cycling
 // 0, 1, ..., kSlots - 1); the allocation's start is stored just before the
-// block. Small blocks are plain operator new. The placement never changes a
+// block. Small blocks are plain operator new (aligned as T asks: the grains'
+// 64-byte hot records). The placement never changes a
 // value: only which cache sets the arrays use.
 #pragma once
 #include <atomic>
@@ -37,7 +38,14 @@ struct StaggeredAllocator {
 
   T* allocate(std::size_t n) {
     const std::size_t bytes = n * sizeof(T);
-    if (bytes < kLarge) return static_cast<T*>(::operator new(bytes));
+    if (bytes < kLarge) {
+      if constexpr (alignof(T) > __STDCPP_DEFAULT_NEW_ALIGNMENT__) {
+        return static_cast<T*>(::operator new(bytes, std::align_val_t{alignof(T)}));
+      } else {
+        return static_cast<T*>(::operator new(bytes));
+      }
+    }
+    static_assert(alignof(T) <= 64, "large blocks are aligned to 64 bytes");
     const std::size_t offset =
         64 * (1 + detail::stagger_slot.fetch_add(1, std::memory_order_relaxed) % kSlots);
     void* raw = ::operator new(bytes + offset, std::align_val_t{kPage});
@@ -47,7 +55,11 @@ struct StaggeredAllocator {
   }
   void deallocate(T* p, std::size_t n) noexcept {
     if (n * sizeof(T) < kLarge) {
-      ::operator delete(p);
+      if constexpr (alignof(T) > __STDCPP_DEFAULT_NEW_ALIGNMENT__) {
+        ::operator delete(p, std::align_val_t{alignof(T)});
+      } else {
+        ::operator delete(p);
+      }
       return;
     }
     ::operator delete(reinterpret_cast<void**>(p)[-1], std::align_val_t{kPage});

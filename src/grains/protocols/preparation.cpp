@@ -50,7 +50,7 @@ void check_stable(const System& sys) {
   // Where: the first grain with a non-finite value, the deepest listed overlap.
   const Grains& g = sys.grains();
   for (std::size_t k = 0; k < g.size(); ++k) {
-    if (!std::isfinite(g.sx[k] + g.sy[k] + g.ux[k] + g.uy[k] + g.omega[k] + g.fx[k] + g.fy[k])) {
+    if (!std::isfinite(g.sx()[k] + g.sy()[k] + g.ux()[k] + g.uy()[k] + g.omega()[k] + g.fx[k] + g.fy[k])) {
       s << "; grain " << g.id[k] << " has a non-finite position, velocity or force";
       break;
     }
@@ -62,8 +62,8 @@ void check_stable(const System& sys) {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
       const std::uint32_t j = pl.j[p];
       const Vec2 r = sys.branch(i, p);
-      const double h = g.radius[i] + g.radius[j] - std::sqrt(dot(r, r));
-      const double rel = h / std::min(g.radius[i], g.radius[j]);
+      const double h = g.radius()[i] + g.radius()[j] - std::sqrt(dot(r, r));
+      const double rel = h / std::min(g.radius()[i], g.radius()[j]);
       if (std::isfinite(rel) && rel > worst) {
         worst = rel;
         worst_h = h;
@@ -77,7 +77,7 @@ void check_stable(const System& sys) {
       << worst << " of the smaller radius)";
   }
   double min_mass = 1e300;
-  for (double r : g.radius) min_mass = std::min(min_mass, disk_mass(r));
+  for (double r : g.radius()) min_mass = std::min(min_mass, disk_mass(r));
   const double tc = contact_period(sys.contact().kn, min_mass);
   s << ". Likely cause: ";
   if (sys.flags() & (kFlagNonFinite | kFlagOverlap)) {

@@ -34,9 +34,9 @@ StaticNetwork static_network(const System& sys) {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
       const std::uint32_t j = pl.j[p];
       const Vec2 r = sys.branch(i, p);
-      const double rs = g.radius[i] + g.radius[j];
+      const double rs = g.radius()[i] + g.radius()[j];
       if (dot(r, r) >= rs * rs) {
-        net.gaps.push_back({i, j, p, r, g.radius[i], g.radius[j], 0.0, false, 0.0, false});
+        net.gaps.push_back({i, j, p, r, g.radius()[i], g.radius()[j], 0.0, false, 0.0, false});
         continue;
       }
       // Sliding: flagged by the last evaluation (apply_increment leaves sliding
@@ -45,7 +45,7 @@ StaticNetwork static_network(const System& sys) {
       const double fn = sys.contact().kn * (rs - std::sqrt(dot(r, r)));
       const bool sliding = pl.sliding[p] != 0 || at_coulomb_limit(pl.ft[p], sys.contact().mu, fn);
       net.contacts.push_back(
-          {i, j, p, r, g.radius[i], g.radius[j], pl.ft[p], sliding, pl.ft[p], sliding});
+          {i, j, p, r, g.radius()[i], g.radius()[j], pl.ft[p], sliding, pl.ft[p], sliding});
     }
   }
   if (std::any_of(g.ext_fx.begin(), g.ext_fx.end(), [](double f) { return f != 0.0; }) ||
@@ -76,11 +76,12 @@ StaticNetwork static_network(const System& sys) {
       const bool partner_stress = cell.wall[w ^ 1].control == AxisControl::stress;
       net.wall_dof[w] = stress && !(w % 2 == 0 && partner_stress && net.wall_mu == 0.0);
     }
-    const double rmax = *std::max_element(g.radius.begin(), g.radius.end());
+    const auto radius = g.radius();
+    const double rmax = *std::max_element(radius.begin(), radius.end());
     for (std::uint32_t k = 0; k < g.size(); ++k) {
       for (int w = 0; w < 4; ++w) {
-        const double d = wall_distance(cell, w, g.sx[k], g.sy[k]);  // as the time step's
-        const double r = g.radius[k];
+        const double d = wall_distance(cell, w, g.sx()[k], g.sy()[k]);  // as the time step's
+        const double r = g.radius()[k];
         if (d >= r) {
           if (d < r + 0.5 * rmax) net.wall_gaps.push_back({k, w, d, r, 0.0, false, 0.0, false});
           continue;
@@ -171,13 +172,13 @@ void apply_increment(System& sys, const StaticNetwork& net, const std::vector<do
     // the fluctuating increment in the new cell: s += h'^-1 Δu (the tilt's
     // term +-0 for the rectangle)
     if (cell.tilt == 0.0) {
-      g.sx[k] += dq[3 * k] / cell.length[0];
+      g.sx()[k] += dq[3 * k] / cell.length[0];
     } else {
-      g.sx[k] += (dq[3 * k] - cell.tilt * (dq[3 * k + 1] / cell.length[1])) / cell.length[0];
+      g.sx()[k] += (dq[3 * k] - cell.tilt * (dq[3 * k + 1] / cell.length[1])) / cell.length[0];
     }
-    g.sy[k] += dq[3 * k + 1] / cell.length[1];
+    g.sy()[k] += dq[3 * k + 1] / cell.length[1];
     g.theta[k] += dq[3 * k + 2];
-    g.ux[k] = g.uy[k] = g.omega[k] = 0.0;
+    g.ux()[k] = g.uy()[k] = g.omega()[k] = 0.0;
   }
   sys.set_pair_forces(ft);
   settle_rattlers(sys, net.rattler);
@@ -200,7 +201,7 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
       for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
         const Vec2 r = sys.branch(i, p);
-        const double rs = g.radius[i] + g.radius[pl.j[p]];
+        const double rs = g.radius()[i] + g.radius()[pl.j[p]];
         if (dot(r, r) >= rs * rs) continue;
         const double d = std::sqrt(dot(r, r));
         f(i, pl.j[p], r, d, rs - d);
@@ -208,9 +209,9 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     }
   };
   const auto distance = [&](std::size_t k, int w) {
-    return wall_distance(cell, w, g.sx[k], g.sy[k]);
+    return wall_distance(cell, w, g.sx()[k], g.sy()[k]);
   };
-  const auto wall_overlap = [&](std::size_t k, int w) { return g.radius[k] - distance(k, w); };
+  const auto wall_overlap = [&](std::size_t k, int w) { return g.radius()[k] - distance(k, w); };
   // The overlapping pairs of a pass, found once (branch, length, overlap).
   struct Overlap {
     std::uint32_t i, j;
@@ -233,7 +234,7 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
     if (cell.walls) {
       std::fill(wall_degree.begin(), wall_degree.end(), 0u);
       for (std::size_t k = 0; k < g.size(); ++k) {
-        for (int w = 0; w < 4; ++w) wall_degree[k] += distance(k, w) < g.radius[k];
+        for (int w = 0; w < 4; ++w) wall_degree[k] += distance(k, w) < g.radius()[k];
       }
     }
     const std::vector<std::uint8_t> rattler =
@@ -263,7 +264,7 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
         dy[j] += (1.0 - wi) * push * n.y;
         ++count[j];
       }
-      moved = moved || h > 1e-12 * (g.radius[i] + g.radius[j]);  // (not within rounding)
+      moved = moved || h > 1e-12 * (g.radius()[i] + g.radius()[j]);  // (not within rounding)
     }
     for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
       if (!settling[k]) continue;
@@ -273,15 +274,15 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
         const double push = wall_sign(w) * h * (1.0 + 1e-6);  // along the inward normal
         (wall_axis(w) == 0 ? dx[k] : dy[k]) += push;
         ++count[k];
-        moved = moved || h > 1e-12 * g.radius[k];
+        moved = moved || h > 1e-12 * g.radius()[k];
       }
     }
     for (std::size_t k = 0; k < g.size(); ++k) {
       if (count[k] == 0) continue;
       // (the rectangle's own expression: the same roundings as before the tilt)
-      g.sx[k] += cell.tilt == 0.0 ? dx[k] / (count[k] * cell.length[0])
+      g.sx()[k] += cell.tilt == 0.0 ? dx[k] / (count[k] * cell.length[0])
                                   : (dx[k] - cell.tilt * (dy[k] / cell.length[1])) / (count[k] * cell.length[0]);
-      g.sy[k] += dy[k] / (count[k] * cell.length[1]);
+      g.sy()[k] += dy[k] / (count[k] * cell.length[1]);
     }
     if (!moved) return;
   }
@@ -290,37 +291,37 @@ void settle_rattlers(System& sys, const std::vector<std::uint8_t>& also, int pas
   for (int pass = 0; pass < passes; ++pass) {
     std::fill(count.begin(), count.end(), 0u);
     for_each_overlap([&](std::uint32_t i, std::uint32_t j, Vec2, double, double h) {
-      if (h > 1e-12 * (g.radius[i] + g.radius[j])) {
+      if (h > 1e-12 * (g.radius()[i] + g.radius()[j])) {
         ++count[i];
         ++count[j];
       }
     });
     for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
-      for (int w = 0; w < 4; ++w) count[k] += distance(k, w) < g.radius[k] * (1.0 - 1e-12);
+      for (int w = 0; w < 4; ++w) count[k] += distance(k, w) < g.radius()[k] * (1.0 - 1e-12);
     }
     bool moved = false;
     for (std::size_t k = 0; k < g.size() && cell.walls; ++k) {
       if (count[k] != 1) continue;
       for (int w = 0; w < 4; ++w) {
         const double h = wall_overlap(k, w);
-        if (h <= 1e-12 * g.radius[k]) continue;
+        if (h <= 1e-12 * g.radius()[k]) continue;
         const double push = wall_sign(w) * h * (1.0 + 1e-6);
-        (wall_axis(w) == 0 ? g.sx[k] : g.sy[k]) += push / cell.length[wall_axis(w)];
+        (wall_axis(w) == 0 ? g.sx()[k] : g.sy()[k]) += push / cell.length[wall_axis(w)];
         moved = true;
       }
     }
     for_each_overlap([&](std::uint32_t i, std::uint32_t j, Vec2 r, double d, double h) {
-      if ((count[i] != 1 && count[j] != 1) || h <= 1e-12 * (g.radius[i] + g.radius[j])) return;
+      if ((count[i] != 1 && count[j] != 1) || h <= 1e-12 * (g.radius()[i] + g.radius()[j])) return;
       const Vec2 n = (1.0 / d) * r;
       const double wi = count[i] == 1 ? (count[j] == 1 ? 0.5 : 1.0) : 0.0;
       const double push = h * (1.0 + 1e-6);
-      g.sx[i] -= cell.tilt == 0.0 ? wi * push * n.x / cell.length[0]
+      g.sx()[i] -= cell.tilt == 0.0 ? wi * push * n.x / cell.length[0]
                                   : (wi * push * n.x - cell.tilt * (wi * push * n.y / cell.length[1])) / cell.length[0];
-      g.sy[i] -= wi * push * n.y / cell.length[1];
-      g.sx[j] += cell.tilt == 0.0 ? (1.0 - wi) * push * n.x / cell.length[0]
+      g.sy()[i] -= wi * push * n.y / cell.length[1];
+      g.sx()[j] += cell.tilt == 0.0 ? (1.0 - wi) * push * n.x / cell.length[0]
                                   : ((1.0 - wi) * push * n.x - cell.tilt * ((1.0 - wi) * push * n.y / cell.length[1])) /
                                         cell.length[0];
-      g.sy[j] += (1.0 - wi) * push * n.y / cell.length[1];
+      g.sy()[j] += (1.0 - wi) * push * n.y / cell.length[1];
       moved = true;
     });
     if (!moved) return;
