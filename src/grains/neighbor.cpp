@@ -160,6 +160,7 @@ void System::rebuild_neighbors() {
     if (nbx == 3 && nby == 3) break;
   }
   const bool binned = nbx >= 3 && nby >= 3;
+  bin_rows_ = binned ? static_cast<std::size_t>(nby) : 0;
 
   if (binned) {
     const std::size_t nbins = static_cast<std::size_t>(nbx) * nby;
@@ -320,6 +321,12 @@ void System::build_domains() {
   std::size_t nd = 1;
   const std::size_t per = static_cast<std::size_t>(integ_.domain_grains);
   while (nd < kMaxDomains && 2 * nd * per <= n) nd *= 2;
+  // Beyond kMinRowDomains domains, each spans at least kDomainRows rows of
+  // bins: a domain shorter than that sends most of its pairs to the next one
+  // (cross forces, stored and added in a second pass): 256 domains of 350
+  // grains at 89,600 disks sent 45% of the pairs across (docs/performance.md,
+  // "Domains of whole rows").
+  while (bin_rows_ > 0 && nd > kMinRowDomains && nd * kDomainRows > bin_rows_) nd /= 2;
   Domains& dm = domains_;
   dm.grain.assign(nd + 1, 0);
   dm.grain[nd] = static_cast<std::uint32_t>(n);

@@ -65,6 +65,8 @@ class System {
   // Force-stage domains: a power of two, about one per integration.domain_grains
   // grains, at most kMaxDomains.
   static constexpr std::size_t kMaxDomains = 256;
+  static constexpr std::size_t kDomainRows = 4;      // bin rows a domain spans, at least,
+  static constexpr std::size_t kMinRowDomains = 16;  // where there are more domains than this
 
   // Takes the sample and the parameters; dt is resolved from dt_factor if 0.
   System(const SampleState& sample, const ContactParams& contact,
@@ -240,6 +242,7 @@ class System {
   double drift_bound_[2] = {0.0, 0.0};  // bound of every |s_a - s_a,build|
   double build_length_[2] = {1.0, 1.0};
   double rmax_ = 0.0;
+  std::size_t bin_rows_ = 0;  // rows of bins of the last build (0: no bins)
   double vpred_cell_[2] = {0.0, 0.0};  // predicted L' at the force evaluation
   double mid_length_[2] = {1.0, 1.0};  // L at the half step (drift of s)
   double build_tilt_ = 0.0;            // T at the last build
