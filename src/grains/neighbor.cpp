@@ -19,19 +19,18 @@
 namespace grains {
 
 namespace {
-template <class V>
-void permute(V& v, const std::vector<std::uint32_t>& order, V& tmp) {
+// v[k] = v[order[k]] through tmp: a vector takes tmp's storage; a quantity of
+// the hot records is copied back (a whole copy of the records would cost 64
+// bytes a grain at the peak).
+template <class V, class T>
+void permute(V& v, const std::vector<std::uint32_t>& order, T& tmp) {
   tmp.resize(v.size());
   for (std::size_t k = 0; k < order.size(); ++k) tmp[k] = v[order[k]];
-  v.swap(tmp);
-}
-// A quantity of the hot records, through the same buffer (a whole copy of the
-// records would cost 64 bytes a grain at the peak).
-template <class H, double GrainHot::*M>
-void permute(HotField<H, M> v, const std::vector<std::uint32_t>& order, StaggeredVector<double>& tmp) {
-  tmp.resize(v.size());
-  for (std::size_t k = 0; k < order.size(); ++k) tmp[k] = v[order[k]];
-  for (std::size_t k = 0; k < order.size(); ++k) v[k] = tmp[k];
+  if constexpr (is_hot_field<V>) {
+    for (std::size_t k = 0; k < order.size(); ++k) v[k] = tmp[k];
+  } else {
+    v.swap(tmp);
+  }
 }
 
 // Row-major bin of a wrapped fractional position.
@@ -121,6 +120,28 @@ void System::check_list_against_brute_force() const {
 }
 #endif
 
+// Bins in fractional coordinates of the cell (l0, l1, tilt): a bin's width
+// across the lines of constant s_x (parallel to a_2 = (T, L_2)) is L_1 L_2 /
+// |a_2| / nbx, across those of constant s_y L_2 / nby; each at least the
+// cutoff, so that every pair within it lies in neighbouring bins (L_1 for the
+// rectangle). Of the configuration alone: a restored state finds the bins of
+// its last build from its build cell (build_domains).
+System::BinGrid System::bin_grid(double l0, double l1, double tilt) const {
+  const double cut = 2.0 * rmax_ + integ_.skin;
+  const double w0 = tilt == 0.0 ? l0 : l0 * l1 / std::hypot(tilt, l1);
+  BinGrid b;
+  b.too_small = w0 < 2.0 * cut || l1 < 2.0 * cut;
+  b.nbx = static_cast<int>(w0 / cut);
+  b.nby = static_cast<int>(l1 / cut);
+  // A dilute gas needs no more bins than a few per grain.
+  while (static_cast<std::size_t>(b.nbx) * b.nby > 4 * g_.size() + 64) {
+    b.nbx = std::max(3, b.nbx / 2);
+    b.nby = std::max(3, b.nby / 2);
+    if (b.nbx == 3 && b.nby == 3) break;
+  }
+  return b;
+}
+
 void System::rebuild_neighbors() {
   const std::size_t n = g_.size();
   PairList& pl = pairs_;
@@ -145,22 +166,10 @@ void System::rebuild_neighbors() {
 
   const double l0 = cell_.length[0], l1 = cell_.length[1], tilt = cell_.tilt;
   const double skin = integ_.skin;
-  const double cut = 2.0 * rmax_ + skin;
-  // Bins in fractional coordinates: a bin's width across the lines of
-  // constant s_x (parallel to a_2 = (T, L_2)) is L_1 L_2 / |a_2| / nbx, across
-  // those of constant s_y L_2 / nby; each at least the cutoff, so that every
-  // pair within it lies in neighbouring bins (L_1 for the rectangle).
-  const double w0 = tilt == 0.0 ? l0 : l0 * l1 / std::hypot(tilt, l1);
-  if (w0 < 2.0 * cut || l1 < 2.0 * cut) flags_ |= kFlagCellTooSmall;
-  int nbx = static_cast<int>(w0 / cut), nby = static_cast<int>(l1 / cut);
-  // A dilute gas needs no more bins than a few per grain.
-  while (static_cast<std::size_t>(nbx) * nby > 4 * n + 64) {
-    nbx = std::max(3, nbx / 2);
-    nby = std::max(3, nby / 2);
-    if (nbx == 3 && nby == 3) break;
-  }
-  const bool binned = nbx >= 3 && nby >= 3;
-  bin_rows_ = binned ? static_cast<std::size_t>(nby) : 0;
+  const BinGrid grid = bin_grid(l0, l1, tilt);
+  if (grid.too_small) flags_ |= kFlagCellTooSmall;
+  const int nbx = grid.nbx, nby = grid.nby;
+  const bool binned = grid.binned();
 
   if (binned) {
     const std::size_t nbins = static_cast<std::size_t>(nbx) * nby;
@@ -277,10 +286,10 @@ void System::rebuild_neighbors() {
 #if defined(GRAINS_HEAVY_CHECKS)
   check_list_against_brute_force();
 #endif
-  derive_pair_data();
-  build_length_[0] = l0;
+  build_length_[0] = l0;  // (before the domains, which take the bins of this build)
   build_length_[1] = l1;
   build_tilt_ = tilt;
+  derive_pair_data();
   max_disp_ = 0.0;
   drift_bound_[0] = drift_bound_[1] = 0.0;
   force_rebuild_ = false;
@@ -326,7 +335,9 @@ void System::build_domains() {
   // (cross forces, stored and added in a second pass): 256 domains of 350
   // grains at 89,600 disks sent 45% of the pairs across (docs/performance.md,
   // "Domains of whole rows").
-  while (bin_rows_ > 0 && nd > kMinRowDomains && nd * kDomainRows > bin_rows_) nd /= 2;
+  const BinGrid grid = bin_grid(build_length_[0], build_length_[1], build_tilt_);
+  const std::size_t rows = grid.binned() ? static_cast<std::size_t>(grid.nby) : 0;
+  while (rows > 0 && nd > kMinRowDomains && nd * kDomainRows > rows) nd /= 2;
   Domains& dm = domains_;
   dm.grain.assign(nd + 1, 0);
   dm.grain[nd] = static_cast<std::uint32_t>(n);

@@ -65,8 +65,9 @@ class System {
   // Force-stage domains: a power of two, about one per integration.domain_grains
   // grains, at most kMaxDomains.
   static constexpr std::size_t kMaxDomains = 256;
-  static constexpr std::size_t kDomainRows = 4;      // bin rows a domain spans, at least,
-  static constexpr std::size_t kMinRowDomains = 16;  // where there are more domains than this
+  // Beyond kMinRowDomains domains, each spans at least kDomainRows rows of bins.
+  static constexpr std::size_t kDomainRows = 4;
+  static constexpr std::size_t kMinRowDomains = 16;
 
   // Takes the sample and the parameters; dt is resolved from dt_factor if 0.
   System(const SampleState& sample, const ContactParams& contact,
@@ -192,6 +193,12 @@ class System {
   void grain_step(Drift& drift, bool& rebuilt);
   void close_step(const Drift& drift, bool rebuilt);
   void rebuild_neighbors();
+  struct BinGrid {
+    int nbx = 0, nby = 0;    // bins along s_x, s_y (rows: nby)
+    bool too_small = false;  // a side shorter than two cutoffs
+    bool binned() const { return nbx >= 3 && nby >= 3; }
+  };
+  BinGrid bin_grid(double l0, double l1, double tilt) const;
 #if defined(GRAINS_HEAVY_CHECKS)
   void check_list_against_brute_force() const;
 #endif
@@ -242,7 +249,6 @@ class System {
   double drift_bound_[2] = {0.0, 0.0};  // bound of every |s_a - s_a,build|
   double build_length_[2] = {1.0, 1.0};
   double rmax_ = 0.0;
-  std::size_t bin_rows_ = 0;  // rows of bins of the last build (0: no bins)
   double vpred_cell_[2] = {0.0, 0.0};  // predicted L' at the force evaluation
   double mid_length_[2] = {1.0, 1.0};  // L at the half step (drift of s)
   double build_tilt_ = 0.0;            // T at the last build

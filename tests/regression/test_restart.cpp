@@ -68,8 +68,8 @@ Params params() {
 }
 
 // A compressing gas: rebuilds every few steps, contacts forming and sliding.
-std::unique_ptr<System> compressing(const Params& s) {
-  SampleState gas = make_gas(300, 0.3, 5);
+std::unique_ptr<System> compressing(const Params& s, std::size_t n = 300) {
+  SampleState gas = make_gas(n, 0.3, 5);
   Random rng(2);
   for (std::size_t k = 0; k < gas.size(); ++k) {
     gas.vx[k] = rng.uniform(-1.0, 1.0);
@@ -94,6 +94,24 @@ TEST(Restart, EngineStateContinuesBitForBit) {
   EXPECT_GT(a->rebuilds(), 20u);
   expect_same(*a, c);
   // The restored system really continued: its state is not the saved one.
+  EXPECT_NE(c.steps(), b->steps());
+}
+
+// Beyond 16 force domains each spans at least 4 rows of bins (neighbor.cpp,
+// build_domains): a restored state must make the same domains as the run it
+// continues (their count sets each grain's order of summation), from the
+// bins of its last build, not from a rebuild it has not done yet.
+TEST(Restart, DomainsOfWholeRowsContinueBitForBit) {
+  const Params s = params();
+  auto a = compressing(s, 2500);  // 32 domains of 64 grains, fewer than 4 rows each: 16
+  auto b = compressing(s, 2500);
+  a->run(600);
+  b->run(350);
+  System c(b->save(), s.c, s.ip);
+  EXPECT_EQ(c.force_domains(), b->force_domains());
+  EXPECT_EQ(b->force_domains(), 16u);
+  c.run(250);
+  expect_same(*a, c);
   EXPECT_NE(c.steps(), b->steps());
 }
 
