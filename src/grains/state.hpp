@@ -58,6 +58,14 @@ struct alignas(64) GrainHot {
   double radius;
 };
 static_assert(sizeof(GrainHot) == 64);
+// Each quantity's place in the record (as the pair loop's gather lays them out).
+inline constexpr std::size_t kHotSx = 0, kHotSy = 1, kHotUx = 2, kHotUy = 3, kHotVpx = 4,
+                             kHotVpy = 5, kHotOmega = 6, kHotRadius = 7;
+static_assert(offsetof(GrainHot, sx) == 8 * kHotSx && offsetof(GrainHot, sy) == 8 * kHotSy &&
+              offsetof(GrainHot, ux) == 8 * kHotUx && offsetof(GrainHot, uy) == 8 * kHotUy &&
+              offsetof(GrainHot, vpx) == 8 * kHotVpx && offsetof(GrainHot, vpy) == 8 * kHotVpy &&
+              offsetof(GrainHot, omega) == 8 * kHotOmega &&
+              offsetof(GrainHot, radius) == 8 * kHotRadius);
 
 // One quantity M of the hot records, indexed like an array: g.sx()[k] is
 // g.hot[k].sx. H is GrainHot, or const GrainHot for a read-only view. Valid

@@ -22,6 +22,7 @@
 #include <numbers>
 
 #include "grains/contact.hpp"
+#include "grains/core/gather.hpp"
 #include "grains/core/error.hpp"
 
 namespace grains {
@@ -712,40 +713,75 @@ void System::evaluate_forces_impl(bool wall_candidates) {
       alignas(64) double bfx[kPairBlock], bfy[kPairBlock], bti[kPairBlock], btj[kPairBlock],
           brx[kPairBlock], bry[kPairBlock];
       unsigned flags = 0;
+      // In chunks of kGatherChunk pairs: the two grains' records transposed
+      // into one array per quantity (core/gather.hpp), then the forces.
+      for (std::size_t c0 = 0; c0 < m; c0 += kGatherChunk) {
+        const std::size_t mc = std::min(m, c0 + kGatherChunk) - c0;
+        alignas(64) double gi[8 * kGatherChunk], gj[8 * kGatherChunk];
+        gather_records8(&hot->sx, qi + c0, mc, gi, kGatherChunk);
+        gather_records8(&hot->sx, qj + c0, mc, gj, kGatherChunk);
+        const double* __restrict isx = gi + kHotSx * kGatherChunk;
+        const double* __restrict isy = gi + kHotSy * kGatherChunk;
+        const double* __restrict iux = gi + kHotUx * kGatherChunk;
+        const double* __restrict iuy = gi + kHotUy * kGatherChunk;
+        const double* __restrict ivx = gi + kHotVpx * kGatherChunk;
+        const double* __restrict ivy = gi + kHotVpy * kGatherChunk;
+        const double* __restrict iom = gi + kHotOmega * kGatherChunk;
+        const double* __restrict irad = gi + kHotRadius * kGatherChunk;
+        const double* __restrict jsx = gj + kHotSx * kGatherChunk;
+        const double* __restrict jsy = gj + kHotSy * kGatherChunk;
+        const double* __restrict jux = gj + kHotUx * kGatherChunk;
+        const double* __restrict juy = gj + kHotUy * kGatherChunk;
+        const double* __restrict jvx = gj + kHotVpx * kGatherChunk;
+        const double* __restrict jvy = gj + kHotVpy * kGatherChunk;
+        const double* __restrict jom = gj + kHotOmega * kGatherChunk;
+        const double* __restrict jrad = gj + kHotRadius * kGatherChunk;
 #pragma GCC ivdep
-      for (std::size_t q = 0; q < m; ++q) {
-        const std::uint32_t i = qi[q], j = qj[q];
-        const GrainHot& gi = hot[i];
-        const GrainHot& gj = hot[j];
-        Vec2 r{l0 * (gj.sx + qsx[q] - gi.sx), l1 * (gj.sy + qsy[q] - gi.sy)};
-        if constexpr (Sheared) r.x += tilt * (gj.sy + qsy[q] - gi.sy);
-        const double ri = gi.radius, rj = gj.radius;
-        Vec2 dvh{gj.ux - gi.ux + dh0 * r.x, gj.uy - gi.uy + dh1 * r.y};
-        Vec2 dvp{gj.vpx - gi.vpx + dp0 * r.x, gj.vpy - gi.vpy + dp1 * r.y};
-        if constexpr (Sheared) {
-          dvh.x += dh01 * r.y;
-          dvp.x += dp01 * r.y;
+        for (std::size_t c = 0; c < mc; ++c) {
+          const std::size_t q = c0 + c;
+          Vec2 r{l0 * (jsx[c] + qsx[q] - isx[c]), l1 * (jsy[c] + qsy[q] - isy[c])};
+          if constexpr (Sheared) r.x += tilt * (jsy[c] + qsy[q] - isy[c]);
+          const double ri = irad[c], rj = jrad[c];
+          Vec2 dvh{jux[c] - iux[c] + dh0 * r.x, juy[c] - iuy[c] + dh1 * r.y};
+          Vec2 dvp{jvx[c] - ivx[c] + dp0 * r.x, jvy[c] - ivy[c] + dp1 * r.y};
+          if constexpr (Sheared) {
+            dvh.x += dh01 * r.y;
+            dvp.x += dp01 * r.y;
+          }
+          const PairForce f = listed_pair_force<Lever>(r, dot(r, r), ri, rj, dvh, dvp, iom[c],
+                                                       jom[c], kn, kt, mu, qc[q], dt, qft[q]);
+          const Vec2 tv = perp(f.n);
+          const double fn = f.fn_el + f.fn_v;
+          bfx[q] = fn * f.n.x + f.ft * tv.x;
+          bfy[q] = fn * f.n.y + f.ft * tv.y;
+          bti[q] = -f.li * f.ft;
+          btj[q] = -f.lj * f.ft;
+          brx[q] = r.x;
+          bry[q] = r.y;
+          qsl[q] = f.sliding;
+          flags |= f.touching & (f.h > max_overlap * std::min(ri, rj)) ? kFlagOverlap : 0u;
         }
-        const PairForce f = listed_pair_force<Lever>(r, dot(r, r), ri, rj, dvh, dvp, gi.omega, gj.omega,
-                                                     kn, kt, mu, qc[q], dt, qft[q]);
-        const Vec2 tv = perp(f.n);
-        const double fn = f.fn_el + f.fn_v;
-        bfx[q] = fn * f.n.x + f.ft * tv.x;
-        bfy[q] = fn * f.n.y + f.ft * tv.y;
-        bti[q] = -f.li * f.ft;
-        btj[q] = -f.lj * f.ft;
-        brx[q] = r.x;
-        bry[q] = r.y;
-        qsl[q] = f.sliding;
-        flags |= f.touching & (f.h > max_overlap * std::min(ri, rj)) ? kFlagOverlap : 0u;
       }
       double sxx = 0.0, syy = 0.0, sxy = 0.0;
+      // Grain i's sums of its row in registers (no j of the row is i: i < j),
+      // from and back to memory where the row starts and ends.
+      std::uint32_t row = qi[0];
+      double ax = fx[row], ay = fy[row], at = tq[row];
       for (std::size_t q = 0; q < m; ++q) {
         const std::uint32_t i = qi[q], j = qj[q];
         const double fxj = bfx[q], fyj = bfy[q];
-        fx[i] -= fxj;
-        fy[i] -= fyj;
-        tq[i] += bti[q];
+        if (i != row) {
+          fx[row] = ax;
+          fy[row] = ay;
+          tq[row] = at;
+          row = i;
+          ax = fx[i];
+          ay = fy[i];
+          at = tq[i];
+        }
+        ax -= fxj;
+        ay -= fyj;
+        at += bti[q];
         if (j < g_end) {
           fx[j] += fxj;
           fy[j] += fyj;
@@ -760,6 +796,9 @@ void System::evaluate_forces_impl(bool wall_candidates) {
         syy += fyj * bry[q];
         sxy += 0.5 * (fxj * bry[q] + fyj * brx[q]);
       }
+      fx[row] = ax;
+      fy[row] = ay;
+      tq[row] = at;
       bs[3 * b] = sxx;
       bs[3 * b + 1] = syy;
       bs[3 * b + 2] = sxy;

@@ -62,6 +62,7 @@ class System {
   // Fixed block sizes of the partial sums: they fix the summation order.
   static constexpr std::size_t kRowBlock = 64;     // grains per kinetic-stress sum
   static constexpr std::size_t kPairBlock = 256;   // pairs per contact-stress sum
+  static constexpr std::size_t kGatherChunk = 64;  // pairs per transposed gather (evaluate_forces)
   // Force-stage domains: a power of two, about one per integration.domain_grains
   // grains, at most kMaxDomains.
   static constexpr std::size_t kMaxDomains = 256;
