@@ -718,6 +718,9 @@ void System::evaluate_forces_impl(bool wall_candidates) {
       for (std::size_t c0 = 0; c0 < m; c0 += kGatherChunk) {
         const std::size_t mc = std::min(m, c0 + kGatherChunk) - c0;
         alignas(64) double gi[8 * kGatherChunk], gj[8 * kGatherChunk];
+        for (std::size_t q = lo + c0 + kPrefetchPairs, qe = std::min(p_end, q + mc); q < qe; ++q) {
+          __builtin_prefetch(hot + pj[q]);
+        }
         gather_records8(&hot->sx, qi + c0, mc, gi, kGatherChunk);
         gather_records8(&hot->sx, qj + c0, mc, gj, kGatherChunk);
         const double* __restrict isx = gi + kHotSx * kGatherChunk;
