@@ -590,12 +590,22 @@ void System::kick_drift_impl() {
   const double* __restrict tq = g_.torque.data();
   const double* __restrict im = g_.inv_mass.data();
   const double* __restrict ii = g_.inv_inertia.data();
+  const std::size_t n = g_.size();
   const std::size_t t = static_cast<std::size_t>(omp_get_thread_num());
   for (long dl; (dl = next_domain(kKickPhase, t)) >= 0;) {
     const std::size_t b = static_cast<std::size_t>(dl);
     const std::size_t lo = domains_.grain[b], hi = domains_.grain[b + 1];
     double umax2 = 0.0;
     for (std::size_t k = lo; k < hi; ++k) {
+      // The next lines of every array, kKickPrefetch grains ahead (one
+      // request per line of doubles; a record per grain): eleven streams
+      // are more than the hardware prefetchers follow beyond the caches.
+      if (k % 8 == 0 && k + kKickPrefetch < n) {
+        const std::size_t a = k + kKickPrefetch;
+        for (const double* p : {fx, fy, fxp, fyp, fxq, fyq, tq, im, ii}) __builtin_prefetch(p + a);
+        __builtin_prefetch(th + a, 1);
+      }
+      __builtin_prefetch(hot + std::min(k + kKickPrefetch, n - 1), 1);
       GrainHot& g = hot[k];
       const Pair2 f{fx[k], fy[k]};
       const Pair2 a = f * im[k];

@@ -66,6 +66,8 @@ class System {
   // The pair loop asks for the j records this many pairs ahead (four chunks):
   // beyond the caches a j record is first touched in the step by the pair loop.
   static constexpr std::size_t kPrefetchPairs = 256;
+  // The kick asks for its arrays' lines this many grains ahead (four lines).
+  static constexpr std::size_t kKickPrefetch = 32;
   // Force-stage domains: a power of two, about one per integration.domain_grains
   // grains, at most kMaxDomains.
   static constexpr std::size_t kMaxDomains = 256;
