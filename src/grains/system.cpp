@@ -728,8 +728,26 @@ void System::evaluate_forces_impl(bool wall_candidates) {
       for (std::size_t c0 = 0; c0 < m; c0 += kGatherChunk) {
         const std::size_t mc = std::min(m, c0 + kGatherChunk) - c0;
         alignas(64) double gi[8 * kGatherChunk], gj[8 * kGatherChunk];
+        // What a chunk kPrefetchPairs pairs later reads: its j records (the
+        // i records follow the rows, the hardware sees them coming) and the
+        // lines of the pair arrays (seven streams, with the records', more
+        // than the hardware prefetchers follow beyond the caches). Each
+        // window ends where the next chunk's begins, so every line is asked for.
         for (std::size_t q = lo + c0 + kPrefetchPairs, qe = std::min(p_end, q + mc); q < qe; ++q) {
           __builtin_prefetch(hot + pj[q]);
+        }
+        if (const std::size_t a = lo + c0 + kPrefetchPairs; a + kGatherChunk <= p_end) {
+          for (std::size_t o = 0; o < kGatherChunk; o += 16) {  // 4-byte entries
+            __builtin_prefetch(pi + a + o);
+            __builtin_prefetch(pj + a + o);
+          }
+          for (std::size_t o = 0; o < kGatherChunk; o += 8) {  // 8-byte entries
+            __builtin_prefetch(damp + a + o);
+            __builtin_prefetch(ft + a + o, 1);
+          }
+          __builtin_prefetch(shx + a);  // 1-byte entries
+          __builtin_prefetch(shy + a);
+          __builtin_prefetch(sliding + a, 1);
         }
         gather_records8(&hot->sx, qi + c0, mc, gi, kGatherChunk);
         gather_records8(&hot->sx, qj + c0, mc, gj, kGatherChunk);

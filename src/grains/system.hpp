@@ -63,8 +63,9 @@ class System {
   static constexpr std::size_t kRowBlock = 64;     // grains per kinetic-stress sum
   static constexpr std::size_t kPairBlock = 256;   // pairs per contact-stress sum
   static constexpr std::size_t kGatherChunk = 64;  // pairs per transposed gather (evaluate_forces)
-  // The pair loop asks for the j records this many pairs ahead (four chunks):
-  // beyond the caches a j record is first touched in the step by the pair loop.
+  // The pair loop asks for the j records and the pair arrays this many pairs
+  // ahead (four chunks): beyond the caches a j record is first touched in the
+  // step by the pair loop.
   static constexpr std::size_t kPrefetchPairs = 256;
   // The kick asks for its arrays' lines this many grains ahead (four lines).
   static constexpr std::size_t kKickPrefetch = 32;
