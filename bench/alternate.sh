@@ -24,6 +24,7 @@ done
 [[ -n $sample && -f $sample ]] || { echo "--sample: no such file: '$sample'" >&2; exit 2; }
 [[ ${#bins[@]} -ge 1 ]] || { echo "no binaries given" >&2; exit 2; }
 for b in "${bins[@]}"; do [[ -x $b ]] || { echo "not an executable: $b" >&2; exit 2; }; done
+"$(dirname "$0")/cpu.sh"
 declare -A res
 for ((r = 1; r <= rounds; ++r)); do
   for b in "${bins[@]}"; do

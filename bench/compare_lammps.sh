@@ -73,6 +73,7 @@ rss_per_disk() { [[ -s $work/rss ]] && awk -v n="$n" '/^peak_rss_kb/ {printf "%.
 # i.e. critical for the mean pair; no tangential damping; same K_N, K_T, mu).
 sed -e 's#^pair_style .*#pair_style      gran/hooke/history 1.0e4 1.0e4 377.1 0.0 0.5 1#' \
     -e '/^pair_coeff/s#.*#pair_coeff      * *#' "$work/in.bench_granular" > "$work/in.bench_hooke"
+bench/cpu.sh
 echo "$n disks, $steps steps per run"
 
 lammps_run() {
