@@ -28,18 +28,22 @@ grains_test(unit_tests
   unit/test_gather.cpp
 )
 
-# core/gather.hpp for each instruction set (test_gather.cpp runs those the
-# machine has); the test file itself as the engine is built (GRAINS_OPT).
-foreach(isa scalar avx2 avx512)
-  add_library(gather_${isa} OBJECT unit/gather_isa.cpp)
-  target_include_directories(gather_${isa} PRIVATE ${PROJECT_SOURCE_DIR}/src)
-  target_compile_definitions(gather_${isa} PRIVATE GRAINS_GATHER_NAME=gather_${isa})
-endforeach()
-target_compile_options(gather_scalar PRIVATE -march=x86-64 -mtune=generic)
-target_compile_options(gather_avx2 PRIVATE -march=haswell)
-target_compile_options(gather_avx512 PRIVATE -march=skylake-avx512)
-target_sources(unit_tests PRIVATE $<TARGET_OBJECTS:gather_scalar> $<TARGET_OBJECTS:gather_avx2>
-  $<TARGET_OBJECTS:gather_avx512>)
+# core/gather.hpp for each x86 instruction set (test_gather.cpp runs those
+# the machine has); the test file itself as the engine is built (GRAINS_OPT).
+# Elsewhere only the engine's own build of it is tested.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  set(GRAINS_GATHER_ISA_FLAGS_scalar -march=x86-64 -mtune=generic)
+  set(GRAINS_GATHER_ISA_FLAGS_avx2 -march=haswell)
+  set(GRAINS_GATHER_ISA_FLAGS_avx512 -march=skylake-avx512)
+  foreach(isa scalar avx2 avx512)
+    add_library(gather_${isa} OBJECT unit/gather_isa.cpp)
+    target_include_directories(gather_${isa} PRIVATE ${PROJECT_SOURCE_DIR}/src)
+    target_compile_definitions(gather_${isa} PRIVATE GRAINS_GATHER_NAME=gather_${isa})
+    target_compile_options(gather_${isa} PRIVATE ${GRAINS_GATHER_ISA_FLAGS_${isa}})
+    target_sources(unit_tests PRIVATE $<TARGET_OBJECTS:gather_${isa}>)
+  endforeach()
+  target_compile_definitions(unit_tests PRIVATE GRAINS_GATHER_X86_PATHS)
+endif()
 set_source_files_properties(unit/test_gather.cpp PROPERTIES COMPILE_OPTIONS "${GRAINS_OPT}")
 
 grains_test(physics_tests

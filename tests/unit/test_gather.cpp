@@ -12,11 +12,13 @@
 #include "grains/state.hpp"
 
 namespace grains {
-namespace test {  // gather_isa.cpp, one per instruction set
+#if defined(GRAINS_GATHER_X86_PATHS)
+namespace test {  // gather_isa.cpp, one per instruction set (x86-64 builds)
 void gather_scalar(const double*, const std::uint32_t*, std::size_t, double*, std::size_t);
 void gather_avx2(const double*, const std::uint32_t*, std::size_t, double*, std::size_t);
 void gather_avx512(const double*, const std::uint32_t*, std::size_t, double*, std::size_t);
 }  // namespace test
+#endif
 namespace {
 
 using GatherFn = void (*)(const double*, const std::uint32_t*, std::size_t, double*, std::size_t);
@@ -50,6 +52,7 @@ void check_gather(GatherFn gather) {
 TEST(Gather, TransposesRecordsOfAnyCountAndIndicesAsBuiltForTheEngine) {
   check_gather(gather_records8);
 }
+#if defined(GRAINS_GATHER_X86_PATHS)
 TEST(Gather, ScalarPathTransposes) { check_gather(test::gather_scalar); }
 TEST(Gather, Avx2PathTransposes) {
   if (!__builtin_cpu_supports("avx2")) GTEST_SKIP() << "no AVX2 on this machine";
@@ -59,6 +62,7 @@ TEST(Gather, Avx512PathTransposes) {
   if (!__builtin_cpu_supports("avx512f")) GTEST_SKIP() << "no AVX-512 on this machine";
   check_gather(test::gather_avx512);
 }
+#endif
 
 TEST(Gather, FieldPlacesAreThoseOfTheRecord) {
   GrainHot h{1, 2, 3, 4, 5, 6, 7, 8};
