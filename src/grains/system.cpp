@@ -600,12 +600,13 @@ void System::kick_drift_impl() {
       // The next lines of every array, kKickPrefetch grains ahead (one
       // request per line of doubles; a record per grain): eleven streams
       // are more than the hardware prefetchers follow beyond the caches.
-      if (k % 8 == 0 && k + kKickPrefetch < n) {
-        const std::size_t a = k + kKickPrefetch;
-        for (const double* p : {fx, fy, fxp, fyp, fxq, fyq, tq, im, ii}) __builtin_prefetch(p + a);
-        __builtin_prefetch(th + a, 1);
+      if (const std::size_t a = k + kKickPrefetch; a < n) {
+        if (k % 8 == 0) {
+          for (const double* p : {fx, fy, fxp, fyp, fxq, fyq, tq, im, ii}) __builtin_prefetch(p + a);
+          __builtin_prefetch(th + a, 1);
+        }
+        __builtin_prefetch(hot + a, 1);
       }
-      __builtin_prefetch(hot + std::min(k + kKickPrefetch, n - 1), 1);
       GrainHot& g = hot[k];
       const Pair2 f{fx[k], fy[k]};
       const Pair2 a = f * im[k];
