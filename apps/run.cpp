@@ -210,8 +210,8 @@ void Runner::progress(double fraction, const Measurements& m) {
 // <name>_walls.vtp.
 void Runner::write_snapshot(const std::string& name) {
   fs::create_directories(out_ / "snapshots");
-  const Snapshot snap = make_snapshot(*sys_);
-  const SampleState& st = snap.state;
+  Snapshot snap = make_snapshot(*sys_);
+  SampleState& st = snap.state;
   io::Attributes attrs = io::model_attributes(study_, sys_->dt());
   attrs["stage"] = static_cast<std::int64_t>(stage_number());
   attrs["label"] = name;
@@ -219,30 +219,32 @@ void Runner::write_snapshot(const std::string& name) {
   attrs["ref_l2"] = run_.ref.l2;
   io::write_sample_h5(out_ / "snapshots" / (name + ".h5"), st, attrs);
 
+  // The ParaView files take the snapshot's arrays (moved: no second copy of
+  // a 10^6-disk state), after the HDF5 file has been written from them.
   const std::size_t n = snap.size();
   io::VtkGrains vg;
   vg.lx = st.lx;
   vg.ly = st.ly;
   vg.tilt = st.tilt;
-  vg.x = st.x;
-  vg.y = st.y;
-  vg.radius = st.radius;
-  vg.vx = st.vx;
-  vg.vy = st.vy;
-  vg.omega = st.omega;
-  vg.fx = snap.fx;
-  vg.fy = snap.fy;
+  vg.x = std::move(st.x);
+  vg.y = std::move(st.y);
+  vg.radius = std::move(st.radius);
+  vg.vx = std::move(st.vx);
+  vg.vy = std::move(st.vy);
+  vg.omega = std::move(st.omega);
+  vg.fx = std::move(snap.fx);
+  vg.fy = std::move(snap.fy);
   vg.id.resize(n);
   for (std::size_t k = 0; k < n; ++k) vg.id[k] = static_cast<std::uint32_t>(k);
-  vg.rattler = snap.rattler;
+  vg.rattler = std::move(snap.rattler);
   io::VtkContacts vc;
-  vc.i = snap.contact_i;
-  vc.j = snap.contact_j;
-  vc.rx = snap.branch_x;
-  vc.ry = snap.branch_y;
-  vc.fn = snap.fn;
-  vc.ft = snap.ft;
-  vc.sliding = snap.sliding;
+  vc.i = std::move(snap.contact_i);
+  vc.j = std::move(snap.contact_j);
+  vc.rx = std::move(snap.branch_x);
+  vc.ry = std::move(snap.branch_y);
+  vc.fn = std::move(snap.fn);
+  vc.ft = std::move(snap.ft);
+  vc.sliding = std::move(snap.sliding);
   io::write_vtp(out_ / "snapshots" / name, vg, vc);
   if (st.walls) {
     const Cell& c = sys_->cell();
@@ -257,11 +259,12 @@ void Runner::write_snapshot(const std::string& name) {
 
 void Runner::write_checkpoint() {
   io::Checkpoint cp;
-  cp.engine = sys_->save();
+  cp.engine = sys_->save_scalars();  // the arrays written from the engine, uncopied
   cp.run = run_;
   cp.run.wall_seconds = run_.wall_seconds + seconds_since(t0_);
   cp.run.table_bytes = tables_.bytes();
-  io::write_checkpoint(out_ / "checkpoint.h5", cp);
+  const System& sys = *sys_;
+  io::write_checkpoint(out_ / "checkpoint.h5", cp, sys.grains(), sys.pairs());
   last_checkpoint_ = Clock::now();
 }
 

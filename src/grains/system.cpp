@@ -205,10 +205,9 @@ System::System(const EngineState& st, const ContactParams& contact,
 void System::restore(const EngineState& st) { *this = System(st, contact_, integ_); }
 
 EngineState System::save() const {
-  EngineState st;
+  EngineState st = save_scalars();
   st.grains = g_;
   for (auto& v : st.grains.wall_ft) v.resize(g_.size(), 0.0);  // (empty without walls)
-  st.cell = cell_;
   st.pairs.start = pairs_.start;
   st.pairs.i = pairs_.i;
   st.pairs.j = pairs_.j;
@@ -216,6 +215,12 @@ EngineState System::save() const {
   st.pairs.shift_y = pairs_.shift_y;
   st.pairs.ft = pairs_.ft;
   st.pairs.sliding = pairs_.sliding;
+  return st;
+}
+
+EngineState System::save_scalars() const {
+  EngineState st;
+  st.cell = cell_;
   st.time = time_;
   st.dt = dt_;
   st.mu = contact_.mu;

@@ -85,6 +85,9 @@ class System {
   System(const EngineState& state, const ContactParams& contact,
          const IntegrationParams& integration);
   EngineState save() const;
+  // save() without the per-grain and per-pair arrays (grains and pairs left
+  // empty): with grains() and pairs(), what a checkpoint writes, uncopied.
+  EngineState save_scalars() const;
   // Back to a saved state of this system (same contact law and integration):
   // the state as System(state, ...) would start from it.
   void restore(const EngineState& state);

@@ -9,6 +9,9 @@
 
 #include <fmt/format.h>
 
+#include <span>
+#include <stdexcept>
+#include <string_view>
 #include <type_traits>
 #include <variant>
 
@@ -300,29 +303,59 @@ void read_array(const ArraysFile& f, const std::string& name, HotField<H, M>& ou
   std::copy(v->begin(), v->end(), out.begin());
 }
 
-// A plain copy of an engine array, for the file's table of arrays.
-template <class V>
-std::vector<typename V::value_type> plain(const V& v) {
-  return {v.begin(), v.end()};
-}
-
 }  // namespace
 
 void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c) {
+  write_checkpoint(path, c, c.engine.grains, c.engine.pairs);
+}
+
+void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c, const Grains& grains,
+                      const PairList& pairs) {
   C& cc = const_cast<C&>(c);  // read only: see RealRef
-  Arrays a;
+  Arrays a;  // the scalars and the run's short arrays
   Attributes at;
   for (const Entry& e : checkpoint_fields()) put(e, cc, a, at);
-  c.engine.grains.for_each_array([&](const GrainArrayInfo& info, const auto& v) {
-    if (info.role == GrainArrayRole::state) a[std::string("engine_") + info.name] = plain(v);
-  });
-  pair_arrays(c.engine.pairs, [&](const char* name, const auto& v) { a[name] = plain(v); });
   for (const auto& [table, bytes] : c.run.table_bytes) {
     at[kTableBytes + table] = static_cast<std::int64_t>(bytes);
   }
   at["engine_format"] = std::string(kCheckpointFormat);
   at["engine_format_version"] = kCheckpointVersion;
-  write_arrays_h5(path, a, at);
+  const std::size_t n = grains.size();
+  write_arrays_h5(
+      path,
+      [&](const ArraySink& sink) {
+        for (const auto& [name, value] : a) {
+          std::visit([&](const auto& v) { sink(name, std::span<const typename std::decay_t<decltype(v)>::value_type>(v)); },
+                     value);
+        }
+        // The engine's arrays where they are; the hot record's fields (strided
+        // views) and the walls' histories of a system without walls (no
+        // memory: n zeros in the file) through one buffer.
+        std::vector<double> buf;
+        grains.for_each_array([&](const GrainArrayInfo& info, const auto& v) {
+          if (info.role != GrainArrayRole::state) return;
+          const std::string name = std::string("engine_") + info.name;
+          using V = std::decay_t<decltype(v)>;
+          if constexpr (requires { v.data(); }) {
+            if (v.size() == n) {
+              sink(name, std::span<const typename V::value_type>(v.data(), v.size()));
+              return;
+            }
+            if (!v.empty() || !std::string_view(info.name).starts_with("wall_ft")) {
+              throw std::logic_error(fmt::format("checkpoint: engine array '{}' has {} values for {} grains",
+                                                 info.name, v.size(), n));
+            }
+            buf.assign(n, 0.0);
+          } else {
+            buf.assign(v.begin(), v.end());
+          }
+          sink(name, std::span<const double>(buf));
+        });
+        pair_arrays(pairs, [&](const char* name, const auto& v) {
+          sink(name, std::span<const typename std::decay_t<decltype(v)>::value_type>(v.data(), v.size()));
+        });
+      },
+      at);
 }
 
 Checkpoint read_checkpoint(const std::filesystem::path& path) {

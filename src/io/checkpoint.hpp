@@ -52,6 +52,10 @@ struct Checkpoint {
 };
 
 void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c);
+// The same file with the engine's arrays taken from grains and pairs (a live
+// System's, System::save_scalars() in c.engine): no copy of the state.
+void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c, const Grains& grains,
+                      const PairList& pairs);
 
 // Throws IoError naming the path and the missing or malformed entry.
 Checkpoint read_checkpoint(const std::filesystem::path& path);

@@ -560,7 +560,7 @@ herr_t collect_link(hid_t, const char* name, const H5L_info_t*, void* data) {
 }
 
 template <class T>
-void write_array(const Context& ctx, hid_t f, const std::string& name, const std::vector<T>& v) {
+void write_array(const Context& ctx, hid_t f, const std::string& name, std::span<const T> v) {
   const hsize_t dims[] = {v.size()};
   if constexpr (std::is_same_v<T, double>) {
     write_dataset(ctx, f, name.c_str(), H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, dims, v.data());
@@ -579,11 +579,23 @@ void write_array(const Context& ctx, hid_t f, const std::string& name, const std
 }  // namespace
 
 void write_arrays_h5(const fs::path& path, const Arrays& arrays, const Attributes& attrs) {
+  write_arrays_h5(
+      path,
+      [&](const ArraySink& sink) {
+        for (const auto& [name, value] : arrays) {
+          std::visit([&](const auto& v) { sink(name, std::span<const typename std::decay_t<decltype(v)>::value_type>(v)); }, value);
+        }
+      },
+      attrs);
+}
+
+void write_arrays_h5(const fs::path& path, const std::function<void(const ArraySink&)>& produce,
+                     const Attributes& attrs) {
   const Context ctx(path);
   write_atomically(ctx, path, [&](hid_t f) {
-    for (const auto& [name, value] : arrays) {
-      std::visit([&](const auto& v) { write_array(ctx, f, name, v); }, value);
-    }
+    produce([&](const std::string& name, ArraySpan values) {
+      std::visit([&](auto v) { write_array(ctx, f, name, v); }, values);
+    });
     for (const auto& [name, value] : attrs) write_attribute(ctx, f, name, value);
   });
 }

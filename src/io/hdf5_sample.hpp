@@ -7,7 +7,9 @@
 #pragma once
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
+#include <span>
 #include <string>
 #include <variant>
 #include <vector>
@@ -64,6 +66,18 @@ struct ArraysFile {
 };
 void write_arrays_h5(const std::filesystem::path& path, const Arrays& arrays,
                      const Attributes& attrs);
+// The same file from arrays handed over one at a time: produce(sink) calls
+// sink(name, values) once per dataset, and a dataset's values need to live
+// only through its call (a checkpoint of 10^6 disks writes the engine's
+// arrays where they are, and its strided fields through one buffer, instead
+// of a copy of the whole state: docs/performance.md, "A study of 10^6
+// disks"). Datasets are read back by name, whatever their order here.
+using ArraySpan = std::variant<std::span<const double>, std::span<const std::uint32_t>,
+                               std::span<const std::int64_t>, std::span<const std::int8_t>,
+                               std::span<const std::uint8_t>>;
+using ArraySink = std::function<void(const std::string& name, ArraySpan values)>;
+void write_arrays_h5(const std::filesystem::path& path,
+                     const std::function<void(const ArraySink&)>& produce, const Attributes& attrs);
 // Throws IoError naming the path if it is missing, not HDF5, damaged, or holds
 // a dataset of another type.
 ArraysFile read_arrays_h5(const std::filesystem::path& path);

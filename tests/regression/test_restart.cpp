@@ -6,6 +6,7 @@
 #include <cstring>
 #include <filesystem>
 #include <memory>
+#include <variant>
 
 #include "common/test_helpers.hpp"
 #include "grains/protocols/preparation.hpp"
@@ -136,6 +137,67 @@ TEST(Restart, CheckpointFileContinuesBitForBit) {
   System c(back.engine, s.c, s.ip);
   c.run(1600);
   expect_same(*a, c);
+}
+
+// A checkpoint written from the live engine (save_scalars() and the arrays
+// where they are: what a study run writes, with no copy of the state) holds
+// the same datasets, bit for bit, as one written from save(): periodic (the
+// walls' histories, which take no memory there, written as zeros) and walled.
+TEST(Restart, CheckpointFromTheLiveArraysIsTheSavedState) {
+  const Params s = params();
+  Params sw = params();
+  sw.c.wall_mu = 0.2;
+  auto periodic = compressing(s);
+  periodic->run(700);
+  SampleState gas = make_gas_in_walls(200, 0.3, 9);
+  auto walled = std::make_unique<System>(gas, sw.c, sw.ip);
+  for (int a = 0; a < 2; ++a) walled->cell().hold_stress(a, 1.0);
+  walled->run(1500);
+  for (const System* sys : {periodic.get(), walled.get()}) {
+    const test::TempDir dir("checkpoint_live");
+    io::Checkpoint saved, live;
+    saved.engine = sys->save();
+    live.engine = sys->save_scalars();
+    EXPECT_TRUE(live.engine.grains.hot.empty());
+    EXPECT_TRUE(live.engine.pairs.ft.empty());
+    saved.run.stage = live.run.stage = 2;
+    io::write_checkpoint(dir / "saved.h5", saved);
+    io::write_checkpoint(dir / "live.h5", live, sys->grains(), sys->pairs());
+    const io::ArraysFile a = io::read_arrays_h5(dir / "saved.h5");
+    const io::ArraysFile b = io::read_arrays_h5(dir / "live.h5");
+    ASSERT_EQ(a.attributes.size(), b.attributes.size());
+    for (const auto& [name, v] : a.attributes) {  // (bitwise: q_prev is a NaN)
+      ASSERT_TRUE(b.attributes.count(name)) << name;
+      const auto& w = b.attributes.at(name);
+      ASSERT_EQ(v.index(), w.index()) << name;
+      if (const double* x = std::get_if<double>(&v)) {
+        EXPECT_EQ(std::memcmp(x, &std::get<double>(w), sizeof *x), 0) << name;
+      } else {
+        EXPECT_EQ(v, w) << name;
+      }
+    }
+    ASSERT_EQ(a.arrays.size(), b.arrays.size());
+    for (const auto& [name, v] : a.arrays) {
+      ASSERT_TRUE(b.arrays.count(name)) << name;
+      const auto& w = b.arrays.at(name);
+      ASSERT_EQ(v.index(), w.index()) << name;
+      std::visit([&](const auto& x) {
+        const auto& y = std::get<std::decay_t<decltype(x)>>(w);
+        ASSERT_EQ(x.size(), y.size()) << name;
+        EXPECT_EQ(std::memcmp(x.data(), y.data(), x.size() * sizeof x[0]), 0) << name;
+      }, v);
+    }
+    // (the entries that matter are there: the record's fields, the histories)
+    EXPECT_EQ(std::get<std::vector<double>>(b.arrays.at("engine_sx")).size(), sys->grains().size());
+    EXPECT_EQ(std::get<std::vector<double>>(b.arrays.at("engine_wall_ft2")).size(), sys->grains().size());
+    EXPECT_EQ(std::get<std::vector<double>>(b.arrays.at("engine_pair_ft")).size(), sys->pairs().ft.size());
+  }
+  double wall_ft = 0.0;  // the walled system's histories are not all zero
+  for (double v : walled->grains().wall_ft[0]) wall_ft += std::abs(v);
+  for (double v : walled->grains().wall_ft[1]) wall_ft += std::abs(v);
+  for (double v : walled->grains().wall_ft[2]) wall_ft += std::abs(v);
+  for (double v : walled->grains().wall_ft[3]) wall_ft += std::abs(v);
+  EXPECT_GT(wall_ft, 0.0);
 }
 
 // A sheared cell (tilt strain controlled, then stress controlled) continues
