@@ -10,29 +10,32 @@ Snapshot make_snapshot(const System& sys) {
   s.state = sys.export_state();
   const Grains& g = sys.grains();
   const std::size_t n = g.size();
-  const ContactData cd = contact_data(sys);
-  const WallContactData wd = wall_contact_data(sys);
-  const std::vector<std::uint8_t> internal = state_rattlers(sys, cd, wd);
   s.fx.resize(n);
   s.fy.resize(n);
-  s.rattler.resize(n);
   for (std::size_t k = 0; k < n; ++k) {
     s.fx[g.id[k]] = g.fx[k];
     s.fy[g.id[k]] = g.fy[k];
-    s.rattler[g.id[k]] = internal[k];
   }
-  const std::size_t nc = cd.i.size();
+  // The contacts straight into the snapshot's arrays (no contact table), of
+  // their exact size (a first pass counts them).
+  std::size_t nc = 0;
+  for_each_contact(sys, [&](auto&&...) { ++nc; });
+  s.contact_i.reserve(nc);
+  s.contact_j.reserve(nc);
   for (auto* v : {&s.branch_x, &s.branch_y, &s.fn, &s.ft}) v->reserve(nc);
-  for (std::size_t c = 0; c < nc; ++c) {
-    const double d = g.radius()[cd.i[c]] + g.radius()[cd.j[c]] - cd.h[c];  // |r_ij|
-    s.contact_i.push_back(g.id[cd.i[c]]);
-    s.contact_j.push_back(g.id[cd.j[c]]);
-    s.branch_x.push_back(cd.nx[c] * d);
-    s.branch_y.push_back(cd.ny[c] * d);
-    s.fn.push_back(cd.fn_el[c]);
-    s.ft.push_back(cd.ft[c]);
-    s.sliding.push_back(cd.sliding[c]);
-  }
+  s.sliding.reserve(nc);
+  for_each_contact(sys, [&](std::uint32_t i, std::uint32_t j, std::size_t, double h, Vec2 nn, double fn_el,
+                            double, double ft, std::uint8_t sliding) {
+    const double d = g.radius()[i] + g.radius()[j] - h;  // |r_ij|
+    s.contact_i.push_back(g.id[i]);
+    s.contact_j.push_back(g.id[j]);
+    s.branch_x.push_back(nn.x * d);
+    s.branch_y.push_back(nn.y * d);
+    s.fn.push_back(fn_el);
+    s.ft.push_back(ft);
+    s.sliding.push_back(sliding);
+  });
+  const WallContactData wd = wall_contact_data(sys);
   for (std::size_t c = 0; c < wd.grain.size(); ++c) {
     s.wall_grain.push_back(g.id[wd.grain[c]]);
     s.wall.push_back(wd.wall[c]);
@@ -40,6 +43,11 @@ Snapshot make_snapshot(const System& sys) {
     s.wall_fn.push_back(wd.fn_el[c]);
     s.wall_sliding.push_back(wd.sliding[c]);
   }
+  // The rattlers from the contacts by id (the same set: peeling the grains
+  // of fewer than two contacts ends in one set whatever the order).
+  std::vector<std::uint32_t> wall_degree(n, 0);
+  for (const std::uint32_t k : s.wall_grain) ++wall_degree[k];
+  s.rattler = find_rattlers(n, s.contact_i, s.contact_j, &wall_degree);
   return s;
 }
 

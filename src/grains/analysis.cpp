@@ -15,32 +15,19 @@
 namespace grains {
 
 ContactData contact_data(const System& sys) {
-  const Grains& g = sys.grains();
-  const PairList& pl = sys.pairs();
-  const System::Gradient grad = sys.velocity_gradient();
-  const double d0 = grad.xx, d1 = grad.yy, d01 = grad.xy;
   ContactData cd;
-  for (std::uint32_t i = 0; i < g.size(); ++i) {
-    for (std::size_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
-      const std::uint32_t j = pl.j[p];
-      const Vec2 r = sys.branch(i, p);
-      const double rs = g.radius()[i] + g.radius()[j];
-      const double d2 = dot(r, r);
-      if (d2 >= rs * rs) continue;
-      const double d = std::sqrt(d2);
-      const Vec2 n = (1.0 / d) * r;
-      const Vec2 dv{g.ux()[j] - g.ux()[i] + d0 * r.x + d01 * r.y, g.uy()[j] - g.uy()[i] + d1 * r.y};
-      cd.i.push_back(i);
-      cd.j.push_back(j);
-      cd.h.push_back(rs - d);
-      cd.nx.push_back(n.x);
-      cd.ny.push_back(n.y);
-      cd.fn_el.push_back(sys.contact().kn * (rs - d));
-      cd.fn_v.push_back(-pl.damp[p] * dot(dv, n));
-      cd.ft.push_back(pl.ft[p]);
-      cd.sliding.push_back(pl.sliding[p]);
-    }
-  }
+  for_each_contact(sys, [&](std::uint32_t i, std::uint32_t j, std::size_t, double h, Vec2 n, double fn_el,
+                            double fn_v, double ft, std::uint8_t sliding) {
+    cd.i.push_back(i);
+    cd.j.push_back(j);
+    cd.h.push_back(h);
+    cd.nx.push_back(n.x);
+    cd.ny.push_back(n.y);
+    cd.fn_el.push_back(fn_el);
+    cd.fn_v.push_back(fn_v);
+    cd.ft.push_back(ft);
+    cd.sliding.push_back(sliding);
+  });
   return cd;
 }
 
@@ -118,45 +105,53 @@ std::vector<std::uint8_t> find_rattlers(std::size_t n, const std::vector<std::ui
 
 std::vector<std::uint8_t> state_rattlers(const System& sys, const ContactData& cd,
                                          const WallContactData& wd) {
+  return state_rattlers(sys, cd.i, cd.j, wd);
+}
+
+std::vector<std::uint8_t> state_rattlers(const System& sys, const std::vector<std::uint32_t>& ci,
+                                         const std::vector<std::uint32_t>& cj, const WallContactData& wd) {
   const std::size_t n = sys.grains().size();
   std::vector<std::uint32_t> wall_degree(n, 0);
   for (const std::uint32_t k : wd.grain) ++wall_degree[k];
-  return find_rattlers(n, cd.i, cd.j, &wall_degree);
+  return find_rattlers(n, ci, cj, &wall_degree);
 }
 
 Measurements measure(const System& sys, double pressure) {
   const Grains& g = sys.grains();
   const Cell& cell = sys.cell();
   const std::size_t n = g.size();
-  const ContactData cd = contact_data(sys);
   const LeverArm lever = sys.contact().lever_arm;
 
   std::vector<double> fx(g.ext_fx.begin(), g.ext_fx.end()), fy(g.ext_fy.begin(), g.ext_fy.end()), tq(n, 0.0);
   double s_xx = 0.0, s_yy = 0.0, s_xy = 0.0, d_xx = 0.0, d_yy = 0.0;
   std::size_t sliding = 0;
-  for (std::size_t c = 0; c < cd.i.size(); ++c) {
-    const std::uint32_t i = cd.i[c], j = cd.j[c];
-    const Vec2 nn{cd.nx[c], cd.ny[c]};
+  // The contacts' sums as they come (no table): only the pairs (i, j) are
+  // kept, for the rattlers.
+  std::vector<std::uint32_t> ci, cj;
+  for_each_contact(sys, [&](std::uint32_t i, std::uint32_t j, std::size_t, double h, Vec2 nn, double fn_el,
+                            double fn_v, double ft, std::uint8_t slides) {
+    ci.push_back(i);
+    cj.push_back(j);
     const Vec2 t = perp(nn);
-    const double dist = g.radius()[i] + g.radius()[j] - cd.h[c];
+    const double dist = g.radius()[i] + g.radius()[j] - h;
     const Vec2 r = dist * nn;
-    const Vec2 fe = cd.fn_el[c] * nn + cd.ft[c] * t;  // elastic force of i on j
-    const Vec2 fd = fe + cd.fn_v[c] * nn;
+    const Vec2 fe = fn_el * nn + ft * t;  // elastic force of i on j
+    const Vec2 fd = fe + fn_v * nn;
     fx[j] += fe.x;
     fy[j] += fe.y;
     fx[i] -= fe.x;
     fy[i] -= fe.y;
-    const double li = lever_arm(lever, g.radius()[i], cd.h[c]);
-    const double lj = lever_arm(lever, g.radius()[j], cd.h[c]);
-    tq[i] -= li * cd.ft[c];
-    tq[j] -= lj * cd.ft[c];
+    const double li = lever_arm(lever, g.radius()[i], h);
+    const double lj = lever_arm(lever, g.radius()[j], h);
+    tq[i] -= li * ft;
+    tq[j] -= lj * ft;
     s_xx += fe.x * r.x;
     s_yy += fe.y * r.y;
     s_xy += 0.5 * (fe.x * r.y + fe.y * r.x);
     d_xx += fd.x * r.x;
     d_yy += fd.y * r.y;
-    sliding += cd.sliding[c];
-  }
+    sliding += slides;
+  });
   // Grain-wall contacts: forces on the grains, their share of the stress (the
   // branch from the contact point on the wall to the centre is d n_w), and the
   // elastic normal force on each wall.
@@ -214,13 +209,13 @@ Measurements measure(const System& sys, double pressure) {
   m.sigma1_dyn = d_xx / area;
   m.sigma2_dyn = d_yy / area;
   m.p_dyn = 0.5 * (m.sigma1_dyn + m.sigma2_dyn);
-  m.contacts = cd.i.size();
+  m.contacts = ci.size();
   m.sliding = sliding;
   m.xs = m.contacts ? static_cast<double>(sliding) / static_cast<double>(m.contacts) : 0.0;
-  const std::vector<std::uint8_t> rattler = state_rattlers(sys, cd, wd);
+  const std::vector<std::uint8_t> rattler = state_rattlers(sys, ci, cj, wd);
   std::size_t nr = 0, backbone = 0, wall_backbone = 0;
   for (auto r : rattler) nr += r;
-  for (std::size_t c = 0; c < cd.i.size(); ++c) backbone += !rattler[cd.i[c]] && !rattler[cd.j[c]];
+  for (std::size_t c = 0; c < ci.size(); ++c) backbone += !rattler[ci[c]] && !rattler[cj[c]];
   for (std::size_t c = 0; c < wd.grain.size(); ++c) wall_backbone += !rattler[wd.grain[c]];
   m.rattlers = nr;
   // Rotational kinetic energy, of the network's grains and of the rattlers

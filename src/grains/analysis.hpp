@@ -7,15 +7,16 @@
 // both with soil-mechanics signs (compression positive), symmetrised.
 // Net forces for f_2, fmax and the criterion: elastic contact forces + external.
 #pragma once
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
 
+#include "grains/core/vec2.hpp"
 #include "grains/params.hpp"
+#include "grains/system.hpp"
 
 namespace grains {
-
-class System;
 
 struct Measurements {
   std::uint64_t step = 0;
@@ -87,6 +88,33 @@ struct ContactData {
 };
 ContactData contact_data(const System& sys);
 
+// Every touching listed pair of the current state, in pair order:
+// f(i, j, p, h, n, fn_el, fn_v, ft, sliding), the time step's geometry and
+// law at the full-step velocities. The contact table, the measurements and
+// the snapshots go through it (the last two keep no table: one of 10^6
+// disks is about 95 bytes per disk), so they see the same numbers.
+template <class F>
+void for_each_contact(const System& sys, F&& f) {
+  const Grains& g = sys.grains();
+  const PairList& pl = sys.pairs();
+  const System::Gradient grad = sys.velocity_gradient();
+  const double d0 = grad.xx, d1 = grad.yy, d01 = grad.xy;
+  for (std::uint32_t i = 0; i < g.size(); ++i) {
+    for (std::size_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+      const std::uint32_t j = pl.j[p];
+      const Vec2 r = sys.branch(i, p);
+      const double rs = g.radius()[i] + g.radius()[j];
+      const double d2 = dot(r, r);
+      if (d2 >= rs * rs) continue;
+      const double d = std::sqrt(d2);
+      const Vec2 n = (1.0 / d) * r;
+      const Vec2 dv{g.ux()[j] - g.ux()[i] + d0 * r.x + d01 * r.y, g.uy()[j] - g.uy()[i] + d1 * r.y};
+      f(i, j, p, rs - d, n, sys.contact().kn * (rs - d), -pl.damp[p] * dot(dv, n), pl.ft[p],
+        pl.sliding[p]);
+    }
+  }
+}
+
 // Grain-wall contacts (h > 0) of the current state, internal grain indices.
 struct WallContactData {
   std::vector<std::uint32_t> grain;
@@ -102,5 +130,8 @@ WallContactData wall_contact_data(const System& sys);
 // grain-wall contacts of wd counting as never-removed), internal indices.
 std::vector<std::uint8_t> state_rattlers(const System& sys, const ContactData& cd,
                                          const WallContactData& wd);
+// The same from the contacts' pairs (ci[c], cj[c]) alone.
+std::vector<std::uint8_t> state_rattlers(const System& sys, const std::vector<std::uint32_t>& ci,
+                                         const std::vector<std::uint32_t>& cj, const WallContactData& wd);
 
 }  // namespace grains

@@ -60,28 +60,50 @@ void commit_file(const fs::path& tmp, const fs::path& path) {
 }
 
 void write_file_atomic(const fs::path& path, std::string_view content) {
-  const fs::path tmp = temporary_path(path);
-  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
-  if (fd < 0) fail(path, fmt::format("cannot create {}", tmp.filename().string()), errno);
-  const char* p = content.data();
-  std::size_t left = content.size();
-  int err = 0;
-  while (left > 0 && err == 0) {
-    ssize_t n = ::write(fd, p, left);
+  AtomicFile f(path);
+  f.write(content);
+  f.commit();
+}
+
+AtomicFile::AtomicFile(fs::path path) : path_(std::move(path)), tmp_(temporary_path(path_)) {
+  fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+  if (fd_ < 0) fail(path_, fmt::format("cannot create {}", tmp_.filename().string()), errno);
+}
+
+AtomicFile::~AtomicFile() {
+  if (fd_ >= 0) {
+    ::close(fd_);
+    remove_quietly(tmp_);
+  }
+}
+
+void AtomicFile::write(std::string_view bytes) {
+  const char* p = bytes.data();
+  std::size_t left = bytes.size();
+  while (left > 0) {
+    const ssize_t n = ::write(fd_, p, left);
     if (n < 0) {
-      if (errno != EINTR) err = errno;
-    } else {
-      p += n;
-      left -= static_cast<std::size_t>(n);
+      if (errno == EINTR) continue;
+      const int err = errno;
+      ::close(fd_);
+      fd_ = -1;
+      remove_quietly(tmp_);
+      fail(path_, "cannot write", err);
     }
+    p += n;
+    left -= static_cast<std::size_t>(n);
   }
-  if (err == 0 && ::fsync(fd) != 0) err = errno;
-  if (::close(fd) != 0 && err == 0) err = errno;
+}
+
+void AtomicFile::commit() {
+  int err = ::fsync(fd_) != 0 ? errno : 0;
+  if (::close(fd_) != 0 && err == 0) err = errno;
+  fd_ = -1;
   if (err != 0) {
-    remove_quietly(tmp);
-    fail(path, "cannot write", err);
+    remove_quietly(tmp_);
+    fail(path_, "cannot write", err);
   }
-  rename_or_remove(tmp, path);
+  rename_or_remove(tmp_, path_);
 }
 
 CsvWriter::CsvWriter(fs::path path, std::vector<std::string> columns)

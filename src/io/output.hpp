@@ -38,6 +38,24 @@ void commit_file(const std::filesystem::path& tmp, const std::filesystem::path& 
 // removes the temporary file and throws IoError.
 void write_file_atomic(const std::filesystem::path& path, std::string_view content);
 
+// The same, piece by piece (a file too large to build in memory first, as a
+// ParaView snapshot of 10^6 disks): write() appends to temporary_path(path),
+// commit() flushes it to disk and renames it onto path. Destroyed before
+// commit(), it removes the temporary file: path is never half written.
+class AtomicFile {
+ public:
+  explicit AtomicFile(std::filesystem::path path);
+  AtomicFile(const AtomicFile&) = delete;
+  AtomicFile& operator=(const AtomicFile&) = delete;
+  ~AtomicFile();
+  void write(std::string_view bytes);
+  void commit();
+
+ private:
+  std::filesystem::path path_, tmp_;
+  int fd_ = -1;
+};
+
 // Rows of numbers under a fixed header, written to "<path>.partial" while the
 // run goes on and renamed onto path by close(): a file named path is complete.
 // Values are written shortest-round-trip ("{}" of fmt: 120, 0.5, 1e-05, nan).

@@ -1,6 +1,8 @@
-// VTK PolyData snapshots (vtk.hpp). Each file is built whole in a string, one
-// tuple or cell per line, and handed to write_file_atomic once: a reader (or a
-// ParaView session watching the directory) never sees half a file.
+// VTK PolyData snapshots (vtk.hpp). Each file is formatted one tuple or cell
+// per line into a buffer that goes to the file's temporary copy every
+// kChunkBytes (AtomicFile: a ParaView snapshot of 10^6 disks is 640 MB of
+// text, which a run need not hold), renamed onto the file once complete: a
+// reader (or a ParaView session watching the directory) never sees half a file.
 #include "io/vtk.hpp"
 
 #include <fmt/format.h>
@@ -16,18 +18,29 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Room reserved per value written, separator and line indentation included:
-// a shortest round-trip double takes at most 24 characters
-// ("-1.2345678901234567e-100"), most take under 20 and ids and flags a few,
-// so one reservation covers the file and the string does not reallocate.
-constexpr std::size_t kBytesPerValue = 24;
-// Values per grain: point 3, radius, velocity 3, omega, force 3, rattler, id,
-// connectivity, offset. Per contact: 2 points of 3, fn, ft, sliding, i, j,
-// connectivity 2, offset.
-constexpr std::size_t kValuesPerGrain = 15;
-constexpr std::size_t kValuesPerContact = 14;
-// XML tags, attributes and indentation around the values.
-constexpr std::size_t kMarkupBytes = 4096;
+// The buffer goes to the file once it holds this much (at the end of a line);
+// one reservation with room for the longest line (a few shortest round-trip
+// doubles of at most 24 characters each) keeps it from reallocating.
+constexpr std::size_t kChunkBytes = std::size_t{1} << 20;
+constexpr std::size_t kLineRoom = 4096;
+
+// The text of a file, sent to `file` every kChunkBytes (none: kept whole).
+struct Out : std::string {
+  AtomicFile* file = nullptr;
+  std::string& str() { return *this; }
+  auto it() { return std::back_inserter(str()); }
+  void line_done() {
+    if (file != nullptr && size() >= kChunkBytes) {
+      file->write(*this);
+      clear();
+    }
+  }
+  void finish() {  // the rest, and the file renamed into place
+    file->write(*this);
+    clear();
+    file->commit();
+  }
+};
 
 [[noreturn]] void fail(const fs::path& stem, std::string_view what) {
   throw IoError(fmt::format("{}: VTK snapshot: {}", stem.string(), what));
@@ -82,7 +95,7 @@ fs::path with_suffix(const fs::path& stem, std::string_view suffix) {
 }
 
 // The XML header and the periodic cell, which ParaView shows as field data.
-void begin_file(std::string& out, double lx, double ly, double tilt = 0.0) {
+void begin_file(Out& out, double lx, double ly, double tilt = 0.0) {
   out +=
       "<?xml version=\"1.0\"?>\n"
       "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\">\n"
@@ -90,26 +103,26 @@ void begin_file(std::string& out, double lx, double ly, double tilt = 0.0) {
       "    <FieldData>\n"
       "      <DataArray type=\"Float64\" Name=\"cell_lengths\" NumberOfTuples=\"2\" "
       "format=\"ascii\">\n";
-  fmt::format_to(std::back_inserter(out), "        {} {}\n", lx, ly);
+  fmt::format_to(out.it(), "        {} {}\n", lx, ly);
   out += "      </DataArray>\n";
   if (tilt != 0.0) {  // a sheared cell (a rectangle's file is as before)
     out +=
         "      <DataArray type=\"Float64\" Name=\"cell_tilt\" NumberOfTuples=\"1\" "
         "format=\"ascii\">\n";
-    fmt::format_to(std::back_inserter(out), "        {}\n", tilt);
+    fmt::format_to(out.it(), "        {}\n", tilt);
     out += "      </DataArray>\n";
   }
   out += "    </FieldData>\n";
 }
 
-void begin_piece(std::string& out, std::size_t points, std::size_t verts, std::size_t lines) {
-  fmt::format_to(std::back_inserter(out),
+void begin_piece(Out& out, std::size_t points, std::size_t verts, std::size_t lines) {
+  fmt::format_to(out.it(),
                  "    <Piece NumberOfPoints=\"{}\" NumberOfVerts=\"{}\" NumberOfLines=\"{}\" "
                  "NumberOfStrips=\"0\" NumberOfPolys=\"0\">\n",
                  points, verts, lines);
 }
 
-void end_file(std::string& out) {
+void end_file(Out& out) {
   out +=
       "    </Piece>\n"
       "  </PolyData>\n"
@@ -120,9 +133,9 @@ void end_file(std::string& out) {
 // element; line(k) appends the values of line k (a tuple, or a cell's point ids).
 // An empty name is left out (the Points array has none).
 template <class Line>
-void data_array(std::string& out, std::string_view type, std::string_view name, int components,
+void data_array(Out& out, std::string_view type, std::string_view name, int components,
                 std::size_t lines, Line&& line) {
-  auto it = std::back_inserter(out);
+  auto it = out.it();
   fmt::format_to(it, "        <DataArray type=\"{}\"", type);
   if (!name.empty()) fmt::format_to(it, " Name=\"{}\"", name);
   if (components > 1) fmt::format_to(it, " NumberOfComponents=\"{}\"", components);
@@ -131,38 +144,39 @@ void data_array(std::string& out, std::string_view type, std::string_view name, 
     out += "          ";
     line(k);
     out += '\n';
+    out.line_done();
   }
   out += "        </DataArray>\n";
 }
 
-void float_array(std::string& out, std::string_view name, std::span<const double> v) {
+void float_array(Out& out, std::string_view name, std::span<const double> v) {
   data_array(out, "Float64", name, 1, v.size(),
-             [&](std::size_t k) { fmt::format_to(std::back_inserter(out), "{}", v[k]); });
+             [&](std::size_t k) { fmt::format_to(out.it(), "{}", v[k]); });
 }
 
 // (a, b, 0) per entry: VTK vectors and points have 3 components even in 2D.
-void planar_array(std::string& out, std::string_view name, std::span<const double> a,
+void planar_array(Out& out, std::string_view name, std::span<const double> a,
                   std::span<const double> b) {
   data_array(out, "Float64", name, 3, a.size(), [&](std::size_t k) {
-    fmt::format_to(std::back_inserter(out), "{} {} 0", a[k], b[k]);
+    fmt::format_to(out.it(), "{} {} 0", a[k], b[k]);
   });
 }
 
 // value(k) for k < count; std::uint8_t goes through unsigned so that it prints
 // as a number whatever fmt makes of character types.
 template <class Value>
-void uint_array(std::string& out, std::string_view type, std::string_view name, std::size_t count,
+void uint_array(Out& out, std::string_view type, std::string_view name, std::size_t count,
                 Value&& value) {
   data_array(out, type, name, 1, count, [&](std::size_t k) {
-    fmt::format_to(std::back_inserter(out), "{}", static_cast<unsigned>(value(k)));
+    fmt::format_to(out.it(), "{}", static_cast<unsigned>(value(k)));
   });
 }
 
 // The cell element `tag` (Verts, Lines) of `cells` cells that take consecutive
 // points, `size` each: connectivity 0, 1, 2, ... and offsets size, 2 size, ...
-void consecutive_cells(std::string& out, std::string_view tag, std::size_t cells,
+void consecutive_cells(Out& out, std::string_view tag, std::size_t cells,
                        std::size_t size) {
-  auto it = std::back_inserter(out);
+  auto it = out.it();
   fmt::format_to(it, "      <{}>\n", tag);
   data_array(out, "Int64", "connectivity", 1, cells, [&](std::size_t k) {
     for (std::size_t p = 0; p < size; ++p) {
@@ -175,10 +189,8 @@ void consecutive_cells(std::string& out, std::string_view tag, std::size_t cells
   fmt::format_to(it, "      </{}>\n", tag);
 }
 
-std::string grains_file(const VtkGrains& g) {
+void grains_file(Out& out, const VtkGrains& g) {
   const std::size_t n = g.x.size();
-  std::string out;
-  out.reserve(kMarkupBytes + n * kValuesPerGrain * kBytesPerValue);
   begin_file(out, g.lx, g.ly, g.tilt);
   begin_piece(out, n, n, 0);
   // Default scalars: what ParaView's Glyph filter offers first as Scale Array.
@@ -196,13 +208,10 @@ std::string grains_file(const VtkGrains& g) {
   // the packing as dots before any filter (Glyph uses the points either way).
   consecutive_cells(out, "Verts", n, 1);
   end_file(out);
-  return out;
 }
 
-std::string contacts_file(const VtkGrains& g, const VtkContacts& c) {
+void contacts_file(Out& out, const VtkGrains& g, const VtkContacts& c) {
   const std::size_t m = c.i.size();
-  std::string out;
-  out.reserve(kMarkupBytes + m * kValuesPerContact * kBytesPerValue);
   begin_file(out, g.lx, g.ly, g.tilt);
   begin_piece(out, 2 * m, 0, m);
   out += "      <CellData Scalars=\"fn\">\n";
@@ -219,14 +228,13 @@ std::string contacts_file(const VtkGrains& g, const VtkContacts& c) {
     const std::size_t k = p / 2;
     const double x = g.x[c.i[k]], y = g.y[c.i[k]];
     if (p % 2 == 0)
-      fmt::format_to(std::back_inserter(out), "{} {} 0", x, y);
+      fmt::format_to(out.it(), "{} {} 0", x, y);
     else
-      fmt::format_to(std::back_inserter(out), "{} {} 0", x + c.rx[k], y + c.ry[k]);
+      fmt::format_to(out.it(), "{} {} 0", x + c.rx[k], y + c.ry[k]);
   });
   out += "      </Points>\n";
   consecutive_cells(out, "Lines", m, 2);
   end_file(out);
-  return out;
 }
 
 }  // namespace
@@ -237,17 +245,17 @@ fs::path write_walls_vtp(const fs::path& stem, double lx, double ly, const doubl
   const double xl = position[0], xr = position[1], yb = position[2], yt = position[3];
   const double pts[8][2] = {{xl, yb}, {xl, yt}, {xr, yb}, {xr, yt},
                             {xl, yb}, {xr, yb}, {xl, yt}, {xr, yt}};
-  std::string out;
+  Out out;
   begin_file(out, lx, ly);
   begin_piece(out, 8, 0, 4);
   out += "      <CellData Scalars=\"force\">\n";
   data_array(out, "Float64", "force", 1, 4,
-             [&](std::size_t k) { fmt::format_to(std::back_inserter(out), "{}", force[k]); });
+             [&](std::size_t k) { fmt::format_to(out.it(), "{}", force[k]); });
   data_array(out, "UInt8", "wall", 1, 4,
-             [&](std::size_t k) { fmt::format_to(std::back_inserter(out), "{}", k); });
+             [&](std::size_t k) { fmt::format_to(out.it(), "{}", k); });
   out += "      </CellData>\n      <Points>\n";
   data_array(out, "Float64", "", 3, 8, [&](std::size_t p) {
-    fmt::format_to(std::back_inserter(out), "{} {} 0", pts[p][0], pts[p][1]);
+    fmt::format_to(out.it(), "{} {} 0", pts[p][0], pts[p][1]);
   });
   out += "      </Points>\n";
   consecutive_cells(out, "Lines", 4, 2);
@@ -264,8 +272,16 @@ std::pair<fs::path, fs::path> write_vtp(const fs::path& stem, const VtkGrains& g
   check_contacts(stem, c, g.x.size());
   std::pair<fs::path, fs::path> paths{with_suffix(stem, "_grains.vtp"),
                                       with_suffix(stem, "_contacts.vtp")};
-  write_file_atomic(paths.first, grains_file(g));
-  write_file_atomic(paths.second, contacts_file(g, c));
+  const auto write = [](const fs::path& path, auto&& fill) {
+    AtomicFile file(path);
+    Out out;
+    out.file = &file;
+    out.reserve(kChunkBytes + kLineRoom);
+    fill(out);
+    out.finish();
+  };
+  write(paths.first, [&](Out& out) { grains_file(out, g); });
+  write(paths.second, [&](Out& out) { contacts_file(out, g, c); });
   return paths;
 }
 

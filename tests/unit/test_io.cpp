@@ -535,6 +535,30 @@ TEST_F(IoTest, AtomicWriteLeavesOnlyTheFile) {
   EXPECT_EQ(temporary_path(p).string(), p.string() + ".tmp-" + std::to_string(::getpid()));
 }
 
+// Piece by piece (AtomicFile, the ParaView snapshots' writer): the file
+// appears only at commit(), whole; until then the old one stays; an
+// AtomicFile dropped before commit() leaves the old file and no temporary.
+TEST_F(IoTest, AtomicFileAppearsOnlyWhenCommitted) {
+  const fs::path p = dir_ / "big.vtp";
+  write_file_atomic(p, "old\n");
+  {
+    AtomicFile f(p);
+    f.write("part one, ");
+    f.write(std::string(3 << 20, 'x'));  // beyond any one buffer
+    EXPECT_EQ(slurp(p), "old\n");
+    EXPECT_TRUE(fs::exists(temporary_path(p)));
+  }  // dropped: an exception on the way, say
+  EXPECT_EQ(slurp(p), "old\n");
+  EXPECT_EQ(entries(dir_), std::vector<std::string>{"big.vtp"});
+  AtomicFile f(p);
+  f.write("new ");
+  f.write("file\n");
+  EXPECT_EQ(slurp(p), "old\n");
+  f.commit();
+  EXPECT_EQ(slurp(p), "new file\n");
+  EXPECT_EQ(entries(dir_), std::vector<std::string>{"big.vtp"});
+}
+
 TEST_F(IoTest, AtomicWriteIntoMissingDirectoryFails) {
   const fs::path p = dir_ / "missing" / "out.txt";
   EXPECT_TRUE(throws_io_error([&] { write_file_atomic(p, "x"); },
