@@ -324,10 +324,7 @@ void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c, co
   write_arrays_h5(
       path,
       [&](const ArraySink& sink) {
-        for (const auto& [name, value] : a) {
-          std::visit([&](const auto& v) { sink(name, std::span<const typename std::decay_t<decltype(v)>::value_type>(v)); },
-                     value);
-        }
+        for (const auto& [name, value] : a) sink(name, as_span(value));
         // The engine's arrays where they are; the hot record's fields (strided
         // views) and the walls' histories of a system without walls (no
         // memory: n zeros in the file) through one buffer.

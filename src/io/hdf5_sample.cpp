@@ -582,9 +582,7 @@ void write_arrays_h5(const fs::path& path, const Arrays& arrays, const Attribute
   write_arrays_h5(
       path,
       [&](const ArraySink& sink) {
-        for (const auto& [name, value] : arrays) {
-          std::visit([&](const auto& v) { sink(name, std::span<const typename std::decay_t<decltype(v)>::value_type>(v)); }, value);
-        }
+        for (const auto& [name, value] : arrays) sink(name, as_span(value));
       },
       attrs);
 }

@@ -76,6 +76,10 @@ using ArraySpan = std::variant<std::span<const double>, std::span<const std::uin
                                std::span<const std::int64_t>, std::span<const std::int8_t>,
                                std::span<const std::uint8_t>>;
 using ArraySink = std::function<void(const std::string& name, ArraySpan values)>;
+// The values of an array of the bag, as the sink takes them.
+inline ArraySpan as_span(const ArrayValue& v) {
+  return std::visit([](const auto& a) -> ArraySpan { return std::span(a.data(), a.size()); }, v);
+}
 void write_arrays_h5(const std::filesystem::path& path,
                      const std::function<void(const ArraySink&)>& produce, const Attributes& attrs);
 // Throws IoError naming the path if it is missing, not HDF5, damaged, or holds

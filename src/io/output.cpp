@@ -85,10 +85,7 @@ void AtomicFile::write(std::string_view bytes) {
     if (n < 0) {
       if (errno == EINTR) continue;
       const int err = errno;
-      ::close(fd_);
-      fd_ = -1;
-      remove_quietly(tmp_);
-      fail(path_, "cannot write", err);
+      fail(path_, "cannot write", err);  // (the destructor removes the temporary file)
     }
     p += n;
     left -= static_cast<std::size_t>(n);
