@@ -2,6 +2,7 @@
 #include "commands.hpp"
 
 #include "common.hpp"
+#include "snapshot.hpp"
 
 #include <fmt/core.h>
 #include <sys/resource.h>
@@ -87,7 +88,7 @@ int prepare(const PrepareOptions& o) {
   const fs::path sample_file = out / (good ? "sample.h5" : "sample.failed.h5");
   io::Attributes attrs = io::model_attributes(study, sys.dt());
   attrs[io::kEquilibriumAttribute] = std::int64_t{good ? 1 : 0};
-  io::write_sample_h5(sample_file, sys.export_state(), attrs);
+  write_sample_h5(sample_file, sys, attrs);
   io::JsonObject summary;
   io::add_measurements(summary, res.final);
   summary.set("steps", res.steps)

@@ -19,6 +19,7 @@
 #include <fstream>
 #include <limits>
 #include <memory>
+#include <numeric>
 #include <optional>
 
 #include "commands.hpp"
@@ -210,50 +211,27 @@ void Runner::progress(double fraction, const Measurements& m) {
 // <name>_walls.vtp.
 void Runner::write_snapshot(const std::string& name) {
   fs::create_directories(out_ / "snapshots");
-  Snapshot snap = make_snapshot(*sys_);
-  SampleState& st = snap.state;
-  io::Attributes attrs = io::model_attributes(study_, sys_->dt());
+  const System& sys = *sys_;
+  io::Attributes attrs = io::model_attributes(study_, sys.dt());
   attrs["stage"] = static_cast<std::int64_t>(stage_number());
   attrs["label"] = name;
   attrs["ref_l1"] = run_.ref.l1;
   attrs["ref_l2"] = run_.ref.l2;
-  io::write_sample_h5(out_ / "snapshots" / (name + ".h5"), st, attrs);
-
-  // The ParaView files take the snapshot's arrays (moved: no second copy of
-  // a 10^6-disk state), after the HDF5 file has been written from them.
-  const std::size_t n = snap.size();
-  io::VtkGrains vg;
-  vg.lx = st.lx;
-  vg.ly = st.ly;
-  vg.tilt = st.tilt;
-  vg.x = std::move(st.x);
-  vg.y = std::move(st.y);
-  vg.radius = std::move(st.radius);
-  vg.vx = std::move(st.vx);
-  vg.vy = std::move(st.vy);
-  vg.omega = std::move(st.omega);
-  vg.fx = std::move(snap.fx);
-  vg.fy = std::move(snap.fy);
-  vg.id.resize(n);
-  for (std::size_t k = 0; k < n; ++k) vg.id[k] = static_cast<std::uint32_t>(k);
-  vg.rattler = std::move(snap.rattler);
-  io::VtkContacts vc;
-  vc.i = std::move(snap.contact_i);
-  vc.j = std::move(snap.contact_j);
-  vc.rx = std::move(snap.branch_x);
-  vc.ry = std::move(snap.branch_y);
-  vc.fn = std::move(snap.fn);
-  vc.ft = std::move(snap.ft);
-  vc.sliding = std::move(snap.sliding);
-  io::write_vtp(out_ / "snapshots" / name, vg, vc);
-  if (st.walls) {
-    const Cell& c = sys_->cell();
+  // Both files from the engine, an array at a time (no copy of a 10^6-disk
+  // state): the sample's header (cell, contacts), then its per-grain arrays.
+  write_sample_h5(out_ / "snapshots" / (name + ".h5"), sys, attrs);
+  const std::vector<std::uint8_t> rattler = rattlers_by_id(sys);
+  std::vector<std::uint32_t> id(sys.grains().size());
+  std::iota(id.begin(), id.end(), std::uint32_t{0});
+  io::write_vtp(out_ / "snapshots" / name, vtk_frame(sys, rattler, id));
+  const Cell& c = sys.cell();
+  if (c.walls) {
     double pos[4], force[4];
     for (int w = 0; w < 4; ++w) {
       pos[w] = c.wall[w].position;
       force[w] = c.wall[w].force;
     }
-    io::write_walls_vtp(out_ / "snapshots" / name, st.lx, st.ly, pos, force);
+    io::write_walls_vtp(out_ / "snapshots" / name, c.length[0], c.length[1], pos, force);
   }
 }
 
@@ -355,7 +333,7 @@ int Runner::prepare() {
     // Not a prepared sample: kept under a name that says so, and marked.
     io::Attributes attrs = io::model_attributes(s, sys_->dt());
     attrs[io::kEquilibriumAttribute] = std::int64_t{0};
-    io::write_sample_h5(out_ / "prepared.failed.h5", sys_->export_state(), attrs);
+    write_sample_h5(out_ / "prepared.failed.h5", *sys_, attrs);
     throw SimulationError(fmt::format(
         "preparation: no equilibrium after {} steps (criterion {}: {}); raise "
         "preparation.max_steps or the tolerances (the last state is prepared.failed.h5)",
@@ -364,7 +342,7 @@ int Runner::prepare() {
   }
   io::Attributes attrs = io::model_attributes(s, sys_->dt());
   attrs[io::kEquilibriumAttribute] = std::int64_t{1};
-  io::write_sample_h5(out_ / "prepared.h5", sys_->export_state(), attrs);
+  write_sample_h5(out_ / "prepared.h5", *sys_, attrs);
   run_.preparing = false;
   say(fmt::format("prepared after {} steps: phi = {:.4f}, z = {:.3f}, x0 = {:.3f}, p = {:.5f}",
                   res.steps, res.final.phi, res.final.z, res.final.x0, res.final.p));

@@ -43,12 +43,56 @@ Snapshot make_snapshot(const System& sys) {
     s.wall_fn.push_back(wd.fn_el[c]);
     s.wall_sliding.push_back(wd.sliding[c]);
   }
-  // The rattlers from the contacts by id (the same set: peeling the grains
-  // of fewer than two contacts ends in one set whatever the order).
-  std::vector<std::uint32_t> wall_degree(n, 0);
-  for (const std::uint32_t k : s.wall_grain) ++wall_degree[k];
-  s.rattler = find_rattlers(n, s.contact_i, s.contact_j, &wall_degree);
+  s.rattler = rattlers_by_id(sys);
   return s;
+}
+
+void write_sample_h5(const std::filesystem::path& path, const System& sys, const io::Attributes& attrs) {
+  io::write_sample_h5(path, sys.export_header(), sys.grains().size(),
+                      [&](GrainField f, std::span<double> v) { sys.export_field(f, v); }, attrs);
+}
+
+std::vector<std::uint8_t> rattlers_by_id(const System& sys) {
+  const Grains& g = sys.grains();
+  std::size_t nc = 0;
+  for_each_contact(sys, [&](auto&&...) { ++nc; });
+  std::vector<std::uint32_t> ci, cj;
+  ci.reserve(nc);
+  cj.reserve(nc);
+  for_each_contact(sys, [&](std::uint32_t i, std::uint32_t j, auto&&...) {
+    ci.push_back(i);
+    cj.push_back(j);
+  });
+  // The same set in either order (peeling the grains of fewer than two
+  // contacts ends in one set whatever the order).
+  const std::vector<std::uint8_t> r = state_rattlers(sys, ci, cj, wall_contact_data(sys));
+  std::vector<std::uint8_t> out(g.size());
+  for (std::size_t k = 0; k < g.size(); ++k) out[g.id[k]] = r[k];
+  return out;
+}
+
+io::VtkFrame vtk_frame(const System& sys, std::span<const std::uint8_t> rattler,
+                       std::span<const std::uint32_t> id) {
+  io::VtkFrame f;
+  const Cell& c = sys.cell();
+  f.lx = c.length[0];
+  f.ly = c.length[1];
+  f.tilt = c.tilt;
+  f.grains = sys.grains().size();
+  f.fill = [&sys](GrainField field, std::span<double> out) { sys.export_field(field, out); };
+  f.rattler = rattler;
+  f.id = id;
+  for_each_contact(sys, [&](auto&&...) { ++f.contacts; });
+  f.each_contact = [&sys](const std::function<void(const io::VtkContact&)>& visit) {
+    const Grains& g = sys.grains();
+    for_each_contact(sys, [&](std::uint32_t i, std::uint32_t j, std::size_t, double h, Vec2 nn, double fn_el,
+                              double, double ft, std::uint8_t sliding) {
+      const double d = g.radius()[i] + g.radius()[j] - h;  // |r_ij|
+      const Vec2 ri = sys.exported_position(i);
+      visit({g.id[i], g.id[j], ri.x, ri.y, nn.x * d, nn.y * d, fn_el, ft, sliding});
+    });
+  };
+  return f;
 }
 
 }  // namespace grains::app

@@ -5,10 +5,14 @@
 // ParaView snapshots) and `grains render` (the picture's data).
 #pragma once
 #include <cstdint>
+#include <filesystem>
+#include <span>
 #include <vector>
 
 #include "grains/sample.hpp"
 #include "grains/system.hpp"
+#include "io/hdf5_sample.hpp"
+#include "io/vtk.hpp"
 
 namespace grains::app {
 
@@ -31,5 +35,20 @@ struct Snapshot {
 };
 
 Snapshot make_snapshot(const System& sys);
+
+// Writes sys's state as a sample file (io::write_sample_h5 of export_state(),
+// byte for byte) from the engine an array at a time: the header (cell,
+// contacts), then one or two per-grain arrays of n doubles.
+void write_sample_h5(const std::filesystem::path& path, const System& sys, const io::Attributes& attrs);
+
+// The rattler flags of sys in stable-id order (Snapshot::rattler).
+std::vector<std::uint8_t> rattlers_by_id(const System& sys);
+
+// The ParaView frame of sys (the files of a Snapshot's arrays, byte for
+// byte) taken from the engine one array, one contact, at a time: a
+// snapshot of 10^6 disks holds no copy of the state. rattler and id (stable-id
+// order) must outlive the frame, and so must sys, unchanged.
+io::VtkFrame vtk_frame(const System& sys, std::span<const std::uint8_t> rattler,
+                       std::span<const std::uint32_t> id);
 
 }  // namespace grains::app

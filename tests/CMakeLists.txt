@@ -73,7 +73,10 @@ grains_test(regression_tests
   regression/test_render.cpp
   regression/test_fuzz.cpp
   regression/test_checkpoint_compat.cpp
+  regression/test_snapshot.cpp
 )
+# The snapshot writers of `grains run`, tested as they are (test_snapshot.cpp).
+target_link_libraries(regression_tests PRIVATE grains_app)
 
 # `grains ensemble` under mpirun (two ranks on this machine), where OpenMPI's
 # launcher is installed (scripts/deps.sh installs it): label mpi, in the

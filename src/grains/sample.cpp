@@ -11,6 +11,22 @@
 
 namespace grains {
 
+const std::vector<double>& sample_field(const SampleState& s, GrainField f) {
+  switch (f) {
+    case GrainField::x: return s.x;
+    case GrainField::y: return s.y;
+    case GrainField::radius: return s.radius;
+    case GrainField::vx: return s.vx;
+    case GrainField::vy: return s.vy;
+    case GrainField::omega: return s.omega;
+    case GrainField::theta: return s.theta;
+    case GrainField::wall_ft: return s.wall_ft;
+    case GrainField::fx:
+    case GrainField::fy: break;
+  }
+  throw ParameterError("sample: the net force is not an array of a sample");
+}
+
 void SampleState::resize(std::size_t n) {
   x.resize(n);
   y.resize(n);

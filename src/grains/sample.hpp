@@ -4,7 +4,10 @@
 // T], [0, L_2]] (T the tilt; for the rectangle, [0, L) x [0, L)); velocities
 // are the fluctuating part u.
 #pragma once
+#include <cstddef>
 #include <cstdint>
+#include <functional>
+#include <span>
 #include <vector>
 
 #include "grains/core/random.hpp"
@@ -41,6 +44,19 @@ struct SampleState {
   // outside the cell or a cell too small for its grains.
   void validate() const;
 };
+
+// A per-grain array of a state, by name: those of a SampleState, and the net
+// force on each grain, which a sample does not keep (snapshots show it). The
+// file writers take a large state one array at a time (System::export_field).
+// wall_ft has 4 values per grain (SampleState::wall_ft), every other one 1.
+enum class GrainField { x, y, radius, vx, vy, omega, theta, wall_ft, fx, fy };
+// Values per grain of a field: 4 for wall_ft, 1 otherwise.
+constexpr std::size_t values_per_grain(GrainField f) { return f == GrainField::wall_ft ? 4 : 1; }
+// s's array of field f (fx and fy are not a sample's: ParameterError).
+const std::vector<double>& sample_field(const SampleState& s, GrainField f);
+// fill(f, out): field f of a state's grains, one array at a time, into out
+// (values_per_grain(f) entries per grain), for the writers of large states.
+using GrainFill = std::function<void(GrainField, std::span<double>)>;
 
 // The boundary of a generated sample: a deformable periodic cell (docs/model.md
 // §5a) or four rigid walls (§5b).

@@ -20,6 +20,7 @@
 #include <cmath>
 #include <cstring>
 #include <numbers>
+#include <utility>
 
 #include "grains/contact.hpp"
 #include "grains/core/gather.hpp"
@@ -272,10 +273,45 @@ std::vector<std::uint32_t> System::index_of_id() const {
   return idx;
 }
 
-SampleState System::export_state() const {
-  SampleState s;
+// L s may round up to L for s just below 1: that is the image at 0 (r = h s:
+// the tilt's row offset, +-0 for the rectangle).
+Vec2 System::exported_position(std::size_t k) const {
+  const double lx = cell_.length[0], ly = cell_.length[1];
+  const double fx = g_.sx()[k] - std::floor(g_.sx()[k]);
+  const double fy = g_.sy()[k] - std::floor(g_.sy()[k]);
+  const double x = lx * fx, y = ly * fy;
+  const double yy = y < ly ? y : 0.0;
+  return {(x < lx ? x : 0.0) + cell_.tilt * (yy / ly), yy};
+}
+
+void System::export_field(GrainField f, std::span<double> out) const {
   const std::size_t n = g_.size();
-  s.resize(n);
+  if (out.size() != values_per_grain(f) * n)
+    throw ParameterError("export_field: " + std::to_string(out.size()) + " values given for " +
+                         std::to_string(n) + " grains");
+  const auto scatter = [&](auto&& value) {
+    for (std::size_t k = 0; k < n; ++k) out[g_.id[k]] = value(k);
+  };
+  switch (f) {
+    case GrainField::x: return scatter([&](std::size_t k) { return exported_position(k).x; });
+    case GrainField::y: return scatter([&](std::size_t k) { return exported_position(k).y; });
+    case GrainField::radius: return scatter([&](std::size_t k) { return g_.radius()[k]; });
+    case GrainField::vx: return scatter([&](std::size_t k) { return g_.ux()[k]; });
+    case GrainField::vy: return scatter([&](std::size_t k) { return g_.uy()[k]; });
+    case GrainField::omega: return scatter([&](std::size_t k) { return g_.omega()[k]; });
+    case GrainField::theta: return scatter([&](std::size_t k) { return g_.theta[k]; });
+    case GrainField::fx: return scatter([&](std::size_t k) { return g_.fx[k]; });
+    case GrainField::fy: return scatter([&](std::size_t k) { return g_.fy[k]; });
+    case GrainField::wall_ft:
+      for (std::size_t k = 0; k < n; ++k) {
+        for (int w = 0; w < 4; ++w) out[4 * g_.id[k] + w] = cell_.walls ? g_.wall_ft[w][k] : 0.0;
+      }
+      return;
+  }
+}
+
+SampleState System::export_header() const {
+  SampleState s;
   s.lx = cell_.length[0];
   s.ly = cell_.length[1];
   s.vlx = cell_.velocity[0];
@@ -289,42 +325,63 @@ SampleState System::export_state() const {
   }
   s.tilt = cell_.tilt;
   s.vtilt = cell_.tilt_velocity;
-  for (std::size_t k = 0; k < n; ++k) {
-    const std::uint32_t o = g_.id[k];
-    const double fx = g_.sx()[k] - std::floor(g_.sx()[k]);
-    const double fy = g_.sy()[k] - std::floor(g_.sy()[k]);
-    // L s may round up to L for s just below 1: that is the image at 0.
-    const double x = s.lx * fx, y = s.ly * fy;
-    const double yy = y < s.ly ? y : 0.0;
-    // (r = h s: the tilt's row offset, +-0 for the rectangle)
-    s.x[o] = (x < s.lx ? x : 0.0) + s.tilt * (yy / s.ly);
-    s.y[o] = yy;
-    s.radius[o] = g_.radius()[k];
-    s.vx[o] = g_.ux()[k];
-    s.vy[o] = g_.uy()[k];
-    s.omega[o] = g_.omega()[k];
-    s.theta[o] = g_.theta[k];
+  // The contacts by stable ids (a < b), independent of the internal order,
+  // sorted by (a, b): counted by a, placed, each a's few sorted by b (the
+  // order of a sort of the pairs, without a table of them to sort).
+  const std::size_t n = g_.size();
+  std::vector<std::uint32_t> start(n + 1, 0);
+  const auto each_contact = [&](auto&& f) {
+    for (std::uint32_t i = 0; i < n; ++i) {
+      for (std::size_t p = pairs_.start[i]; p < pairs_.start[i + 1]; ++p) {
+        if (!touching(i, p)) continue;
+        const std::uint32_t a = g_.id[i], b = g_.id[pairs_.j[p]];
+        // F_T is invariant under the swap (t flips with n)
+        f(std::min(a, b), std::max(a, b), pairs_.ft[p]);
+      }
+    }
+  };
+  each_contact([&](std::uint32_t a, std::uint32_t, double) { ++start[a + 1]; });
+  for (std::size_t a = 0; a < n; ++a) start[a + 1] += start[a];
+  const std::size_t m = start[n];
+  s.contact_i.resize(m);
+  s.contact_j.resize(m);
+  s.contact_ft.resize(m);
+  each_contact([&](std::uint32_t a, std::uint32_t b, double ft) {
+    const std::uint32_t c = start[a]++;  // start[a] ends at a's end, a + 1's start
+    s.contact_i[c] = a;
+    s.contact_j[c] = b;
+    s.contact_ft[c] = ft;
+  });
+  for (std::size_t a = 0, begin = 0; a < n; begin = start[a++]) {
+    for (std::size_t c = begin + 1; c < start[a]; ++c) {  // insertion sort by b
+      const std::uint32_t b = s.contact_j[c];
+      const double ft = s.contact_ft[c];
+      std::size_t d = c;
+      for (; d > begin && s.contact_j[d - 1] > b; --d) {
+        s.contact_j[d] = s.contact_j[d - 1];
+        s.contact_ft[d] = s.contact_ft[d - 1];
+      }
+      s.contact_j[d] = b;
+      s.contact_ft[d] = ft;
+    }
+  }
+  return s;
+}
+
+SampleState System::export_state() const {
+  SampleState s = export_header();
+  const std::size_t n = g_.size();
+  const std::pair<GrainField, std::vector<double>*> fields[] = {
+      {GrainField::x, &s.x},   {GrainField::y, &s.y},         {GrainField::radius, &s.radius},
+      {GrainField::vx, &s.vx}, {GrainField::vy, &s.vy},       {GrainField::omega, &s.omega},
+      {GrainField::theta, &s.theta}};
+  for (const auto& [f, v] : fields) {
+    v->resize(n);
+    export_field(f, *v);
   }
   if (cell_.walls) {
-    s.wall_ft.assign(4 * n, 0.0);
-    for (std::size_t k = 0; k < n; ++k) {
-      for (int w = 0; w < 4; ++w) s.wall_ft[4 * g_.id[k] + w] = g_.wall_ft[w][k];
-    }
-  }
-  std::vector<Carry> contacts;  // by stable ids, independent of the internal order
-  for (std::uint32_t i = 0; i < n; ++i) {
-    for (std::size_t p = pairs_.start[i]; p < pairs_.start[i + 1]; ++p) {
-      if (!touching(i, p)) continue;
-      std::uint32_t a = g_.id[i], b = g_.id[pairs_.j[p]];
-      if (a > b) std::swap(a, b);  // F_T is invariant under the swap (t flips with n)
-      contacts.push_back({a, b, pairs_.ft[p]});
-    }
-  }
-  std::sort(contacts.begin(), contacts.end(), by_pair);
-  for (const Carry& c : contacts) {
-    s.contact_i.push_back(c.i);
-    s.contact_j.push_back(c.j);
-    s.contact_ft.push_back(c.ft);
+    s.wall_ft.resize(4 * n);
+    export_field(GrainField::wall_ft, s.wall_ft);
   }
   return s;
 }

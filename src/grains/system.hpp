@@ -16,6 +16,7 @@
 #pragma once
 #include <atomic>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -149,6 +150,16 @@ class System {
   std::vector<std::uint32_t> index_of_id() const;
   // Plain-data copy in stable-id order, with contact histories.
   SampleState export_state() const;
+  // The same piece by piece, for writers of a large state that hold one
+  // array at a time (a snapshot of 10^6 disks: docs/performance.md):
+  // export_header() is export_state() without its per-grain arrays (x ...
+  // wall_ft empty): the cell, walls, time, steps and the contacts;
+  // export_field(f, out) writes field f in stable-id order into out, of
+  // values_per_grain(f) n entries (fx, fy: the net force, F of the last
+  // step); exported_position(k) is export_state()'s (x, y) of grain index k.
+  SampleState export_header() const;
+  void export_field(GrainField f, std::span<double> out) const;
+  Vec2 exported_position(std::size_t k) const;
 
   // Real branch vector r_ij = r_j - r_i of listed pair p (row i): h (s_j +
   // shift - s_i) (with a zero tilt, its term adds +-0: the rectangle's bits).

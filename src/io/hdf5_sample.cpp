@@ -139,14 +139,33 @@ void write_doubles(const Context& ctx, hid_t file, const char* name, const std::
   write_dataset(ctx, file, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, dims, v.data());
 }
 
-// N x 2 row-major array from two columns.
-std::vector<double> interleave(const std::vector<double>& a, const std::vector<double>& b) {
-  std::vector<double> out(2 * a.size());
-  for (std::size_t k = 0; k < a.size(); ++k) {
-    out[2 * k] = a[k];
-    out[2 * k + 1] = b[k];
+// An n x 2 dataset of doubles from its two columns, interleaved a block of
+// rows at a time (a snapshot of 10^6 disks holds no n x 2 copy).
+void write_column_pair(const Context& ctx, hid_t file, const char* name, std::span<const double> a,
+                       std::span<const double> b) {
+  const std::string what = fmt::format("cannot write dataset '{}'", name);
+  const hsize_t n = a.size();
+  const hsize_t dims[] = {n, 2};
+  Hid space = ctx.own(H5Screate_simple(2, dims, nullptr), H5Sclose, what);
+  Hid dcpl = ctx.own(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, what);
+  ctx.check(H5Pset_obj_track_times(dcpl.get(), false), what);
+  Hid dset = ctx.own(
+      H5Dcreate2(file, name, H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
+      H5Dclose, what);
+  constexpr hsize_t kRows = 1 << 15;
+  std::vector<double> rows(2 * std::min(n, kRows));
+  for (hsize_t k0 = 0; k0 < n; k0 += kRows) {
+    const hsize_t count = std::min(kRows, n - k0);
+    for (hsize_t k = 0; k < count; ++k) {
+      rows[2 * k] = a[k0 + k];
+      rows[2 * k + 1] = b[k0 + k];
+    }
+    const hsize_t start[] = {k0, 0}, block[] = {count, 2};
+    ctx.check(H5Sselect_hyperslab(space.get(), H5S_SELECT_SET, start, nullptr, block, nullptr), what);
+    Hid memory = ctx.own(H5Screate_simple(2, block, nullptr), H5Sclose, what);
+    ctx.check(H5Dwrite(dset.get(), H5T_NATIVE_DOUBLE, memory.get(), space.get(), H5P_DEFAULT, rows.data()),
+              what);
   }
-  return out;
 }
 
 Hid scalar_space(const Context& ctx, const std::string& what) {
@@ -182,6 +201,17 @@ void write_attribute(const Context& ctx, hid_t loc, const std::string& name,
   }
 }
 
+// The contacts and the step count of s, whatever its per-grain arrays.
+void check_sample_header(const Context& ctx, const SampleState& s) {
+  const std::size_t m = s.contact_i.size();
+  if (s.contact_j.size() != m || s.contact_ft.size() != m)
+    ctx.fail(
+        fmt::format("inconsistent sample: contact_i, contact_j, contact_ft have {}, {}, {} entries",
+                    m, s.contact_j.size(), s.contact_ft.size()));
+  if (s.steps > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
+    ctx.fail(fmt::format("steps = {} does not fit the int64 attribute", s.steps));
+}
+
 void check_sample_sizes(const Context& ctx, const SampleState& s) {
   const std::size_t n = s.size();
   auto require = [&](std::size_t got, const char* name) {
@@ -194,13 +224,7 @@ void check_sample_sizes(const Context& ctx, const SampleState& s) {
   require(s.vy.size(), "vy");
   require(s.omega.size(), "omega");
   require(s.theta.size(), "theta");
-  const std::size_t m = s.contact_i.size();
-  if (s.contact_j.size() != m || s.contact_ft.size() != m)
-    ctx.fail(
-        fmt::format("inconsistent sample: contact_i, contact_j, contact_ft have {}, {}, {} entries",
-                    m, s.contact_j.size(), s.contact_ft.size()));
-  if (s.steps > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
-    ctx.fail(fmt::format("steps = {} does not fit the int64 attribute", s.steps));
+  check_sample_header(ctx, s);
 }
 
 // Creates temporary_path(path), lets fill(file) write into it, closes it and
@@ -233,14 +257,27 @@ void write_atomically(const Context& ctx, const fs::path& path, Fill&& fill) {
   commit_file(tmp, path);
 }
 
-void write_contents(const Context& ctx, hid_t f, const SampleState& s, const Attributes& attrs) {
-  const hsize_t n = s.size(), m = s.contact_i.size();
-  const hsize_t dims_n2[] = {n, 2}, dims_n[] = {n}, dims_2[] = {2}, dims_m[] = {m};
-  write_doubles(ctx, f, "position", interleave(s.x, s.y), dims_n2);
-  write_doubles(ctx, f, "radius", s.radius, dims_n);
-  write_doubles(ctx, f, "velocity", interleave(s.vx, s.vy), dims_n2);
-  write_doubles(ctx, f, "omega", s.omega, dims_n);
-  write_doubles(ctx, f, "theta", s.theta, dims_n);
+// The file's contents: the per-grain arrays from fill, one or two of n
+// doubles at a time; wall_ft (n x 4) where with_wall_ft.
+void write_contents(const Context& ctx, hid_t f, const SampleState& s, std::size_t grains,
+                    const GrainFill& fill, bool with_wall_ft, const Attributes& attrs) {
+  const hsize_t n = grains, m = s.contact_i.size();
+  const hsize_t dims_n[] = {n}, dims_2[] = {2}, dims_m[] = {m};
+  std::vector<double> a(n), b(n);
+  const auto pair = [&](const char* name, GrainField fa, GrainField fb) {
+    fill(fa, a);
+    fill(fb, b);
+    write_column_pair(ctx, f, name, a, b);
+  };
+  const auto single = [&](const char* name, GrainField field) {
+    fill(field, a);
+    write_doubles(ctx, f, name, a, dims_n);
+  };
+  pair("position", GrainField::x, GrainField::y);
+  single("radius", GrainField::radius);
+  pair("velocity", GrainField::vx, GrainField::vy);
+  single("omega", GrainField::omega);
+  single("theta", GrainField::theta);
   write_doubles(ctx, f, "cell_lengths", {s.lx, s.ly}, dims_2);
   write_doubles(ctx, f, "cell_velocity", {s.vlx, s.vly}, dims_2);
   // A sheared cell only (a rectangle's file is as before).
@@ -256,9 +293,13 @@ void write_contents(const Context& ctx, hid_t f, const SampleState& s, const Att
     write_doubles(ctx, f, "wall_velocity",
                   {s.wall_velocity[0], s.wall_velocity[1], s.wall_velocity[2], s.wall_velocity[3]},
                   dims_4);
-    if (!s.wall_ft.empty()) {
+    if (with_wall_ft) {
+      std::vector<double>().swap(a);
+      std::vector<double>().swap(b);
+      std::vector<double> w(4 * n);
+      fill(GrainField::wall_ft, w);
       const hsize_t dims_n4[] = {n, 4};
-      write_doubles(ctx, f, "wall_ft", s.wall_ft, dims_n4);
+      write_doubles(ctx, f, "wall_ft", w, dims_n4);
     }
   }
 
@@ -655,13 +696,32 @@ ArraysFile read_arrays_h5(const fs::path& path) {
   return guard_memory(path, [&] { return read_arrays_unguarded(path); });
 }
 
-void write_sample_h5(const fs::path& path, const SampleState& s, const Attributes& attrs) {
-  const Context ctx(path);
-  check_sample_sizes(ctx, s);
+namespace {
+void check_attributes(const Context& ctx, const Attributes& attrs) {
   for (const auto& entry : attrs)
     if (is_reserved(entry.first))
       ctx.fail(fmt::format("attribute name '{}' is reserved", entry.first));
-  write_atomically(ctx, path, [&](hid_t f) { write_contents(ctx, f, s, attrs); });
+}
+}  // namespace
+
+void write_sample_h5(const fs::path& path, const SampleState& s, const Attributes& attrs) {
+  const Context ctx(path);
+  check_sample_sizes(ctx, s);
+  check_attributes(ctx, attrs);
+  const GrainFill copy = [&](GrainField f, std::span<double> out) {
+    const std::vector<double>& v = sample_field(s, f);
+    std::copy(v.begin(), v.end(), out.begin());
+  };
+  const bool wall_ft = s.walls && !s.wall_ft.empty();
+  write_atomically(ctx, path, [&](hid_t f) { write_contents(ctx, f, s, s.size(), copy, wall_ft, attrs); });
+}
+
+void write_sample_h5(const fs::path& path, const SampleState& s, std::size_t n, const GrainFill& fill,
+                     const Attributes& attrs) {
+  const Context ctx(path);
+  check_sample_header(ctx, s);
+  check_attributes(ctx, attrs);
+  write_atomically(ctx, path, [&](hid_t f) { write_contents(ctx, f, s, n, fill, s.walls, attrs); });
 }
 
 static SampleFile read_sample_unguarded(const fs::path& path) {

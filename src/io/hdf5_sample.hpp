@@ -41,6 +41,17 @@ inline constexpr std::int64_t kSampleFormatVersion = 1;
 void write_sample_h5(const std::filesystem::path& path, const SampleState& s,
                      const Attributes& attrs);
 
+// The same file from a sample handed over one per-grain array at a time: s
+// holds the rest (the cell, walls, time, steps and contacts; its per-grain
+// arrays are not read) and fill(f, out) writes field f of the n grains into
+// out (values_per_grain(f) n entries, as System::export_field does), for
+// x, y, radius, vx, vy, omega, theta and, with walls, wall_ft. The writer
+// holds two arrays of n doubles (a snapshot of 10^6 disks is written from
+// the engine so: docs/performance.md, "A study of 10^6 disks"). Throws
+// IoError as the other form does (the contacts' sizes, a reserved name).
+void write_sample_h5(const std::filesystem::path& path, const SampleState& s, std::size_t n,
+                     const GrainFill& fill, const Attributes& attrs);
+
 // Reads a sample file. Missing optional datasets (velocity, omega, theta,
 // cell_velocity, the contact table, wall_ft) read as zeros or empty; values are returned
 // bit-exact, positions not wrapped. Throws IoError naming the path (and the

@@ -41,13 +41,12 @@ SampleState study_sample(const Study& s);
 
 // Memory a run of n grains needs, estimated before anything is allocated:
 // kRunBytesPerGrain covers the engine's arrays, the Verlet list of a dense
-// packing (about four pairs per grain within the skin), a measurement's
-// transient arrays and a snapshot's arrays in id order (measured: 340 bytes
-// per grain in a gas, the engine about 280 in a dense packing; a run of
-// 10^6 disks peaks at 363 measuring and writing checkpoints, at 493 writing
-// a snapshot, 1085 before checkpoints, measurements and snapshots stopped
-// copying the state; docs/performance.md, "A study of 10^6 disks"), with
-// a margin of 40%.
+// packing (about four pairs per grain within the skin) and a measurement's
+// transient arrays (measured: 340 bytes per grain in a gas, the engine
+// about 280 in a dense packing; a run of 10^6 disks peaks at 351, its
+// snapshots and checkpoints written from the engine; 1111 before they
+// stopped copying the state; docs/performance.md, "A study of 10^6
+// disks"), with a margin for denser pair lists and walls.
 inline constexpr std::uint64_t kRunBytesPerGrain = 700;
 inline constexpr std::uint64_t kRunBaseBytes = 64ull << 20;
 std::uint64_t estimated_run_bytes(std::size_t n);

@@ -7,6 +7,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cstddef>
 #include <iterator>
 #include <span>
@@ -129,23 +130,32 @@ void end_file(Out& out) {
       "</VTKFile>\n";
 }
 
-// One ASCII DataArray inside a Piece's PointData, CellData, Points or cell
-// element; line(k) appends the values of line k (a tuple, or a cell's point ids).
-// An empty name is left out (the Points array has none).
-template <class Line>
-void data_array(Out& out, std::string_view type, std::string_view name, int components,
-                std::size_t lines, Line&& line) {
+// The opening tag of an ASCII DataArray; an empty name is left out (the
+// Points array has none).
+void array_tag(Out& out, std::string_view type, std::string_view name, int components) {
   auto it = out.it();
   fmt::format_to(it, "        <DataArray type=\"{}\"", type);
   if (!name.empty()) fmt::format_to(it, " Name=\"{}\"", name);
   if (components > 1) fmt::format_to(it, " NumberOfComponents=\"{}\"", components);
   out += " format=\"ascii\">\n";
-  for (std::size_t k = 0; k < lines; ++k) {
-    out += "          ";
-    line(k);
-    out += '\n';
-    out.line_done();
-  }
+}
+
+// One line of values: line() appends them.
+template <class Line>
+void array_line(Out& out, Line&& line) {
+  out += "          ";
+  line();
+  out += '\n';
+  out.line_done();
+}
+
+// One ASCII DataArray inside a Piece's PointData, CellData, Points or cell
+// element; line(k) appends the values of line k (a tuple, or a cell's point ids).
+template <class Line>
+void data_array(Out& out, std::string_view type, std::string_view name, int components,
+                std::size_t lines, Line&& line) {
+  array_tag(out, type, name, components);
+  for (std::size_t k = 0; k < lines; ++k) array_line(out, [&] { line(k); });
   out += "        </DataArray>\n";
 }
 
@@ -189,20 +199,30 @@ void consecutive_cells(Out& out, std::string_view tag, std::size_t cells,
   fmt::format_to(it, "      </{}>\n", tag);
 }
 
-void grains_file(Out& out, const VtkGrains& g) {
-  const std::size_t n = g.x.size();
-  begin_file(out, g.lx, g.ly, g.tilt);
+void grains_file(Out& out, const VtkFrame& f) {
+  const std::size_t n = f.grains;
+  std::vector<double> a(n), b(n);  // the array, or the pair, being written
+  const auto single = [&](std::string_view name, GrainField field) {
+    f.fill(field, a);
+    float_array(out, name, a);
+  };
+  const auto pair = [&](std::string_view name, GrainField fa, GrainField fb) {
+    f.fill(fa, a);
+    f.fill(fb, b);
+    planar_array(out, name, a, b);
+  };
+  begin_file(out, f.lx, f.ly, f.tilt);
   begin_piece(out, n, n, 0);
   // Default scalars: what ParaView's Glyph filter offers first as Scale Array.
   out += "      <PointData Scalars=\"radius\">\n";
-  float_array(out, "radius", g.radius);
-  planar_array(out, "velocity", g.vx, g.vy);
-  float_array(out, "omega", g.omega);
-  planar_array(out, "force", g.fx, g.fy);
-  uint_array(out, "UInt8", "rattler", n, [&](std::size_t k) { return g.rattler[k]; });
-  uint_array(out, "UInt32", "id", n, [&](std::size_t k) { return g.id[k]; });
+  single("radius", GrainField::radius);
+  pair("velocity", GrainField::vx, GrainField::vy);
+  single("omega", GrainField::omega);
+  pair("force", GrainField::fx, GrainField::fy);
+  uint_array(out, "UInt8", "rattler", n, [&](std::size_t k) { return f.rattler[k]; });
+  uint_array(out, "UInt32", "id", n, [&](std::size_t k) { return f.id[k]; });
   out += "      </PointData>\n      <Points>\n";
-  planar_array(out, "", g.x, g.y);
+  pair("", GrainField::x, GrainField::y);
   out += "      </Points>\n";
   // ParaView draws no point that lacks a cell: one vertex cell per grain shows
   // the packing as dots before any filter (Glyph uses the points either way).
@@ -210,27 +230,42 @@ void grains_file(Out& out, const VtkGrains& g) {
   end_file(out);
 }
 
-void contacts_file(Out& out, const VtkGrains& g, const VtkContacts& c) {
-  const std::size_t m = c.i.size();
-  begin_file(out, g.lx, g.ly, g.tilt);
+// The contacts, one pass of each_contact per array: every pass must visit
+// `contacts` of them.
+void contacts_file(Out& out, const fs::path& stem, const VtkFrame& f) {
+  const std::size_t m = f.contacts;
+  const auto array = [&](std::string_view type, std::string_view name, int components,
+                         std::size_t lines_per_contact, auto&& line) {
+    array_tag(out, type, name, components);
+    std::size_t seen = 0;
+    f.each_contact([&](const VtkContact& c) {
+      for (std::size_t l = 0; l < lines_per_contact; ++l) array_line(out, [&] { line(c, l); });
+      ++seen;
+    });
+    if (seen != m)
+      fail(stem, fmt::format("each_contact visited {} contacts, {} were announced", seen, m));
+    out += "        </DataArray>\n";
+  };
+  const auto number = [&](auto v) { fmt::format_to(out.it(), "{}", v); };
+  begin_file(out, f.lx, f.ly, f.tilt);
   begin_piece(out, 2 * m, 0, m);
   out += "      <CellData Scalars=\"fn\">\n";
-  float_array(out, "fn", c.fn);
-  float_array(out, "ft", c.ft);
-  uint_array(out, "UInt8", "sliding", m, [&](std::size_t k) { return c.sliding[k]; });
+  array("Float64", "fn", 1, 1, [&](const VtkContact& c, std::size_t) { number(c.fn); });
+  array("Float64", "ft", 1, 1, [&](const VtkContact& c, std::size_t) { number(c.ft); });
+  // std::uint8_t through unsigned, so that it prints as a number.
+  array("UInt8", "sliding", 1, 1,
+        [&](const VtkContact& c, std::size_t) { number(static_cast<unsigned>(c.sliding)); });
   // Ids, not indices: they are what the grains file's id array shows.
-  uint_array(out, "UInt32", "i", m, [&](std::size_t k) { return g.id[c.i[k]]; });
-  uint_array(out, "UInt32", "j", m, [&](std::size_t k) { return g.id[c.j[k]]; });
+  array("UInt32", "i", 1, 1, [&](const VtkContact& c, std::size_t) { number(c.i); });
+  array("UInt32", "j", 1, 1, [&](const VtkContact& c, std::size_t) { number(c.j); });
   out += "      </CellData>\n      <Points>\n";
   // Point 2k is grain i, point 2k+1 is i + r_ij: j itself, or j's periodic
   // image outside the cell when the contact crosses the boundary.
-  data_array(out, "Float64", "", 3, 2 * m, [&](std::size_t p) {
-    const std::size_t k = p / 2;
-    const double x = g.x[c.i[k]], y = g.y[c.i[k]];
-    if (p % 2 == 0)
-      fmt::format_to(out.it(), "{} {} 0", x, y);
+  array("Float64", "", 3, 2, [&](const VtkContact& c, std::size_t l) {
+    if (l == 0)
+      fmt::format_to(out.it(), "{} {} 0", c.xi, c.yi);
     else
-      fmt::format_to(out.it(), "{} {} 0", x + c.rx[k], y + c.ry[k]);
+      fmt::format_to(out.it(), "{} {} 0", c.xi + c.rx, c.yi + c.ry);
   });
   out += "      </Points>\n";
   consecutive_cells(out, "Lines", m, 2);
@@ -265,11 +300,9 @@ fs::path write_walls_vtp(const fs::path& stem, double lx, double ly, const doubl
   return path;
 }
 
-std::pair<fs::path, fs::path> write_vtp(const fs::path& stem, const VtkGrains& g,
-                                        const VtkContacts& c) {
-  // Everything is checked first, so that a bad frame leaves no file behind.
-  check_grains(stem, g);
-  check_contacts(stem, c, g.x.size());
+std::pair<fs::path, fs::path> write_vtp(const fs::path& stem, const VtkFrame& frame) {
+  require_size(stem, "VtkFrame", "rattler", frame.rattler.size(), "grains", frame.grains);
+  require_size(stem, "VtkFrame", "id", frame.id.size(), "grains", frame.grains);
   std::pair<fs::path, fs::path> paths{with_suffix(stem, "_grains.vtp"),
                                       with_suffix(stem, "_contacts.vtp")};
   const auto write = [](const fs::path& path, auto&& fill) {
@@ -280,9 +313,47 @@ std::pair<fs::path, fs::path> write_vtp(const fs::path& stem, const VtkGrains& g
     fill(out);
     out.finish();
   };
-  write(paths.first, [&](Out& out) { grains_file(out, g); });
-  write(paths.second, [&](Out& out) { contacts_file(out, g, c); });
+  write(paths.first, [&](Out& out) { grains_file(out, frame); });
+  write(paths.second, [&](Out& out) { contacts_file(out, stem, frame); });
   return paths;
+}
+
+std::pair<fs::path, fs::path> write_vtp(const fs::path& stem, const VtkGrains& g,
+                                        const VtkContacts& c) {
+  // Everything is checked first, so that a bad frame leaves no file behind.
+  check_grains(stem, g);
+  check_contacts(stem, c, g.x.size());
+  VtkFrame f;
+  f.lx = g.lx;
+  f.ly = g.ly;
+  f.tilt = g.tilt;
+  f.grains = g.x.size();
+  f.fill = [&](GrainField field, std::span<double> out) {
+    const std::vector<double>* v = nullptr;
+    switch (field) {
+      case GrainField::x: v = &g.x; break;
+      case GrainField::y: v = &g.y; break;
+      case GrainField::radius: v = &g.radius; break;
+      case GrainField::vx: v = &g.vx; break;
+      case GrainField::vy: v = &g.vy; break;
+      case GrainField::omega: v = &g.omega; break;
+      case GrainField::fx: v = &g.fx; break;
+      case GrainField::fy: v = &g.fy; break;
+      case GrainField::theta:
+      case GrainField::wall_ft: fail(stem, "a grains file has no theta or wall_ft");
+    }
+    std::copy(v->begin(), v->end(), out.begin());
+  };
+  f.rattler = g.rattler;
+  f.id = g.id;
+  f.contacts = c.i.size();
+  f.each_contact = [&](const std::function<void(const VtkContact&)>& visit) {
+    for (std::size_t k = 0; k < c.i.size(); ++k) {
+      visit({g.id[c.i[k]], g.id[c.j[k]], g.x[c.i[k]], g.y[c.i[k]], c.rx[k], c.ry[k], c.fn[k], c.ft[k],
+             c.sliding[k]});
+    }
+  };
+  return write_vtp(stem, f);
 }
 
 }  // namespace grains::io

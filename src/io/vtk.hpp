@@ -25,11 +25,15 @@
 //   contacts: colour the lines by fn (the default cell scalars; wider lines
 //             via Line Width in the display properties).
 #pragma once
+#include <cstddef>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
+#include <span>
 #include <utility>
 #include <vector>
 
+#include "grains/sample.hpp"
 #include "io/output.hpp"
 
 namespace grains::io {
@@ -66,6 +70,41 @@ struct VtkContacts {
 // write_file_atomic() if a file cannot be written.
 std::pair<std::filesystem::path, std::filesystem::path>
 write_vtp(const std::filesystem::path& stem, const VtkGrains& g, const VtkContacts& c);
+
+// A contact as the contacts file shows it: the grains' ids, the position of
+// i (as the grains file has it), the branch vector r_ij, the forces and the
+// sliding flag.
+struct VtkContact {
+  std::uint32_t i = 0, j = 0;
+  double xi = 0.0, yi = 0.0, rx = 0.0, ry = 0.0, fn = 0.0, ft = 0.0;
+  std::uint8_t sliding = 0;
+};
+
+// The same frame handed over one array, or one contact, at a time, for a
+// frame too large to hold beside the engine it comes from (a snapshot of
+// 10^6 disks: docs/performance.md, "A study of 10^6 disks"):
+//   fill(f, out)          the grains' field f (x, y, radius, vx, vy, omega,
+//                         fx, fy) into out, `grains` values in the file's order;
+//   each_contact(visit)   visit(c) for each of the `contacts` contacts, in the
+//                         file's order, the same at every call (the contacts
+//                         file goes through them once per array).
+// The writer holds two arrays of `grains` doubles, nothing per contact.
+struct VtkFrame {
+  double lx = 1.0, ly = 1.0, tilt = 0.0;
+  std::size_t grains = 0;
+  GrainFill fill;
+  std::span<const std::uint8_t> rattler;  // per grain: 1 for rattlers
+  std::span<const std::uint32_t> id;      // per grain: stable id
+  std::size_t contacts = 0;
+  std::function<void(const std::function<void(const VtkContact&)>&)> each_contact;
+};
+
+// The two files of write_vtp from a frame. Throws IoError if rattler or id
+// has not `grains` entries (before writing anything), or if each_contact
+// visits another number of contacts than `contacts` (the contacts file is
+// then not written; the grains file is).
+std::pair<std::filesystem::path, std::filesystem::path> write_vtp(const std::filesystem::path& stem,
+                                                                  const VtkFrame& frame);
 
 // The four walls of a box as line segments, `<stem>_walls.vtp`: cell data
 // `force` (normal force of the grains on each wall) and `wall` (0 left,

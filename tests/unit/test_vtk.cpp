@@ -9,6 +9,8 @@
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
+#include <span>
 #include <sstream>
 #include <string>
 #include <string_view>
@@ -317,6 +319,61 @@ TEST_F(VtkTest, SizeMismatchThrowsAndWritesNothing) {
   EXPECT_TRUE(throws_io_error([&] { write_vtp(stem, three_grains(), c); },
                               {"contact 1", "3 grains"}));
   EXPECT_TRUE(entries(dir_).empty());
+}
+
+// A frame handed over an array at a time: the files of the same arrays whole,
+// byte for byte; a frame whose contacts are not as many as announced leaves
+// the grains file but no contacts file (the writer checks every pass).
+TEST_F(VtkTest, FrameGivesTheFilesOfItsArraysAndChecksItsContacts) {
+  const VtkGrains g = three_grains();
+  const VtkContacts c = two_contacts();
+  const auto whole = write_vtp(dir_ / "whole", g, c);
+  VtkFrame f;
+  f.lx = g.lx;
+  f.ly = g.ly;
+  f.grains = g.x.size();
+  std::size_t fills = 0;
+  f.fill = [&](GrainField field, std::span<double> out) {
+    ++fills;
+    ASSERT_EQ(out.size(), 3u);
+    const std::vector<double>& v = field == GrainField::x        ? g.x
+                                   : field == GrainField::y      ? g.y
+                                   : field == GrainField::radius ? g.radius
+                                   : field == GrainField::vx     ? g.vx
+                                   : field == GrainField::vy     ? g.vy
+                                   : field == GrainField::omega  ? g.omega
+                                   : field == GrainField::fx     ? g.fx
+                                                                 : g.fy;
+    std::copy(v.begin(), v.end(), out.begin());
+  };
+  f.rattler = g.rattler;
+  f.id = g.id;
+  f.contacts = c.i.size();
+  int extra = 0;  // contacts visited beyond the two
+  f.each_contact = [&](const std::function<void(const VtkContact&)>& visit) {
+    for (std::size_t k = 0; k < c.i.size(); ++k)
+      visit({g.id[c.i[k]], g.id[c.j[k]], g.x[c.i[k]], g.y[c.i[k]], c.rx[k], c.ry[k], c.fn[k], c.ft[k],
+             c.sliding[k]});
+    for (int e = 0; e < extra; ++e) visit({});
+  };
+  const auto framed = write_vtp(dir_ / "framed", f);
+  EXPECT_EQ(fills, 8u);  // x, y, radius, vx, vy, omega, fx, fy: each once
+  EXPECT_EQ(slurp(framed.first), slurp(whole.first));
+  EXPECT_EQ(slurp(framed.second), slurp(whole.second));
+
+  const fs::path stem = dir_ / "miscounted";
+  extra = 1;
+  EXPECT_TRUE(throws_io_error([&] { write_vtp(stem, f); },
+                              {stem.string(), "visited 3 contacts, 2 were announced"}));
+  EXPECT_TRUE(fs::exists(dir_ / "miscounted_grains.vtp"));
+  EXPECT_FALSE(fs::exists(dir_ / "miscounted_contacts.vtp"));
+  EXPECT_EQ(entries(dir_).size(), 5u);  // no temporary file left behind
+
+  std::vector<std::uint8_t> two_flags(2, 0);
+  f.rattler = two_flags;
+  EXPECT_TRUE(throws_io_error([&] { write_vtp(dir_ / "short", f); },
+                              {"rattler has 2 entries", "grains has 3"}));
+  EXPECT_EQ(entries(dir_).size(), 5u);
 }
 
 }  // namespace
