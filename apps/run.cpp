@@ -223,7 +223,7 @@ void Runner::write_snapshot(const std::string& name) {
   const std::vector<std::uint8_t> rattler = rattlers_by_id(sys);
   std::vector<std::uint32_t> id(sys.grains().size());
   std::iota(id.begin(), id.end(), std::uint32_t{0});
-  io::write_vtp(out_ / "snapshots" / name, vtk_frame(sys, rattler, id));
+  io::write_vtp(out_ / "snapshots" / name, vtk_frame(sys, rattler, id), study_.output.vtp);
   const Cell& c = sys.cell();
   if (c.walls) {
     double pos[4], force[4];

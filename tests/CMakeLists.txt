@@ -105,6 +105,12 @@ if(GRAINS_SYSTEM_PYTHON)
   add_test(NAME python.render
            COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_render.py)
   set_tests_properties(python.render PROPERTIES TIMEOUT 300)
+  # The snapshots' ParaView files read by VTK's own reader (skipped, exit 77,
+  # where python3-vtk9 is not installed: not a build dependency).
+  add_test(NAME python.vtp_vtk
+           COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_vtp_vtk.py)
+  set_tests_properties(python.vtp_vtk PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
+                       ENVIRONMENT "GRAINS_BIN=$<TARGET_FILE:grains>")
   add_test(NAME python.shear_scripts
            COMMAND ${GRAINS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_shear_scripts.py)
   set_tests_properties(python.shear_scripts PROPERTIES TIMEOUT 300)

@@ -145,6 +145,7 @@ const std::vector<Section>& study_sections() {
       {"integration", "time step and threads"},
       {"cell", "masses of the periodic cell's sides and of the walls; its remap when sheared"},
       {"preparation", "isotropic compression from a granular gas"},
+      {"output", "how the files of a run are written"},
   };
   return sections;
 }
@@ -236,6 +237,9 @@ const std::vector<Key<Study>>& study_key_table() {
       {"preparation", "record_every",
        IntRule<S>{GRAINS_INT_FIELD(S, preparation.record_every), PP::kEvery}, "",
        "steps between rows of series.csv"},
+
+      {"output", "vtp", EnumRule<S>{GRAINS_ENUM_FIELD(S, output.vtp)}, "",
+       "the snapshots' ParaView files: binary (raw arrays) or ascii (text, about 2.5 times larger)"},
   };
   return keys;
 }

@@ -14,6 +14,7 @@
 #include "grains/protocols/biaxial.hpp"
 #include "grains/protocols/preparation.hpp"
 #include "grains/sample.hpp"
+#include "io/vtk.hpp"
 
 namespace grains::io {
 
@@ -21,7 +22,7 @@ namespace grains::io {
 // ([integration] and [cell] are IntegrationParams, [preparation] is
 // PreparationParams, each [[stage]] is a StageSpec): their defaults and the
 // ranges beside them (grains/params.hpp, protocols/*.hpp) are the only ones.
-// The two sections without a library twin take their defaults and ranges
+// The sections without a library twin take their defaults and ranges
 // from the library too. Every key is bound to its field in config.cpp's key
 // table; io/study_params.hpp turns a study into what the library runs.
 
@@ -54,6 +55,12 @@ struct ContactConfig {
   bool operator==(const ContactConfig&) const = default;
 };
 
+// [output]: how the files of a run are written (docs/file-formats.md).
+struct OutputConfig {
+  VtpEncoding vtp = VtpEncoding::binary;  // the snapshots' ParaView files
+  bool operator==(const OutputConfig&) const = default;
+};
+
 // One study file. Three library fields are not keys and keep their defaults
 // here: each stage's pressure and the preparation's mu_test and zeta_test,
 // which io/study_params.hpp sets from preparation.pressure, contact.mu and
@@ -63,6 +70,7 @@ struct Study {
   ContactConfig contact;
   IntegrationParams integration;    // [integration] and [cell]
   PreparationParams preparation;    // [preparation]
+  OutputConfig output;              // [output]
   std::vector<StageSpec> stages;    // [[stage]] tables, run in order
   bool operator==(const Study&) const = default;
 };

@@ -1,5 +1,9 @@
-// VTK PolyData snapshots (.vtp, XML, ASCII) of a 2D periodic packing, for
-// ParaView. write_vtp writes two files per frame:
+// VTK PolyData snapshots (.vtp, XML) of a 2D periodic packing, for
+// ParaView, in either of two encodings (VtpEncoding): binary, the arrays'
+// raw little-endian bytes in the file's appended section (`<AppendedData
+// encoding="raw">`, header_type UInt64: each array is its byte count, then
+// its bytes); or ascii, one tuple or cell per line of text, about 2.5 times
+// larger and 5 times slower to write. write_vtp writes two files per frame:
 //   <stem>_grains.vtp    one point per disk at (x, y, 0), each with its own
 //                        vertex cell; point arrays radius (the default scalars),
 //                        velocity and force (3 components, z = 0), omega,
@@ -13,8 +17,8 @@
 // image of j, so its line leaves the cell [0,Lx)x[0,Ly) instead of spanning it;
 // the far end sits at j's image, which is not a grain of the file.
 //
-// Numbers are written shortest-round-trip ("{}" of fmt), so a frame gives the
-// same bytes every time and reads back bit-exact. Non-finite values come out as
+// In ascii, numbers are written shortest-round-trip ("{}" of fmt); either way
+// a frame gives the same bytes every time and reads back bit-exact. Non-finite values come out as
 // nan, inf and -inf; VTK 9.1's reader takes them but reads -inf as +inf.
 //
 // In ParaView: open both files of a frame (or both numbered series), Apply, then
@@ -25,18 +29,24 @@
 //   contacts: colour the lines by fn (the default cell scalars; wider lines
 //             via Line Width in the display properties).
 #pragma once
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <span>
+#include <string_view>
 #include <utility>
 #include <vector>
 
+#include "grains/core/range.hpp"
 #include "grains/sample.hpp"
 #include "io/output.hpp"
 
 namespace grains::io {
+
+// How a .vtp file holds its arrays (see above). The walls' file is ascii.
+enum class VtpEncoding { binary, ascii };
 
 // Snapshot of grains and contacts for ParaView. Positions are in the cell
 // [0,Lx)x[0,Ly), or in the rows of a sheared cell of tilt T (side vectors
@@ -69,7 +79,8 @@ struct VtkContacts {
 // index i or j that is not below the number of grains. Throws IoError from
 // write_file_atomic() if a file cannot be written.
 std::pair<std::filesystem::path, std::filesystem::path>
-write_vtp(const std::filesystem::path& stem, const VtkGrains& g, const VtkContacts& c);
+write_vtp(const std::filesystem::path& stem, const VtkGrains& g, const VtkContacts& c,
+          VtpEncoding encoding = VtpEncoding::ascii);
 
 // A contact as the contacts file shows it: the grains' ids, the position of
 // i (as the grains file has it), the branch vector r_ij, the forces and the
@@ -103,8 +114,8 @@ struct VtkFrame {
 // has not `grains` entries (before writing anything), or if each_contact
 // visits another number of contacts than `contacts` (the contacts file is
 // then not written; the grains file is).
-std::pair<std::filesystem::path, std::filesystem::path> write_vtp(const std::filesystem::path& stem,
-                                                                  const VtkFrame& frame);
+std::pair<std::filesystem::path, std::filesystem::path> write_vtp(
+    const std::filesystem::path& stem, const VtkFrame& frame, VtpEncoding encoding = VtpEncoding::ascii);
 
 // The four walls of a box as line segments, `<stem>_walls.vtp`: cell data
 // `force` (normal force of the grains on each wall) and `wall` (0 left,
@@ -113,3 +124,11 @@ std::filesystem::path write_walls_vtp(const std::filesystem::path& stem, double 
                                       const double position[4], const double force[4]);
 
 }  // namespace grains::io
+
+namespace grains {
+template <>
+struct EnumNames<io::VtpEncoding> {
+  static constexpr std::array<std::pair<io::VtpEncoding, std::string_view>, 2> values{
+      {{io::VtpEncoding::binary, "binary"}, {io::VtpEncoding::ascii, "ascii"}}};
+};
+}  // namespace grains

@@ -316,7 +316,7 @@ TEST(ConfigErrors, UnknownKey) {
 
 TEST(ConfigErrors, UnknownSection) {
   EXPECT_EQ(parse_error("[foo]\nx = 1\n"),
-            "unknown section [foo] (allowed: sample, contact, integration, cell, preparation, and [[stage]] tables)");
+            "unknown section [foo] (allowed: sample, contact, integration, cell, preparation, output, and [[stage]] tables)");
   EXPECT_THAT(parse_error("n = 5\n"), HasSubstr("unknown section [n]"));
 }
 
@@ -350,7 +350,7 @@ TEST(ConfigErrors, OverrideOfUnknownKey) {
             "(allowed in [contact]: kappa, kt_ratio, mu, zeta, lever_arm, wall_mu)");
   EXPECT_EQ(parse_error("", {"foo.x=1"}),
             "override 'foo.x=1': unknown section [foo] "
-            "(allowed: sample, contact, integration, cell, preparation, and [[stage]] tables)");
+            "(allowed: sample, contact, integration, cell, preparation, output, and [[stage]] tables)");
 }
 
 TEST(ConfigErrors, OverrideValuesAreChecked) {
@@ -453,7 +453,7 @@ TEST(ConfigLoad, ReadsFileWithOverridesAndNamesItInSyntaxErrors) {
 
 TEST(ConfigKeys, TableDescribesEveryKey) {
   const std::vector<KeyInfo> keys = study_keys();
-  ASSERT_EQ(keys.size(), 34u + 38u);  // sections, then [[stage]] keys
+  ASSERT_EQ(keys.size(), 35u + 38u);  // sections, then [[stage]] keys
   EXPECT_EQ(keys[0].section, "sample");
   EXPECT_EQ(keys[0].name, "n");
   EXPECT_EQ(keys[0].type, "integer");

@@ -8,6 +8,7 @@
 #include <bit>
 #include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <functional>
 #include <span>
@@ -374,6 +375,120 @@ TEST_F(VtkTest, FrameGivesTheFilesOfItsArraysAndChecksItsContacts) {
   EXPECT_TRUE(throws_io_error([&] { write_vtp(dir_ / "short", f); },
                               {"rattler has 2 entries", "grains has 3"}));
   EXPECT_EQ(entries(dir_).size(), 5u);
+}
+
+// The appended block of the array named `name` (empty: the first array of
+// `tag`) of a binary file, decoded as T: the tag's offset into the section
+// after "_", there a UInt64 byte count, then the bytes.
+template <class T>
+std::vector<T> appended(const std::string& text, std::string_view name, std::string_view type,
+                        std::string_view tag = {}) {
+  const std::string_view t = text;
+  const std::size_t xml_end = t.find("<AppendedData encoding=\"raw\">\n   _");
+  EXPECT_NE(xml_end, std::string_view::npos);
+  std::string_view array;
+  if (!name.empty()) {
+    const std::size_t at = t.find(std::string("Name=\"") + std::string(name) + "\"");
+    EXPECT_LT(at, xml_end) << name;
+    const std::size_t begin = t.rfind("<DataArray", at);
+    array = t.substr(begin, t.find("/>", at) - begin);
+  } else {
+    const std::size_t open = t.find(std::string("<") + std::string(tag) + ">");
+    EXPECT_LT(open, xml_end) << tag;
+    const std::size_t begin = t.find("<DataArray", open);
+    array = t.substr(begin, t.find("/>", begin) - begin);
+  }
+  EXPECT_EQ(attribute(array, "type"), type) << name << tag;
+  EXPECT_EQ(attribute(array, "format"), "appended") << name << tag;
+  const std::size_t base = t.find('_', xml_end) + 1;
+  const std::size_t offset = std::stoull(attribute(array, "offset"));
+  std::uint64_t bytes = 0;
+  std::memcpy(&bytes, text.data() + base + offset, sizeof bytes);
+  EXPECT_EQ(bytes % sizeof(T), 0u);
+  std::vector<T> out(bytes / sizeof(T));
+  std::memcpy(out.data(), text.data() + base + offset + sizeof bytes, bytes);
+  return out;
+}
+
+// Bitwise equality, so that -0.0 and 1e-300 count.
+::testing::AssertionResult same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+  if (a.size() != b.size())
+    return ::testing::AssertionFailure() << a.size() << " values against " << b.size();
+  for (std::size_t k = 0; k < a.size(); ++k)
+    if (std::bit_cast<std::uint64_t>(a[k]) != std::bit_cast<std::uint64_t>(b[k]))
+      return ::testing::AssertionFailure() << "value " << k << ": " << a[k] << " against " << b[k];
+  return ::testing::AssertionSuccess();
+}
+
+std::vector<double> planar(const std::vector<double>& a, const std::vector<double>& b) {
+  std::vector<double> out;
+  for (std::size_t k = 0; k < a.size(); ++k) out.insert(out.end(), {a[k], b[k], 0.0});
+  return out;
+}
+
+// The binary encoding: every array of the two files, read from the appended
+// section as its tag declares it (type, offset, byte count), is the frame's
+// values bit for bit; the blocks follow one another without gaps, and the
+// file ends where the last one does. Same arrays, same names as ascii.
+TEST_F(VtkTest, BinaryFilesHoldTheRawValuesWhereTheirTagsSay) {
+  VtkGrains g = three_grains();
+  g.tilt = 0.5;
+  const VtkContacts c = two_contacts();
+  const auto [gp, cp] = write_vtp(dir_ / "b", g, c, VtpEncoding::binary);
+  const std::string gt = slurp(gp), ct = slurp(cp);
+  for (const std::string* text : {&gt, &ct}) {
+    EXPECT_TRUE(text->starts_with("<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" "
+                                  "byte_order=\"LittleEndian\" header_type=\"UInt64\">\n"));
+    EXPECT_TRUE(text->ends_with("\n  </AppendedData>\n</VTKFile>\n"));
+    EXPECT_EQ(count(*text, "format=\"ascii\""), 0u);
+    // Offsets: each block starts where the one before ends.
+    const std::size_t base = text->find("   _") + 4;
+    std::size_t expected = 0;
+    for (std::size_t at = text->find("offset=\""); at < base; at = text->find("offset=\"", at + 1)) {
+      const std::size_t offset = std::stoull(text->substr(at + 8));
+      EXPECT_EQ(offset, expected);
+      std::uint64_t bytes = 0;
+      std::memcpy(&bytes, text->data() + base + offset, sizeof bytes);
+      expected = offset + sizeof bytes + bytes;
+    }
+    EXPECT_EQ(base + expected + std::string_view("\n  </AppendedData>\n</VTKFile>\n").size(),
+              text->size());
+  }
+  EXPECT_EQ(count(gt, "<DataArray"), 11u);  // cell_lengths, cell_tilt, 6 point arrays, points, 2 verts
+  EXPECT_TRUE(same_bits(appended<double>(gt, "cell_lengths", "Float64"), {4.0, 3.5}));
+  EXPECT_TRUE(same_bits(appended<double>(gt, "cell_tilt", "Float64"), {0.5}));
+  EXPECT_TRUE(same_bits(appended<double>(gt, "radius", "Float64"), g.radius));
+  EXPECT_TRUE(same_bits(appended<double>(gt, "velocity", "Float64"), planar(g.vx, g.vy)));
+  EXPECT_TRUE(same_bits(appended<double>(gt, "omega", "Float64"), g.omega));
+  EXPECT_TRUE(same_bits(appended<double>(gt, "force", "Float64"), planar(g.fx, g.fy)));
+  EXPECT_EQ(appended<std::uint8_t>(gt, "rattler", "UInt8"), g.rattler);
+  EXPECT_EQ(appended<std::uint32_t>(gt, "id", "UInt32"), g.id);
+  EXPECT_TRUE(same_bits(appended<double>(gt, "", "Float64", "Points"), planar(g.x, g.y)));
+  EXPECT_EQ(appended<std::int64_t>(gt, "connectivity", "Int64"), (std::vector<std::int64_t>{0, 1, 2}));
+  EXPECT_EQ(appended<std::int64_t>(gt, "offsets", "Int64"), (std::vector<std::int64_t>{1, 2, 3}));
+
+  EXPECT_EQ(count(ct, "<DataArray"), 10u);  // cell_lengths, cell_tilt, 5 cell arrays, points, 2 lines
+  EXPECT_TRUE(same_bits(appended<double>(ct, "fn", "Float64"), c.fn));
+  EXPECT_TRUE(same_bits(appended<double>(ct, "ft", "Float64"), c.ft));
+  EXPECT_EQ(appended<std::uint8_t>(ct, "sliding", "UInt8"), c.sliding);
+  EXPECT_EQ(appended<std::uint32_t>(ct, "i", "UInt32"), (std::vector<std::uint32_t>{101, 42}));
+  EXPECT_EQ(appended<std::uint32_t>(ct, "j", "UInt32"), (std::vector<std::uint32_t>{42, 7}));
+  const std::vector<double> points{3.8, 1.0, 0.0, 3.8 + 0.5, 1.0 + 0.1, 0.0,
+                                   0.3, 1.1, 0.0, 0.3 + 1.2, 1.1 + 0.1, 0.0};
+  EXPECT_TRUE(same_bits(appended<double>(ct, "", "Float64", "Points"), points));
+  EXPECT_EQ(appended<std::int64_t>(ct, "connectivity", "Int64"), (std::vector<std::int64_t>{0, 1, 2, 3}));
+  EXPECT_EQ(appended<std::int64_t>(ct, "offsets", "Int64"), (std::vector<std::int64_t>{2, 4}));
+
+  // The ascii files of the same frame declare the same arrays in the same order.
+  const auto [ga, ca] = write_vtp(dir_ / "a", g, c, VtpEncoding::ascii);
+  const auto names = [](const std::string& text) {
+    std::vector<std::string> out;
+    for (std::size_t at = text.find("<DataArray"); at != std::string::npos; at = text.find("<DataArray", at + 1))
+      out.push_back(attribute(std::string_view(text).substr(at, text.find('>', at) - at), "Name"));
+    return out;
+  };
+  EXPECT_EQ(names(slurp(ga)), names(gt));
+  EXPECT_EQ(names(slurp(ca)), names(ct));
 }
 
 }  // namespace
