@@ -54,18 +54,9 @@ void write_sample_h5(const std::filesystem::path& path, const System& sys, const
 
 std::vector<std::uint8_t> rattlers_by_id(const System& sys) {
   const Grains& g = sys.grains();
-  std::size_t nc = 0;
-  for_each_contact(sys, [&](auto&&...) { ++nc; });
-  std::vector<std::uint32_t> ci, cj;
-  ci.reserve(nc);
-  cj.reserve(nc);
-  for_each_contact(sys, [&](std::uint32_t i, std::uint32_t j, auto&&...) {
-    ci.push_back(i);
-    cj.push_back(j);
-  });
   // The same set in either order (peeling the grains of fewer than two
   // contacts ends in one set whatever the order).
-  const std::vector<std::uint8_t> r = state_rattlers(sys, ci, cj, wall_contact_data(sys));
+  const std::vector<std::uint8_t> r = state_rattlers(sys);
   std::vector<std::uint8_t> out(g.size());
   for (std::size_t k = 0; k < g.size(); ++k) out[g.id[k]] = r[k];
   return out;

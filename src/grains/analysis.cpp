@@ -116,6 +116,19 @@ std::vector<std::uint8_t> state_rattlers(const System& sys, const std::vector<st
   return find_rattlers(n, ci, cj, &wall_degree);
 }
 
+std::vector<std::uint8_t> state_rattlers(const System& sys) {
+  std::size_t nc = 0;
+  for_each_contact(sys, [&](auto&&...) { ++nc; });
+  std::vector<std::uint32_t> ci, cj;
+  ci.reserve(nc);
+  cj.reserve(nc);
+  for_each_contact(sys, [&](std::uint32_t i, std::uint32_t j, auto&&...) {
+    ci.push_back(i);
+    cj.push_back(j);
+  });
+  return state_rattlers(sys, ci, cj, wall_contact_data(sys));
+}
+
 Measurements measure(const System& sys, double pressure) {
   const Grains& g = sys.grains();
   const Cell& cell = sys.cell();

@@ -133,5 +133,8 @@ std::vector<std::uint8_t> state_rattlers(const System& sys, const ContactData& c
 // The same from the contacts' pairs (ci[c], cj[c]) alone.
 std::vector<std::uint8_t> state_rattlers(const System& sys, const std::vector<std::uint32_t>& ci,
                                          const std::vector<std::uint32_t>& cj, const WallContactData& wd);
+// The same from the state itself, with no contact table: the pairs of its
+// contacts (for_each_contact, counted first) and its grain-wall contacts.
+std::vector<std::uint8_t> state_rattlers(const System& sys);
 
 }  // namespace grains

@@ -2,7 +2,8 @@
 // engine an array at a time are the files of the whole id-order copy
 // (make_snapshot, export_state), byte for byte: periodic, walled and sheared
 // states with contacts, forces and rattlers. And export_header()'s contacts
-// are those of the listed pairs that touch, by ids, sorted.
+// are those of the listed pairs that touch, by ids, sorted; the rattlers
+// found without a contact table are those found with one.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -15,6 +16,7 @@
 
 #include "snapshot.hpp"
 #include "common/test_helpers.hpp"
+#include "grains/analysis.hpp"
 #include "grains/system.hpp"
 #include "io/hdf5_sample.hpp"
 #include "io/vtk.hpp"
@@ -119,6 +121,8 @@ TEST(Snapshot, StreamedFromTheEngineAreTheFilesOfTheWholeCopy) {
     EXPECT_LT(std::count(snap.rattler.begin(), snap.rattler.end(), 1),
               static_cast<std::ptrdiff_t>(sys->grains().size() / 2));
     EXPECT_FALSE(snap.state.contact_ft.empty());
+    // The rattlers without a contact table are those of the table.
+    EXPECT_EQ(state_rattlers(*sys), state_rattlers(*sys, contact_data(*sys), wall_contact_data(*sys)));
     const test::TempDir a("snapshot_whole"), b("snapshot_streamed");
     write_whole(a.path(), *sys, attrs);
     write_streamed(b.path(), *sys, attrs);

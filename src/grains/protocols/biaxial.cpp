@@ -912,7 +912,7 @@ StageStatus Runner::perturb() {
       if (pr_.state < s_.repeats) {
         // Type I: the network's response to the change of forces (docs/model.md §8).
         std::vector<std::uint8_t> rattlers;
-        if (!s_.rattler_forces) rattlers = state_rattlers(sys_, contact_data(sys_), wall_contact_data(sys_));
+        if (!s_.rattler_forces) rattlers = state_rattlers(sys_);
         const std::vector<std::uint8_t>* skip = s_.rattler_forces ? nullptr : &rattlers;
         const std::vector<double> f =
             random_forces(sys_, s_.f0 * s_.pressure, s_.seed, pr_.state + 1, skip);
