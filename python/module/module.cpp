@@ -22,6 +22,7 @@
 #include <filesystem>
 #include <limits>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -202,14 +203,24 @@ py::dict contacts_dict(const System& sys) {
   return d;
 }
 
-// Two per-grain vectors in id order as an N x 2 array.
-py::array_t<double> columns(const std::vector<double>& a, const std::vector<double>& b) {
-  const std::size_t n = a.size();
+// Field f of sys in id order (System::export_field: no copy of the whole state).
+py::array_t<double> field_of(const System& sys, GrainField f) {
+  py::array_t<double> a(static_cast<py::ssize_t>(sys.grains().size()));
+  sys.export_field(f, std::span<double>(a.mutable_data(), sys.grains().size()));
+  return a;
+}
+
+// Fields a and b of sys as the columns of an N x 2 array.
+py::array_t<double> field_columns(const System& sys, GrainField a, GrainField b) {
+  const std::size_t n = sys.grains().size();
+  std::vector<double> x(n), y(n);
+  sys.export_field(a, x);
+  sys.export_field(b, y);
   py::array_t<double> out({static_cast<py::ssize_t>(n), py::ssize_t{2}});
   double* p = out.mutable_data();
   for (std::size_t k = 0; k < n; ++k) {
-    p[2 * k] = a[k];
-    p[2 * k + 1] = b[k];
+    p[2 * k] = x[k];
+    p[2 * k + 1] = y[k];
   }
   return out;
 }
@@ -604,25 +615,16 @@ study (docs/model.md). Its per-grain arrays come out in stable-id order, as copi
            "The contacts (h > 0) in id order: i, j, branch (n x 2, from i to j's image), normal, "
            "fn, ft (elastic), sliding; the grain-wall contacts; the rattler flags.")
       .def("positions",
-           [](const PySystem& s) {
-             const SampleState st = s.sys->export_state();
-             return columns(st.x, st.y);
-           },
+           [](const PySystem& s) { return field_columns(*s.sys, GrainField::x, GrainField::y); },
            "Real positions (N x 2), wrapped into the cell as in a sample, id order (a copy).")
       .def("velocities",
-           [](const PySystem& s) {
-             const SampleState st = s.sys->export_state();
-             return columns(st.vx, st.vy);
-           },
+           [](const PySystem& s) { return field_columns(*s.sys, GrainField::vx, GrainField::vy); },
            "Fluctuating velocities u (N x 2; v = u + G r), id order (a copy).")
       .def("forces",
-           [](const PySystem& s) {
-             const app::Snapshot snap = app::make_snapshot(*s.sys);
-             return columns(snap.fx, snap.fy);
-           },
+           [](const PySystem& s) { return field_columns(*s.sys, GrainField::fx, GrainField::fy); },
            "Net forces (N x 2), id order (a copy).")
-      .def("omega", [](const PySystem& s) { return copy_of(s.sys->export_state().omega); })
-      .def("radius", [](const PySystem& s) { return copy_of(s.sys->export_state().radius); })
+      .def("omega", [](const PySystem& s) { return field_of(*s.sys, GrainField::omega); })
+      .def("radius", [](const PySystem& s) { return field_of(*s.sys, GrainField::radius); })
       .def("sample", [](const PySystem& s) { return s.sys->export_state(); },
            "The state as a Sample (id order, contact histories included).")
       .def("set_external_forces",

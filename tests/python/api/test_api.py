@@ -135,6 +135,11 @@ def test_system_arrays_measurements_and_contacts(prepared):
         assert k in m
     assert isinstance(m["contacts"], int) and isinstance(m["step"], int) and isinstance(m["phi"], float)
     assert m["phi"] > 0.8 and abs(m["p"] - 1.0) < 1e-3
+    # The net forces: equal and opposite pairs (no external force) summing to
+    # zero, of the size of the measured f_2 (elastic only: within 50%).
+    f = system.forces()
+    assert np.abs(f.sum(axis=0)).max() < 1e-12 and np.abs(f).max() > 0.0
+    assert np.sqrt((f ** 2).sum(axis=1).mean()) == pytest.approx(m["f2"] * m["p"], rel=0.5)
     s = system.stress()
     assert s.shape == (2, 2) and s[0, 1] == s[1, 0]
     assert s[0, 0] == pytest.approx(m["sigma1"]) and s[1, 1] == pytest.approx(m["sigma2"])
