@@ -136,6 +136,7 @@ struct Values {
   void raw(T v) {
     char bytes[sizeof(T)];
     std::memcpy(bytes, &v, sizeof(T));
+    if constexpr (std::endian::native == std::endian::big) std::reverse(bytes, bytes + sizeof(T));
     out.append(bytes, sizeof(T));
   }
   template <class T, class Put>
@@ -173,7 +174,6 @@ struct Values {
     });
   }
 };
-static_assert(std::endian::native == std::endian::little, "the binary files say LittleEndian");
 
 // One .vtp file's XML and data arrays. ASCII: each array written where it is
 // declared. Binary: each declared with its offset into the appended section
