@@ -40,9 +40,11 @@ int prepare(const PrepareOptions& o) {
   prepare_output_dir(out, o.force);
   io::write_file_atomic(out / "study.toml", io::to_toml(study, GRAINS_VERSION));
 
-  System sys(sample, io::contact_params(study, study.preparation.mu_prep), io::integration_params(study));
   const bool walls = sample.walls;
-  sample = SampleState{};  // the engine has it (56 bytes per disk less at the peak)
+  // The engine takes the sample's arrays as it goes (56-83 bytes per disk less at the peak).
+  System sys(std::move(sample), io::contact_params(study, study.preparation.mu_prep),
+             io::integration_params(study));
+  release_free_memory();
   io::CsvWriter series(out / "series.csv", io::measurement_columns(walls));
   Progress progress(o.quiet);
   const auto t0 = Clock::now();

@@ -1,6 +1,9 @@
 // Helpers shared by the subcommands; see common.hpp.
 #include "common.hpp"
 
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #include <unistd.h>
 
 #include <csignal>
@@ -63,6 +66,12 @@ void prepare_output_dir(const fs::path& out, bool force) {
     }
   }
   fs::create_directories(out);
+}
+
+void release_free_memory() {
+#ifdef __GLIBC__
+  malloc_trim(0);
+#endif
 }
 
 std::string read_file(const std::filesystem::path& path) {

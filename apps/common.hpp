@@ -78,6 +78,14 @@ int signal_received();
 // earlier grains output (one with a study.toml); creates the directory.
 void prepare_output_dir(const std::filesystem::path& out, bool force);
 
+// Gives the heap's free pages back to the system (glibc's malloc_trim;
+// nothing elsewhere). After a large sample has been loaded and handed to
+// the engine, its freed arrays (below glibc's mmap threshold, which the
+// first large free raises) would otherwise stay resident: about 70 MB at
+// 10^6 disks on top of what comes next (docs/performance.md, "What a run
+// holds besides the engine").
+void release_free_memory();
+
 // The whole content of a file ("" if it cannot be read).
 std::string read_file(const std::filesystem::path& path);
 

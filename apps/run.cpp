@@ -293,16 +293,17 @@ int Runner::prepare() {
     // A given sample is taken as it is (e.g. the sample.h5 of `grains prepare`).
     if (!given_) given_ = io::load_sample(s.sample.from);
     io::check_memory(s, given_->size());
-    sys_ = std::make_unique<System>(*given_, io::contact_params(s), io::integration_params(s));
+    sys_ = std::make_unique<System>(std::move(*given_), io::contact_params(s), io::integration_params(s));
     given_.reset();
+    release_free_memory();
     say(fmt::format("{} disks from {}, dt = {}, {} thread(s)", sys_->grains().size(),
                     s.sample.from, sys_->dt(), sys_->threads()));
     return 0;
   }
   run_.preparing = true;
   if (!resuming_prep_) {
-    const SampleState gas = io::study_sample(s);
-    sys_ = std::make_unique<System>(gas, io::contact_params(s, s.preparation.mu_prep),
+    SampleState gas = io::study_sample(s);
+    sys_ = std::make_unique<System>(std::move(gas), io::contact_params(s, s.preparation.mu_prep),
                                     io::integration_params(s));
     say(fmt::format("preparation of {} disks, dt = {}, {} thread(s), output {}",
                     sys_->grains().size(), sys_->dt(), sys_->threads(), out_.string()));
@@ -503,6 +504,7 @@ void render_snapshots(const fs::path& out, const std::function<void(const std::s
 int Runner::finish() {
   tables_.close();
   write_summary("");
+  sys_.reset();  // the plots and pictures need memory, not the engine
   const auto say_fn = [this](const std::string& s) { say(s); };
   plot(out_, say_fn);
   if (pictures_) render_snapshots(out_, say_fn);

@@ -18,8 +18,7 @@ Snapshot make_snapshot(const System& sys) {
   }
   // The contacts straight into the snapshot's arrays (no contact table), of
   // their exact size (a first pass counts them).
-  std::size_t nc = 0;
-  for_each_contact(sys, [&](auto&&...) { ++nc; });
+  const std::size_t nc = contact_count(sys);
   s.contact_i.reserve(nc);
   s.contact_j.reserve(nc);
   for (auto* v : {&s.branch_x, &s.branch_y, &s.fn, &s.ft}) v->reserve(nc);
@@ -73,7 +72,7 @@ io::VtkFrame vtk_frame(const System& sys, std::span<const std::uint8_t> rattler,
   f.fill = [&sys](GrainField field, std::span<double> out) { sys.export_field(field, out); };
   f.rattler = rattler;
   f.id = id;
-  for_each_contact(sys, [&](auto&&...) { ++f.contacts; });
+  f.contacts = contact_count(sys);
   f.each_contact = [&sys](const std::function<void(const io::VtkContact&)>& visit) {
     const Grains& g = sys.grains();
     for_each_contact(sys, [&](std::uint32_t i, std::uint32_t j, std::size_t, double h, Vec2 nn, double fn_el,

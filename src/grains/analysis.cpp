@@ -117,8 +117,7 @@ std::vector<std::uint8_t> state_rattlers(const System& sys, const std::vector<st
 }
 
 std::vector<std::uint8_t> state_rattlers(const System& sys) {
-  std::size_t nc = 0;
-  for_each_contact(sys, [&](auto&&...) { ++nc; });
+  const std::size_t nc = contact_count(sys);
   std::vector<std::uint32_t> ci, cj;
   ci.reserve(nc);
   cj.reserve(nc);
@@ -139,8 +138,10 @@ Measurements measure(const System& sys, double pressure) {
   double s_xx = 0.0, s_yy = 0.0, s_xy = 0.0, d_xx = 0.0, d_yy = 0.0;
   std::size_t sliding = 0;
   // The contacts' sums as they come (no table): only the pairs (i, j) are
-  // kept, for the rattlers.
+  // kept, for the rattlers (counted first: allocated once).
   std::vector<std::uint32_t> ci, cj;
+  ci.reserve(contact_count(sys));
+  cj.reserve(ci.capacity());
   for_each_contact(sys, [&](std::uint32_t i, std::uint32_t j, std::size_t, double h, Vec2 nn, double fn_el,
                             double fn_v, double ft, std::uint8_t slides) {
     ci.push_back(i);

@@ -115,6 +115,14 @@ void for_each_contact(const System& sys, F&& f) {
   }
 }
 
+// The number of contacts for_each_contact visits (a pass of its own, so
+// that what collects them allocates once, exactly).
+inline std::size_t contact_count(const System& sys) {
+  std::size_t n = 0;
+  for_each_contact(sys, [&](auto&&...) { ++n; });
+  return n;
+}
+
 // Grain-wall contacts (h > 0) of the current state, internal grain indices.
 struct WallContactData {
   std::vector<std::uint32_t> grain;

@@ -20,6 +20,7 @@
 #include <cmath>
 #include <cstring>
 #include <numbers>
+#include <type_traits>
 #include <utility>
 
 #include "grains/contact.hpp"
@@ -74,6 +75,21 @@ void Grains::resize(std::size_t n) {
 System::System(const SampleState& sample, const ContactParams& contact,
                const IntegrationParams& integration)
     : contact_(contact), integ_(integration) {
+  build_from(sample);
+}
+
+System::System(SampleState&& sample, const ContactParams& contact, const IntegrationParams& integration)
+    : contact_(contact), integ_(integration) {
+  build_from(sample);
+}
+
+template <class Sample>
+void System::build_from(Sample& sample) {
+  // The sample's arrays go as soon as they are in (an rvalue sample only).
+  constexpr bool release = !std::is_const_v<Sample>;
+  const auto done = [](auto&... v) {
+    if constexpr (release) ((std::remove_cvref_t<decltype(v)>().swap(v)), ...);
+  };
   contact_.validate();
   integ_.validate();
   sample.validate();
@@ -92,6 +108,7 @@ System::System(const SampleState& sample, const ContactParams& contact,
     g_.theta[k] = sample.theta[k];
     g_.radius()[k] = sample.radius[k];
   }
+  done(sample.x, sample.y, sample.vx, sample.vy, sample.omega, sample.theta, sample.radius);
   set_mass_properties();
   for (std::size_t k = 0; k < n; ++k) {
     total_mass += disk_mass(g_.radius()[k]);
@@ -119,6 +136,7 @@ System::System(const SampleState& sample, const ContactParams& contact,
         for (int w = 0; w < 4; ++w) g_.wall_ft[w][k] = sample.wall_ft[4 * k + w];
       }
     }
+    done(sample.wall_ft);
   } else {
     for (auto& v : g_.wall_ft) StaggeredVector<double>().swap(v);
   }
@@ -131,11 +149,13 @@ System::System(const SampleState& sample, const ContactParams& contact,
   dt_ = integ_.dt > 0.0 ? integ_.dt : integ_.dt_factor * tc;
   time_ = sample.time;
   steps_ = sample.steps;
+  carry_.reserve(sample.contact_i.size());
   for (std::size_t c = 0; c < sample.contact_i.size(); ++c) {
     std::uint32_t a = sample.contact_i[c], b = sample.contact_j[c];
     if (a > b) std::swap(a, b);
     carry_.push_back({a, b, sample.contact_ft[c]});
   }
+  done(sample.contact_i, sample.contact_j, sample.contact_ft);
   std::sort(carry_.begin(), carry_.end(), by_pair);
   compute_forces();
 }

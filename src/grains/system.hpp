@@ -80,6 +80,9 @@ class System {
   // Takes the sample and the parameters; dt is resolved from dt_factor if 0.
   System(const SampleState& sample, const ContactParams& contact,
          const IntegrationParams& integration);
+  // The same, releasing each of the sample's arrays once it is copied in (a
+  // sample of 10^6 disks is 56-83 B/disk beside the engine being built).
+  System(SampleState&& sample, const ContactParams& contact, const IntegrationParams& integration);
 
   // Continues from a saved state exactly as the saved System would have; the
   // parameters must be those it ran with (mu comes from the state).
@@ -193,6 +196,10 @@ class System {
     double ft;
   };
   // Pair order (i, then j) of carried histories and exported contacts.
+  // The constructors' body; a non-const sample has its arrays released as
+  // they are copied.
+  template <class Sample>
+  void build_from(Sample& sample);
   static bool by_pair(const Carry& l, const Carry& r) { return l.i != r.i ? l.i < r.i : l.j < r.j; }
   void kick_drift_cell();
   void kick_drift();

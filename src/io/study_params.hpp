@@ -43,7 +43,7 @@ SampleState study_sample(const Study& s);
 // kRunBytesPerGrain covers the engine's arrays, the Verlet list of a dense
 // packing (about four pairs per grain within the skin) and a measurement's
 // transient arrays (measured: 340 bytes per grain in a gas, the engine
-// about 280 in a dense packing; a run of 10^6 disks peaks at 371, its
+// about 280 in a dense packing; a run of 10^6 disks peaks at 362, its
 // snapshots and checkpoints written from the engine; 1111 before they
 // stopped copying the state; docs/performance.md, "A study of 10^6
 // disks"), with a margin for denser pair lists and walls.

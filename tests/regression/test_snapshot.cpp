@@ -171,5 +171,30 @@ TEST(Snapshot, HeaderContactsAreTheTouchingPairsByIdSorted) {
   EXPECT_THROW(sys->export_field(GrainField::radius, short_of_one), ParameterError);
 }
 
+// An engine built from an rvalue sample (its arrays released as they are
+// copied in: `grains run` of a file, prepare, render) is the engine of the
+// same sample given by const&, and stays so over steps with rebuilds.
+TEST(Snapshot, EngineFromAnRvalueSampleIsTheSame) {
+  auto source = compressed(make_gas_in_walls(300, 0.3, 14), 0.2);
+  const SampleState s = source->export_state();
+  ASSERT_FALSE(s.contact_i.empty());
+  ASSERT_FALSE(s.wall_ft.empty());
+  SampleState moved = s;
+  System a(s, contact(0.2), integration());
+  System b(std::move(moved), contact(0.2), integration());
+  EXPECT_TRUE(moved.x.empty() && moved.radius.empty() && moved.contact_ft.empty() && moved.wall_ft.empty());
+  a.run(600);
+  b.run(600);
+  EXPECT_GT(a.rebuilds(), 1u);
+  const SampleState x = a.export_state(), y = b.export_state();
+  for (GrainField f : {GrainField::x, GrainField::y, GrainField::vx, GrainField::vy, GrainField::omega,
+                       GrainField::theta, GrainField::wall_ft})
+    EXPECT_EQ(sample_field(x, f), sample_field(y, f)) << static_cast<int>(f);
+  EXPECT_EQ(x.contact_i, y.contact_i);
+  EXPECT_EQ(x.contact_j, y.contact_j);
+  EXPECT_EQ(x.contact_ft, y.contact_ft);
+  EXPECT_EQ(x.ly, y.ly);
+}
+
 }  // namespace
 }  // namespace grains
