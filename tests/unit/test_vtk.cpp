@@ -479,6 +479,14 @@ TEST_F(VtkTest, BinaryFilesHoldTheRawValuesWhereTheirTagsSay) {
   EXPECT_EQ(appended<std::int64_t>(ct, "connectivity", "Int64"), (std::vector<std::int64_t>{0, 1, 2, 3}));
   EXPECT_EQ(appended<std::int64_t>(ct, "offsets", "Int64"), (std::vector<std::int64_t>{2, 4}));
 
+  // No contacts: every contact array an empty block (a byte count of 0).
+  const std::string empty = slurp(write_vtp(dir_ / "e", g, VtkContacts{}, VtpEncoding::binary).second);
+  EXPECT_EQ(attribute(empty, "NumberOfLines"), "0");
+  EXPECT_TRUE(appended<double>(empty, "fn", "Float64").empty());
+  EXPECT_TRUE(appended<std::uint32_t>(empty, "j", "UInt32").empty());
+  EXPECT_TRUE(appended<std::int64_t>(empty, "offsets", "Int64").empty());
+  EXPECT_TRUE(empty.ends_with("\n  </AppendedData>\n</VTKFile>\n"));
+
   // The ascii files of the same frame declare the same arrays in the same order.
   const auto [ga, ca] = write_vtp(dir_ / "a", g, c, VtpEncoding::ascii);
   const auto names = [](const std::string& text) {
