@@ -7,11 +7,11 @@
 #include <cstdio>
 #include <cstdint>
 #include <limits>
-#include <regex>
-#include <variant>
-#include <type_traits>
-#include <span>
 #include <memory>
+#include <regex>
+#include <span>
+#include <type_traits>
+#include <variant>
 
 #include <fmt/format.h>
 

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <numbers>
 #include <string>
+#include <utility>
 
 #include "grains/core/error.hpp"
 
@@ -25,6 +26,10 @@ const std::vector<double>& sample_field(const SampleState& s, GrainField f) {
     case GrainField::fy: break;
   }
   throw ParameterError("sample: the net force is not an array of a sample");
+}
+
+std::vector<double>& sample_field(SampleState& s, GrainField f) {
+  return const_cast<std::vector<double>&>(sample_field(std::as_const(s), f));
 }
 
 void SampleState::resize(std::size_t n) {

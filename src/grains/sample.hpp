@@ -54,6 +54,7 @@ enum class GrainField { x, y, radius, vx, vy, omega, theta, wall_ft, fx, fy };
 constexpr std::size_t values_per_grain(GrainField f) { return f == GrainField::wall_ft ? 4 : 1; }
 // s's array of field f (fx and fy are not a sample's: ParameterError).
 const std::vector<double>& sample_field(const SampleState& s, GrainField f);
+std::vector<double>& sample_field(SampleState& s, GrainField f);
 // fill(f, out): field f of a state's grains, one array at a time, into out
 // (values_per_grain(f) entries per grain), for the writers of large states.
 using GrainFill = std::function<void(GrainField, std::span<double>)>;

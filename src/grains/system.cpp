@@ -391,13 +391,11 @@ SampleState System::export_header() const {
 SampleState System::export_state() const {
   SampleState s = export_header();
   const std::size_t n = g_.size();
-  const std::pair<GrainField, std::vector<double>*> fields[] = {
-      {GrainField::x, &s.x},   {GrainField::y, &s.y},         {GrainField::radius, &s.radius},
-      {GrainField::vx, &s.vx}, {GrainField::vy, &s.vy},       {GrainField::omega, &s.omega},
-      {GrainField::theta, &s.theta}};
-  for (const auto& [f, v] : fields) {
-    v->resize(n);
-    export_field(f, *v);
+  for (const GrainField f : {GrainField::x, GrainField::y, GrainField::radius, GrainField::vx,
+                              GrainField::vy, GrainField::omega, GrainField::theta}) {
+    std::vector<double>& v = sample_field(s, f);
+    v.resize(n);
+    export_field(f, v);
   }
   if (cell_.walls) {
     s.wall_ft.resize(4 * n);

@@ -115,23 +115,32 @@ class Context {
   const fs::path& path_;
 };
 
-void write_dataset(const Context& ctx, hid_t file, const char* name, hid_t file_type,
-                   hid_t mem_type, std::span<const hsize_t> dims, const void* data) {
-  const std::string what = fmt::format("cannot write dataset '{}'", name);
+// A dataset of the given shape, and its file dataspace.
+struct Dataset {
+  Hid space, dset;
+};
+Dataset create_dataset(const Context& ctx, hid_t file, const char* name, hid_t file_type,
+                       std::span<const hsize_t> dims, const std::string& what) {
+  Dataset d;
   // Zero-sized dimensions (an empty contact table) are valid HDF5 dataspaces.
-  Hid space = ctx.own(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
-                      H5Sclose, what);
+  d.space = ctx.own(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose, what);
   // No modification times in the object headers: the same data gives the same
   // bytes, so interrupted-and-resumed runs can be compared file by file.
   Hid dcpl = ctx.own(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, what);
   ctx.check(H5Pset_obj_track_times(dcpl.get(), false), what);
-  Hid dset =
-      ctx.own(H5Dcreate2(file, name, file_type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
-              H5Dclose, what);
+  d.dset = ctx.own(H5Dcreate2(file, name, file_type, d.space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
+                   H5Dclose, what);
+  return d;
+}
+
+void write_dataset(const Context& ctx, hid_t file, const char* name, hid_t file_type,
+                   hid_t mem_type, std::span<const hsize_t> dims, const void* data) {
+  const std::string what = fmt::format("cannot write dataset '{}'", name);
+  const Dataset d = create_dataset(ctx, file, name, file_type, dims, what);
   hsize_t count = 1;
-  for (hsize_t d : dims) count *= d;
+  for (hsize_t e : dims) count *= e;
   if (count > 0)
-    ctx.check(H5Dwrite(dset.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), what);
+    ctx.check(H5Dwrite(d.dset.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), what);
 }
 
 void write_doubles(const Context& ctx, hid_t file, const char* name, const std::vector<double>& v,
@@ -146,12 +155,7 @@ void write_column_pair(const Context& ctx, hid_t file, const char* name, std::sp
   const std::string what = fmt::format("cannot write dataset '{}'", name);
   const hsize_t n = a.size();
   const hsize_t dims[] = {n, 2};
-  Hid space = ctx.own(H5Screate_simple(2, dims, nullptr), H5Sclose, what);
-  Hid dcpl = ctx.own(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, what);
-  ctx.check(H5Pset_obj_track_times(dcpl.get(), false), what);
-  Hid dset = ctx.own(
-      H5Dcreate2(file, name, H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
-      H5Dclose, what);
+  const Dataset d = create_dataset(ctx, file, name, H5T_IEEE_F64LE, dims, what);
   constexpr hsize_t kRows = 1 << 15;
   std::vector<double> rows(2 * std::min(n, kRows));
   for (hsize_t k0 = 0; k0 < n; k0 += kRows) {
@@ -161,10 +165,11 @@ void write_column_pair(const Context& ctx, hid_t file, const char* name, std::sp
       rows[2 * k + 1] = b[k0 + k];
     }
     const hsize_t start[] = {k0, 0}, block[] = {count, 2};
-    ctx.check(H5Sselect_hyperslab(space.get(), H5S_SELECT_SET, start, nullptr, block, nullptr), what);
+    ctx.check(H5Sselect_hyperslab(d.space.get(), H5S_SELECT_SET, start, nullptr, block, nullptr), what);
     Hid memory = ctx.own(H5Screate_simple(2, block, nullptr), H5Sclose, what);
-    ctx.check(H5Dwrite(dset.get(), H5T_NATIVE_DOUBLE, memory.get(), space.get(), H5P_DEFAULT, rows.data()),
-              what);
+    ctx.check(
+        H5Dwrite(d.dset.get(), H5T_NATIVE_DOUBLE, memory.get(), d.space.get(), H5P_DEFAULT, rows.data()),
+        what);
   }
 }
 

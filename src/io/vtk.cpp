@@ -185,7 +185,6 @@ class Writer {
   Writer(Out& out, const fs::path& stem, bool binary) : out_(out), stem_(stem), binary_(binary) {}
 
   void text(std::string_view s) { out_ += s; }
-  bool binary() const { return binary_; }
 
   // The XML header and the periodic cell, which ParaView shows as field data.
   void begin_file(double lx, double ly, double tilt = 0.0) {
