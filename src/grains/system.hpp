@@ -65,9 +65,11 @@ class System {
   static constexpr std::size_t kPairBlock = 256;   // pairs per contact-stress sum
   static constexpr std::size_t kGatherChunk = 64;  // pairs per transposed gather (evaluate_forces)
   // The pair loop asks for the j records and the pair arrays this many pairs
-  // ahead (four chunks): beyond the caches a j record is first touched in the
-  // step by the pair loop.
-  static constexpr std::size_t kPrefetchPairs = 256;
+  // ahead (the next chunk): beyond the caches a j record is first touched in
+  // the step by the pair loop. One chunk ahead is the fastest at 10^6 disks on
+  // the Zen 5 VM (docs/performance.md, "How far ahead to ask"): 128 and more
+  // lose, by up to 9% at 256 and 512.
+  static constexpr std::size_t kPrefetchPairs = kGatherChunk;
   // The kick asks for its arrays' lines this many grains ahead (four lines).
   static constexpr std::size_t kKickPrefetch = 32;
   // Force-stage domains: a power of two, about one per integration.domain_grains
