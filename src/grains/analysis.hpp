@@ -109,7 +109,7 @@ void for_each_contact(const System& sys, F&& f) {
       const double d = std::sqrt(d2);
       const Vec2 n = (1.0 / d) * r;
       const Vec2 dv{g.ux()[j] - g.ux()[i] + d0 * r.x + d01 * r.y, g.uy()[j] - g.uy()[i] + d1 * r.y};
-      f(i, j, p, rs - d, n, sys.contact().kn * (rs - d), -pl.damp[p] * dot(dv, n), pl.ft[p],
+      f(i, j, p, rs - d, n, sys.contact().kn * (rs - d), -sys.pair_damping(p) * dot(dv, n), pl.ft[p],
         pl.sliding[p]);
     }
   }

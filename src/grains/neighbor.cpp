@@ -70,6 +70,7 @@ std::vector<System::MemoryUse> System::memory_use() const {
   };
   g_.for_each_storage([&](const GrainArrayInfo& a, const auto& v) { add(a.name, v); });
   pairs_.for_each_array([&](const GrainArrayInfo& a, const auto& v) { add(std::string("pairs.") + a.name, v); });
+  add("pairs.record", pair_rec_);
   add("rebuild.carry", carry_);
   add("rebuild.candidates", candidates_);
   add("rebuild.bin_of", bin_of_);
@@ -190,6 +191,12 @@ void System::rebuild_neighbors() {
       for (std::size_t k = 0; k < n; ++k) {
         bin_of_[k] = bin_index(g_.sy()[k], nby) * nbx + bin_index(g_.sx()[k], nbx);
       }
+      // The sort's buffers (20 B/disk) are given back: a sort comes once
+      // every sort_every rebuilds, their memory would be held between.
+      std::vector<std::uint32_t>().swap(sort_order_);
+      std::vector<std::uint32_t>().swap(sort_inv_);
+      StaggeredVector<std::uint32_t>().swap(sort_itmp_);
+      StaggeredVector<double>().swap(sort_tmp_);
     }
     // Counting sort into bins; members of a bin in ascending index order.
     bin_start_.assign(nbins + 1, 0);
@@ -267,7 +274,6 @@ void System::rebuild_neighbors() {
   }
   pl.ft.assign(np, 0.0);
   pl.sliding.assign(np, 0);
-  pl.damp.resize(np);
   // Merge the carried histories (both sequences sorted by (i, j)).
   std::size_t c = 0, matched = 0;
   for (std::uint32_t i = 0; i < n && c < carry_.size(); ++i) {
@@ -299,7 +305,7 @@ void System::rebuild_neighbors() {
 
 void System::derive_pair_data() {
   const std::size_t n = g_.size();
-  set_pair_damping();
+  set_pair_records();
   build_domains();
   const std::size_t nrb = (n + kRowBlock - 1) / kRowBlock;
   block_kinetic_.assign(4 * nrb, 0.0);
@@ -308,14 +314,17 @@ void System::derive_pair_data() {
   block_umax_.assign(domains_.count(), 0.0);  // per domain
 }
 
-// 2 zeta sqrt(K_N m_i m_j / (m_i + m_j)) of every listed pair (docs/model.md §3).
-void System::set_pair_damping() {
-  PairList& pl = pairs_;
-  pl.damp.resize(pl.size());
+// The pair loop's record of every listed pair (PairRecord): its i, its j
+// with the image shifts, and its damping coefficient 2 zeta sqrt(K_N m_i m_j
+// / (m_i + m_j)) (docs/model.md §3).
+void System::set_pair_records() {
+  const PairList& pl = pairs_;
+  pair_rec_.resize(pl.size());
   for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
     for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
       const double mi = disk_mass(g_.radius()[i]), mj = disk_mass(g_.radius()[pl.j[p]]);
-      pl.damp[p] = 2.0 * contact_.zeta * std::sqrt(contact_.kn * mi * mj / (mi + mj));
+      pair_rec_[p] = {2.0 * contact_.zeta * std::sqrt(contact_.kn * mi * mj / (mi + mj)), i,
+                      pack_pair_j(pl.j[p], pl.shift_x[p], pl.shift_y[p])};
     }
   }
 }

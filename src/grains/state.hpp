@@ -315,6 +315,24 @@ struct Cell {
   }
 };
 
+// What the pair loop reads of listed pair p besides its history, in one
+// 16-byte record (System keeps one per pair, derived from the PairList and
+// the masses at every build): the damping coefficient 2 zeta sqrt(K_N m_i
+// m_j / (m_i + m_j)), i, and j with the image shifts of j in its top bits
+// (j < kMaxGrains). One stream instead of five (docs/performance.md, "The
+// pair loop's data in one record").
+struct PairRecord {
+  double damp;
+  std::uint32_t i;
+  std::uint32_t js;  // j | (shift_x + 1) << 28 | (shift_y + 1) << 30
+};
+static_assert(sizeof(PairRecord) == 16);
+inline constexpr std::uint32_t kMaxGrains = 1u << 28;  // j in 28 bits
+inline constexpr std::uint32_t kRecordIndexMask = kMaxGrains - 1;
+inline std::uint32_t pack_pair_j(std::uint32_t j, std::int8_t sx, std::int8_t sy) {
+  return j | static_cast<std::uint32_t>(sx + 1) << 28 | static_cast<std::uint32_t>(sy + 1) << 30;
+}
+
 // A grain-grain pair of the Verlet list (half list, i < j, CSR by i).
 // The pair table is the single owner of the tangential history ft.
 struct PairList : ArrayTable<PairList> {
@@ -322,26 +340,24 @@ struct PairList : ArrayTable<PairList> {
   StaggeredVector<std::uint32_t> i;  // row of each pair (for the flat loop over pairs)
   StaggeredVector<std::uint32_t> j;
   StaggeredVector<std::int8_t> shift_x, shift_y;  // periodic image of j: s_j + shift
-  StaggeredVector<double> damp;   // 2 zeta sqrt(K_N m_i m_j / (m_i + m_j))
   StaggeredVector<double> ft;     // tangential force history (scalar along t)
   StaggeredVector<std::uint8_t> sliding;  // Coulomb projection applied in the last step
   std::size_t size() const { return j.size(); }
 
   // The one list of the pair arrays for for_each_array (ArrayTable), as
-  // Grains's: checkpoints keep those of role state; damp is derived from the
-  // masses at every build.
+  // Grains's: checkpoints keep those of role state (the damping, derived
+  // from the masses at every build, is in System's pair records).
 
  private:
   friend struct ArrayTable<PairList>;
   template <class P, class F>
   static void visit_arrays(P& p, F& f) {
-    constexpr GrainArrayRole S = GrainArrayRole::state, D = GrainArrayRole::derived;
+    constexpr GrainArrayRole S = GrainArrayRole::state;
     f(GrainArrayInfo{"start", S}, p.start);
     f(GrainArrayInfo{"i", S}, p.i);
     f(GrainArrayInfo{"j", S}, p.j);
     f(GrainArrayInfo{"shift_x", S}, p.shift_x);
     f(GrainArrayInfo{"shift_y", S}, p.shift_y);
-    f(GrainArrayInfo{"damp", D}, p.damp);
     f(GrainArrayInfo{"ft", S}, p.ft);
     f(GrainArrayInfo{"sliding", S}, p.sliding);
   }

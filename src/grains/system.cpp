@@ -94,6 +94,8 @@ void System::build_from(Sample& sample) {
   integ_.validate();
   sample.validate();
   const std::size_t n = sample.size();
+  require(n < kMaxGrains, "number of grains", n,
+          "< " + std::to_string(kMaxGrains) + " (the pair records' 28-bit index)");
   g_.resize(n);
   double total_mass = 0.0, min_mass = 1e300;
   for (std::size_t k = 0; k < n; ++k) {
@@ -182,6 +184,8 @@ System::System(const EngineState& st, const ContactParams& contact,
   contact_.validate();
   integ_.validate();
   const std::size_t n = g_.size();
+  require(n < kMaxGrains, "number of grains", n,
+          "< " + std::to_string(kMaxGrains) + " (the pair records' 28-bit index)");
   // Derived arrays are recomputed (the predicted velocities by the first half
   // kick before any use); wall histories are 0 where the state has none.
   g_.for_each_storage([n](const GrainArrayInfo& a, auto& v) {
@@ -278,7 +282,7 @@ void System::set_mu(double mu) {
 void System::set_zeta(double zeta) {
   check_range(ContactParams::kZeta, zeta, "contact.zeta");
   contact_.zeta = zeta;
-  set_pair_damping();
+  set_pair_records();
 }
 
 void System::set_contact(const ContactParams& c) {
@@ -760,11 +764,7 @@ void System::evaluate_forces_impl(bool wall_candidates) {
   double* __restrict fy = g_.fy.data();
   double* __restrict tq = g_.torque.data();
   const std::uint32_t* __restrict start = pairs_.start.data();
-  const std::uint32_t* __restrict pi = pairs_.i.data();
-  const std::uint32_t* __restrict pj = pairs_.j.data();
-  const std::int8_t* __restrict shx = pairs_.shift_x.data();
-  const std::int8_t* __restrict shy = pairs_.shift_y.data();
-  const double* __restrict damp = pairs_.damp.data();
+  const PairRecord* __restrict prec = pair_rec_.data();
   double* __restrict ft = pairs_.ft.data();
   std::uint8_t* __restrict sliding = pairs_.sliding.data();
   double* __restrict bs = block_stress_.data();
@@ -794,11 +794,7 @@ void System::evaluate_forces_impl(bool wall_candidates) {
     // then, in pair order, their sums on the grains (rows in order, a flat loop).
     for (std::size_t lo = start[g_begin]; lo < p_end; lo += kPairBlock, ++b) {
       const std::size_t m = std::min(p_end, lo + kPairBlock) - lo;
-      const std::uint32_t* __restrict qi = pi + lo;
-      const std::uint32_t* __restrict qj = pj + lo;
-      const std::int8_t* __restrict qsx = shx + lo;
-      const std::int8_t* __restrict qsy = shy + lo;
-      const double* __restrict qc = damp + lo;
+      const PairRecord* __restrict qr = prec + lo;
       double* __restrict qft = ft + lo;
       std::uint8_t* __restrict qsl = sliding + lo;
       alignas(64) double bfx[kPairBlock], bfy[kPairBlock], bti[kPairBlock], btj[kPairBlock],
@@ -815,23 +811,29 @@ void System::evaluate_forces_impl(bool wall_candidates) {
         // than the hardware prefetchers follow beyond the caches). Each
         // window ends where the next chunk's begins, so every line is asked for.
         for (std::size_t q = lo + c0 + kPrefetchPairs, qe = std::min(p_end, q + mc); q < qe; ++q) {
-          __builtin_prefetch(hot + pj[q]);
+          __builtin_prefetch(hot + (prec[q].js & kRecordIndexMask));
         }
         if (const std::size_t a = lo + c0 + kPrefetchPairs; a + kGatherChunk <= p_end) {
-          for (std::size_t o = 0; o < kGatherChunk; o += 16) {  // 4-byte entries
-            __builtin_prefetch(pi + a + o);
-            __builtin_prefetch(pj + a + o);
-          }
           for (std::size_t o = 0; o < kGatherChunk; o += 8) {  // 8-byte entries
-            __builtin_prefetch(damp + a + o);
             __builtin_prefetch(ft + a + o, 1);
           }
-          __builtin_prefetch(shx + a);  // 1-byte entries
-          __builtin_prefetch(shy + a);
+          for (std::size_t o = 0; o < kGatherChunk; o += 4) {  // 16-byte records
+            __builtin_prefetch(prec + a + o);
+          }
           __builtin_prefetch(sliding + a, 1);
         }
-        gather_records8(&hot->sx, qi + c0, mc, gi, kGatherChunk);
-        gather_records8(&hot->sx, qj + c0, mc, gj, kGatherChunk);
+        alignas(64) std::uint32_t li[kGatherChunk], lj[kGatherChunk];
+        alignas(64) double lc[kGatherChunk], lsx[kGatherChunk], lsy[kGatherChunk];
+        for (std::size_t c = 0; c < mc; ++c) {
+          const std::uint32_t js = qr[c0 + c].js;
+          li[c] = qr[c0 + c].i;
+          lj[c] = js & kRecordIndexMask;
+          lc[c] = qr[c0 + c].damp;
+          lsx[c] = static_cast<double>(static_cast<int>((js >> 28) & 3u) - 1);
+          lsy[c] = static_cast<double>(static_cast<int>(js >> 30) - 1);
+        }
+        gather_records8(&hot->sx, li, mc, gi, kGatherChunk);
+        gather_records8(&hot->sx, lj, mc, gj, kGatherChunk);
         const double* __restrict isx = gi + kHotSx * kGatherChunk;
         const double* __restrict isy = gi + kHotSy * kGatherChunk;
         const double* __restrict iux = gi + kHotUx * kGatherChunk;
@@ -851,8 +853,8 @@ void System::evaluate_forces_impl(bool wall_candidates) {
 #pragma GCC ivdep
         for (std::size_t c = 0; c < mc; ++c) {
           const std::size_t q = c0 + c;
-          Vec2 r{l0 * (jsx[c] + qsx[q] - isx[c]), l1 * (jsy[c] + qsy[q] - isy[c])};
-          if constexpr (Sheared) r.x += tilt * (jsy[c] + qsy[q] - isy[c]);
+          Vec2 r{l0 * (jsx[c] + lsx[c] - isx[c]), l1 * (jsy[c] + lsy[c] - isy[c])};
+          if constexpr (Sheared) r.x += tilt * (jsy[c] + lsy[c] - isy[c]);
           const double ri = irad[c], rj = jrad[c];
           Vec2 dvh{jux[c] - iux[c] + dh0 * r.x, juy[c] - iuy[c] + dh1 * r.y};
           Vec2 dvp{jvx[c] - ivx[c] + dp0 * r.x, jvy[c] - ivy[c] + dp1 * r.y};
@@ -861,7 +863,7 @@ void System::evaluate_forces_impl(bool wall_candidates) {
             dvp.x += dp01 * r.y;
           }
           const PairForce f = listed_pair_force<Lever>(r, dot(r, r), ri, rj, dvh, dvp, iom[c],
-                                                       jom[c], kn, kt, mu, qc[q], dt, qft[q]);
+                                                       jom[c], kn, kt, mu, lc[c], dt, qft[q]);
           const Vec2 tv = perp(f.n);
           const double fn = f.fn_el + f.fn_v;
           bfx[q] = fn * f.n.x + f.ft * tv.x;
@@ -877,10 +879,10 @@ void System::evaluate_forces_impl(bool wall_candidates) {
       double sxx = 0.0, syy = 0.0, sxy = 0.0;
       // Grain i's sums of its row in registers (no j of the row is i: i < j),
       // from and back to memory where the row starts and ends.
-      std::uint32_t row = qi[0];
+      std::uint32_t row = qr[0].i;
       double ax = fx[row], ay = fy[row], at = tq[row];
       for (std::size_t q = 0; q < m; ++q) {
-        const std::uint32_t i = qi[q], j = qj[q];
+        const std::uint32_t i = qr[q].i, j = qr[q].js & kRecordIndexMask;
         const double fxj = bfx[q], fyj = bfy[q];
         if (i != row) {
           fx[row] = ax;

@@ -112,6 +112,8 @@ class System {
   const Cell& cell() const { return cell_; }
   Cell& cell() { return cell_; }
   const PairList& pairs() const { return pairs_; }
+  // The damping coefficient of listed pair p (its record, PairRecord).
+  double pair_damping(std::size_t p) const { return pair_rec_[p].damp; }
   const ContactParams& contact() const { return contact_; }
   const IntegrationParams& integration() const { return integ_; }
   double dt() const { return dt_; }
@@ -242,7 +244,7 @@ class System {
   void close_domain(std::size_t d, bool wall_candidates);
   void build_domains();
   void derive_pair_data();
-  void set_pair_damping();
+  void set_pair_records();  // pair_rec_ from the list and the masses
   void set_mass_properties();  // damping, domains and block arrays from the pair list
   struct Kinetic {  // partial sums of m u_a u_b of a block of grains
     double xx = 0.0, yy = 0.0, xy = 0.0, probe = 0.0;
@@ -266,6 +268,7 @@ class System {
   Grains g_;
   Cell cell_;
   PairList pairs_;
+  StaggeredVector<PairRecord> pair_rec_;  // per listed pair, from pairs_ (set_pair_records)
   ContactParams contact_;
   IntegrationParams integ_;
   double dt_ = 0.0;
@@ -326,7 +329,8 @@ class System {
   SpinBarrier barrier_;
   void reset_claims();
   long next_domain(Phase phase, std::size_t t);
-  // Reused buffers of the rebuild and re-sort (no allocation once warm).
+  // Reused buffers of the rebuild (no allocation once warm) and of the
+  // re-sort (allocated for each sort, given back after it).
   struct Candidate {  // a pair of the row being built
     std::uint32_t j;
     std::int8_t sx, sy;

@@ -188,9 +188,9 @@ TEST(Preparation, OwnDampingThenTheTestsDamping) {
   EXPECT_EQ(split->contact().zeta, 0.0);
   EXPECT_EQ(damped->contact().zeta, 1.0);
   ASSERT_GT(split->pairs().size(), 150u);
-  for (double d : split->pairs().damp) EXPECT_EQ(d, 0.0);
+  for (std::size_t p = 0; p < split->pairs().size(); ++p) EXPECT_EQ(split->pair_damping(p), 0.0);
   double damp_sum = 0.0;
-  for (double d : damped->pairs().damp) damp_sum += d;
+  for (std::size_t p = 0; p < damped->pairs().size(); ++p) damp_sum += damped->pair_damping(p);
   EXPECT_GT(damp_sum, 0.0);
   const auto half = run(1.0, 0.5, 1.0);
   EXPECT_NE(half->steps(), damped->steps());
