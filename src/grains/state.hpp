@@ -332,6 +332,9 @@ inline constexpr std::uint32_t kRecordIndexMask = kMaxGrains - 1;
 inline std::uint32_t pack_pair_j(std::uint32_t j, std::int8_t sx, std::int8_t sy) {
   return j | static_cast<std::uint32_t>(sx + 1) << 28 | static_cast<std::uint32_t>(sy + 1) << 30;
 }
+inline std::uint32_t record_j(std::uint32_t js) { return js & kRecordIndexMask; }
+inline int record_shift_x(std::uint32_t js) { return static_cast<int>((js >> 28) & 3u) - 1; }
+inline int record_shift_y(std::uint32_t js) { return static_cast<int>(js >> 30) - 1; }
 
 // A grain-grain pair of the Verlet list (half list, i < j, CSR by i).
 // The pair table is the single owner of the tangential history ft.

@@ -807,11 +807,13 @@ void System::evaluate_forces_impl(bool wall_candidates) {
         alignas(64) double gi[8 * kGatherChunk], gj[8 * kGatherChunk];
         // What a chunk kPrefetchPairs pairs later reads: its j records (the
         // i records follow the rows, the hardware sees them coming) and the
-        // lines of the pair arrays (seven streams, with the records', more
-        // than the hardware prefetchers follow beyond the caches). Each
-        // window ends where the next chunk's begins, so every line is asked for.
+        // lines of the pair data (the pair records, histories and sliding
+        // flags: with the grains' records, more streams than the hardware
+        // prefetchers follow beyond the caches). Each window ends where the
+        // next chunk's begins, so every line is asked for. Then the chunk's
+        // records unpacked into arrays (i, j for the gathers; damping, shifts).
         for (std::size_t q = lo + c0 + kPrefetchPairs, qe = std::min(p_end, q + mc); q < qe; ++q) {
-          __builtin_prefetch(hot + (prec[q].js & kRecordIndexMask));
+          __builtin_prefetch(hot + record_j(prec[q].js));
         }
         if (const std::size_t a = lo + c0 + kPrefetchPairs; a + kGatherChunk <= p_end) {
           for (std::size_t o = 0; o < kGatherChunk; o += 8) {  // 8-byte entries
@@ -827,10 +829,10 @@ void System::evaluate_forces_impl(bool wall_candidates) {
         for (std::size_t c = 0; c < mc; ++c) {
           const std::uint32_t js = qr[c0 + c].js;
           li[c] = qr[c0 + c].i;
-          lj[c] = js & kRecordIndexMask;
+          lj[c] = record_j(js);
           lc[c] = qr[c0 + c].damp;
-          lsx[c] = static_cast<double>(static_cast<int>((js >> 28) & 3u) - 1);
-          lsy[c] = static_cast<double>(static_cast<int>(js >> 30) - 1);
+          lsx[c] = record_shift_x(js);
+          lsy[c] = record_shift_y(js);
         }
         gather_records8(&hot->sx, li, mc, gi, kGatherChunk);
         gather_records8(&hot->sx, lj, mc, gj, kGatherChunk);
@@ -882,7 +884,7 @@ void System::evaluate_forces_impl(bool wall_candidates) {
       std::uint32_t row = qr[0].i;
       double ax = fx[row], ay = fy[row], at = tq[row];
       for (std::size_t q = 0; q < m; ++q) {
-        const std::uint32_t i = qr[q].i, j = qr[q].js & kRecordIndexMask;
+        const std::uint32_t i = qr[q].i, j = record_j(qr[q].js);
         const double fxj = bfx[q], fyj = bfy[q];
         if (i != row) {
           fx[row] = ax;

@@ -112,7 +112,8 @@ class System {
   const Cell& cell() const { return cell_; }
   Cell& cell() { return cell_; }
   const PairList& pairs() const { return pairs_; }
-  // The damping coefficient of listed pair p (its record, PairRecord).
+  // The pair loop's record of listed pair p (PairRecord), and its damping coefficient.
+  const PairRecord& pair_record(std::size_t p) const { return pair_rec_[p]; }
   double pair_damping(std::size_t p) const { return pair_rec_[p].damp; }
   const ContactParams& contact() const { return contact_; }
   const IntegrationParams& integration() const { return integ_; }

@@ -473,5 +473,57 @@ TEST(TangentialHistory, IndependentOfTheRebuildSchedule) {
   EXPECT_LT(worst, 1e-8 * fmax);
 }
 
+
+// The pair loop's records (PairRecord): j and the image shifts packed in 32
+// bits come back as they went in, at the ends of their ranges.
+TEST(PairRecords, PackedIndexAndShiftsComeBack) {
+  for (std::uint32_t j : {0u, 1u, 12345u, kMaxGrains - 2, kMaxGrains - 1}) {
+    for (int sx = -1; sx <= 1; ++sx) {
+      for (int sy = -1; sy <= 1; ++sy) {
+        const std::uint32_t js = pack_pair_j(j, static_cast<std::int8_t>(sx), static_cast<std::int8_t>(sy));
+        EXPECT_EQ(record_j(js), j);
+        EXPECT_EQ(record_shift_x(js), sx);
+        EXPECT_EQ(record_shift_y(js), sy);
+      }
+    }
+  }
+}
+
+// Every listed pair's record holds its row, its j, its image shifts and
+// 2 zeta sqrt(K_N m_i m_j / (m_i + m_j)) bit for bit, after the first build,
+// after later rebuilds and after a change of zeta; a sample of 2^28 grains
+// would not fit the index: the limit is the one stated.
+TEST(PairRecords, RecordsAreTheListsPairsAndTheirDamping) {
+  SampleState s = random_overlapping(400, 18.5, 18.0, 7);
+  System sys(s, soft_contact(), serial(0.1));
+  auto check = [&](const char* when) {
+    const PairList& pl = sys.pairs();
+    std::size_t shifted = 0;
+    for (std::uint32_t i = 0; i + 1 < pl.start.size(); ++i) {
+      for (std::size_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
+        const PairRecord& r = sys.pair_record(p);
+        ASSERT_EQ(r.i, i) << when;
+        ASSERT_EQ(record_j(r.js), pl.j[p]) << when;
+        ASSERT_EQ(record_shift_x(r.js), pl.shift_x[p]) << when;
+        ASSERT_EQ(record_shift_y(r.js), pl.shift_y[p]) << when;
+        shifted += pl.shift_x[p] != 0 || pl.shift_y[p] != 0;
+        const double mi = disk_mass(sys.grains().radius()[i]), mj = disk_mass(sys.grains().radius()[pl.j[p]]);
+        const double c = 2.0 * sys.contact().zeta * std::sqrt(sys.contact().kn * mi * mj / (mi + mj));
+        ASSERT_EQ(r.damp, c) << when;
+      }
+    }
+    EXPECT_GT(shifted, 10u) << when;  // pairs across the periodic boundary are among them
+  };
+  sys.compute_forces();
+  check("first build");
+  sys.cell().velocity[1] = -0.02 * sys.cell().length[1];
+  sys.run(3000);
+  EXPECT_GT(sys.rebuilds(), 2u);
+  check("after rebuilds");
+  sys.set_zeta(0.3);
+  check("after set_zeta");
+  EXPECT_EQ(kMaxGrains, 268435456u);
+}
+
 }  // namespace
 }  // namespace grains
