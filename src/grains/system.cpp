@@ -30,6 +30,12 @@
 namespace grains {
 
 namespace {
+
+// A pair record indexes a grain in 28 bits (PairRecord): every constructor's check.
+void require_indexable(std::size_t n) {
+  require(n < kMaxGrains, "number of grains", n,
+          "< " + std::to_string(kMaxGrains) + " (the pair records' 28-bit index)");
+}
 // body() on `threads` threads in one parallel region; on one thread without a
 // region at all (libgomp sets up a team, with an allocation, even for a
 // region whose `if` clause is false). omp_get_num_threads() is 1 there.
@@ -94,8 +100,7 @@ void System::build_from(Sample& sample) {
   integ_.validate();
   sample.validate();
   const std::size_t n = sample.size();
-  require(n < kMaxGrains, "number of grains", n,
-          "< " + std::to_string(kMaxGrains) + " (the pair records' 28-bit index)");
+  require_indexable(n);
   g_.resize(n);
   double total_mass = 0.0, min_mass = 1e300;
   for (std::size_t k = 0; k < n; ++k) {
@@ -184,8 +189,7 @@ System::System(const EngineState& st, const ContactParams& contact,
   contact_.validate();
   integ_.validate();
   const std::size_t n = g_.size();
-  require(n < kMaxGrains, "number of grains", n,
-          "< " + std::to_string(kMaxGrains) + " (the pair records' 28-bit index)");
+  require_indexable(n);
   // Derived arrays are recomputed (the predicted velocities by the first half
   // kick before any use); wall histories are 0 where the state has none.
   g_.for_each_storage([n](const GrainArrayInfo& a, auto& v) {
