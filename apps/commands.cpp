@@ -52,6 +52,8 @@ int prepare(const PrepareOptions& o) {
   if (!o.quiet) {
     std::fprintf(stderr, "%s", fmt::format("grains prepare: {} disks, dt = {}, {} thread(s), output {}\n", n,
                                            sys.dt(), sys.threads(), out.string()).c_str());
+    const std::string note = io::cell_mass_note(study.integration.cell_mass_factor, n, walls);
+    if (!note.empty()) std::fprintf(stderr, "grains prepare: %s\n", note.c_str());
   }
   std::uint64_t steps0 = sys.steps();
   PreparationResult res;

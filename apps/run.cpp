@@ -163,6 +163,11 @@ class Runner final : public StageObserver {
   int guarded(int (Runner::*f)());
   void write_summary(const std::string& error);
   void say(const std::string& line) { log_.say(line); }
+  void say_cell_mass_note() {
+    const std::string note = io::cell_mass_note(study_.integration.cell_mass_factor,
+                                                sys_->grains().size(), sys_->cell().walls);
+    if (!note.empty()) say(note);
+  }
 
   fs::path out_;
   io::Study study_;
@@ -298,6 +303,7 @@ int Runner::prepare() {
     release_free_memory();
     say(fmt::format("{} disks from {}, dt = {}, {} thread(s)", sys_->grains().size(),
                     s.sample.from, sys_->dt(), sys_->threads()));
+    say_cell_mass_note();
     return 0;
   }
   run_.preparing = true;
@@ -307,6 +313,7 @@ int Runner::prepare() {
                                     io::integration_params(s));
     say(fmt::format("preparation of {} disks, dt = {}, {} thread(s), output {}",
                     sys_->grains().size(), sys_->dt(), sys_->threads(), out_.string()));
+    say_cell_mass_note();
     tables_.open_preparation();
   }
   const PreparationParams pp = io::preparation_params(s);

@@ -92,6 +92,19 @@ void check_memory(const Study& s, std::size_t n) {
       n, n, gib(need), kRunBytesPerGrain, gib(have)));
 }
 
+std::string cell_mass_note(double mass_factor, std::size_t n, bool walls) {
+  const double fn = mass_factor * static_cast<double>(n);
+  if (walls || !(fn > kRingingCellMass)) return {};
+  return fmt::format(
+      "note: cell.mass_factor x n = {:.4g} (cell.mass_factor = {:g}, {} grains), above {:g}: the "
+      "grains' damping brakes the cell's stress-controlled sides slowly at this size, so the "
+      "controlled stresses ring about their targets and equilibrium takes longer (10^6 disks in "
+      "SRC at gamma = 1e-4: sigma_1 off by 16% rms with 0.01, 0.17% with 1e-4); equilibrium "
+      "states do not depend on the cell's mass, and cell.mass_factor near {:.2g} (x n = 100) "
+      "avoids it (docs/theory.md)",
+      fn, mass_factor, n, kRingingCellMass, 100.0 / static_cast<double>(n));
+}
+
 namespace {
 
 // A real attribute of the model: its name in the file and its field in a Study.

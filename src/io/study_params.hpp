@@ -56,6 +56,16 @@ std::uint64_t available_memory_bytes();
 // available when the estimate exceeds it, unless sample.check_memory = false.
 void check_memory(const Study& s, std::size_t n);
 
+// A periodic cell's stress-controlled sides have the mass cell.mass_factor x
+// the grains' total mass, and the grains' damping brakes them in a time that
+// grows as mass_factor x n (docs/theory.md, the periodic cell; measured in
+// docs/performance.md): beyond kRingingCellMass the sides ring, the controlled stresses
+// wander from their targets and a preparation takes several times longer.
+// Returns the note that says so for a run of n grains, empty below that or
+// between walls (whose masses are wall_mass_factor's).
+inline constexpr double kRingingCellMass = 1000.0;
+std::string cell_mass_note(double mass_factor, std::size_t n, bool walls);
+
 // The model of a run as root attributes of its sample and snapshot files
 // (kappa, kt_ratio, mu, zeta, lever_arm, wall_mu, pressure, mu_prep,
 // dt_factor, seed, version), plus the time step dt in force.

@@ -167,6 +167,30 @@ constexpr const char* kSmallStudy =
     "[integration]\nthreads = 1\n"
     "[preparation]\nmu = 0.15\nrecord_every = 1000\n";
 
+// A cell whose sides weigh more than kRingingCellMass grain masses in all
+// (cell.mass_factor x n) is said to ring, by `run` and by `prepare`, with the
+// product and the mass factor that avoids it; not for the default at this
+// size, nor between walls (whose masses are wall_mass_factor's).
+TEST_F(Cli, AHeavyCellIsSaidToRing) {
+  write_file(dir_ / "study.toml", kSmallStudy);
+  const std::string note = "cell.mass_factor x n = 4500 (cell.mass_factor = 30, 150 grains), above 1000";
+  Result r = grains("run study.toml --out heavy --interrupt-after 1 --set cell.mass_factor=30");
+  EXPECT_EQ(r.code, 130) << r.err;
+  EXPECT_NE(r.err.find(note), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("cell.mass_factor near 0.67 (x n = 100)"), std::string::npos) << r.err;
+  EXPECT_NE(slurp(dir_ / "heavy" / "log.txt").find(note), std::string::npos);
+  r = grains("prepare study.toml --out heavy_prep --set cell.mass_factor=30 --set preparation.max_steps=10");
+  EXPECT_EQ(r.code, 3) << r.err;
+  EXPECT_NE(r.err.find("grains prepare: note: " + std::string(note)), std::string::npos) << r.err;
+  r = grains("run study.toml --out light --interrupt-after 1 --set cell.mass_factor=6");  // x n = 900
+  EXPECT_EQ(r.code, 130) << r.err;
+  EXPECT_EQ(r.err.find("cell.mass_factor x n"), std::string::npos) << r.err;
+  r = grains("run study.toml --out walls --interrupt-after 1 --set cell.mass_factor=30 "
+             "--set sample.boundary=walls");
+  EXPECT_EQ(r.code, 130) << r.err;
+  EXPECT_EQ(r.err.find("cell.mass_factor x n"), std::string::npos) << r.err;
+}
+
 TEST_F(Cli, PrepareWritesTheFourFiles) {
   write_file(dir_ / "study.toml", kSmallStudy);
   const Result r = grains("prepare study.toml --out out --quiet");
