@@ -147,7 +147,11 @@ void System::rebuild_neighbors() {
   const std::size_t n = g_.size();
   PairList& pl = pairs_;
   if (pl.start.size() == n + 1) {
+    // The loaded histories, held only during the rebuild (16 bytes per
+    // contact: 27 B/disk of a dense packing that no step needs).
     carry_.clear();
+    carry_.reserve(static_cast<std::size_t>(
+        std::count_if(pl.ft.begin(), pl.ft.end(), [](double f) { return f != 0.0; })));
     for (std::uint32_t i = 0; i < n; ++i) {
       for (std::uint32_t p = pl.start[i]; p < pl.start[i + 1]; ++p) {
         if (pl.ft[p] != 0.0) carry_.push_back({i, pl.j[p], pl.ft[p]});
@@ -288,7 +292,7 @@ void System::rebuild_neighbors() {
   // A history can only be lost if its pair left the list while still loaded.
   GRAINS_ASSERT(matched == carry_.size());
   (void)matched;
-  carry_.clear();
+  std::vector<Carry>().swap(carry_);
 #if defined(GRAINS_HEAVY_CHECKS)
   check_list_against_brute_force();
 #endif

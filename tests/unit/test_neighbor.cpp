@@ -366,6 +366,14 @@ TEST(SpatialOrder, EverySampleIsInTheBinsOrderBeforeItsFirstForces) {
   EXPECT_EQ(mean_index_distance(restored), d_sorted);
 }
 
+std::size_t carry_bytes(const System& sys) {
+  for (const System::MemoryUse& m : sys.memory_use()) {
+    if (m.name == "rebuild.carry") return m.bytes;
+  }
+  ADD_FAILURE() << "no rebuild.carry in memory_use()";
+  return 1;
+}
+
 TEST(TangentialHistory, SurvivesAForcedRebuild) {
   const SampleState s = loaded_packing(51);
   System sys(s, soft_contact(), serial(0.1, 0));
@@ -384,6 +392,11 @@ TEST(TangentialHistory, SurvivesAForcedRebuild) {
     EXPECT_EQ(std::bit_cast<std::uint64_t>(after.at(p)), std::bit_cast<std::uint64_t>(ft))
         << p.first << "-" << p.second;
   }
+  // The carried histories are held during a rebuild only (16 bytes per
+  // loaded contact otherwise kept between rebuilds).
+  EXPECT_EQ(carry_bytes(sys), 0u);
+  const System from_sample(s, soft_contact(), serial(0.1, 0));  // carried in from the sample
+  EXPECT_EQ(carry_bytes(from_sample), 0u);
 }
 
 TEST(TangentialHistory, FromTheSampleFileMatchesTheExportedOne) {
