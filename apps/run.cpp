@@ -560,7 +560,8 @@ int Runner::resume() {
   // damping from the progress (zeta_prep until the test's law is set).
   ContactParams contact = io::contact_params(study_);
   if (run_.preparing && !run_.prep.test_mu) contact.zeta = study_.preparation.zeta_prep;
-  sys_ = std::make_unique<System>(cp.engine, contact, io::integration_params(study_));
+  // The checkpoint's arrays become the engine's (no second copy for the rest of the run).
+  sys_ = std::make_unique<System>(std::move(cp.engine), contact, io::integration_params(study_));
   if (run_.preparing) {
     // Stopped inside the preparation: it goes on from its progress.
     const auto it = run_.table_bytes.find("preparation.csv");

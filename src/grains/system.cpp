@@ -185,6 +185,21 @@ void System::set_mass_properties() {
 System::System(const EngineState& st, const ContactParams& contact,
                const IntegrationParams& integration)
     : g_(st.grains), cell_(st.cell), pairs_(st.pairs), contact_(contact), integ_(integration) {
+  restore_from(st);
+}
+
+System::System(EngineState&& st, const ContactParams& contact, const IntegrationParams& integration)
+    : g_(std::move(st.grains)),
+      cell_(st.cell),
+      pairs_(std::move(st.pairs)),
+      contact_(contact),
+      integ_(integration) {
+  restore_from(st);
+}
+
+// The rest of both state constructors: st's scalars (its arrays are in g_
+// and pairs_ already).
+void System::restore_from(const EngineState& st) {
   contact_.mu = st.mu;
   contact_.validate();
   integ_.validate();

@@ -90,6 +90,9 @@ class System {
   // parameters must be those it ran with (mu comes from the state).
   System(const EngineState& state, const ContactParams& contact,
          const IntegrationParams& integration);
+  // The same, taking the state's arrays instead of copying them (a resumed
+  // run of 10^6 disks held a second engine's 273 B/disk: the checkpoint's).
+  System(EngineState&& state, const ContactParams& contact, const IntegrationParams& integration);
   EngineState save() const;
   // save() without the per-grain and per-pair arrays (grains and pairs left
   // empty): with grains() and pairs(), what a checkpoint writes, uncopied.
@@ -205,6 +208,8 @@ class System {
   // they are copied.
   template <class Sample>
   void build_from(Sample& sample);
+  // The state constructors' body: the scalars of st (its arrays are moved or copied).
+  void restore_from(const EngineState& st);
   static bool by_pair(const Carry& l, const Carry& r) { return l.i != r.i ? l.i < r.i : l.j < r.j; }
   void kick_drift_cell();
   void kick_drift();

@@ -137,6 +137,13 @@ TEST(Restart, CheckpointFileContinuesBitForBit) {
   System c(back.engine, s.c, s.ip);
   c.run(1600);
   expect_same(*a, c);
+  // Taking the state's arrays (what a resumed run does) continues alike and
+  // leaves the state without them.
+  System d(std::move(back.engine), s.c, s.ip);
+  EXPECT_EQ(back.engine.grains.size(), 0u);
+  EXPECT_EQ(back.engine.pairs.size(), 0u);
+  d.run(1600);
+  expect_same(*a, d);
 }
 
 // A checkpoint written from the live engine (save_scalars() and the arrays
