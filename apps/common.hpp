@@ -85,6 +85,17 @@ void prepare_output_dir(const std::filesystem::path& out, bool force);
 // 10^6 disks on top of what comes next (docs/performance.md, "What a run
 // holds besides the engine").
 void release_free_memory();
+// Every block of kMmapThreshold bytes or more from its own mapping, returned
+// to the system when freed (glibc's M_MMAP_THRESHOLD, fixed; unless the
+// environment sets MALLOC_MMAP_THRESHOLD_). glibc's default threshold
+// rises, up to 32 MB, with the first large block freed, after which the
+// engine's arrays of a 10^6-disk sample rebuilt at every neighbour-list
+// build (pair list, carried histories, sort buffers: 4-27 MB) come from
+// the heap and fragment it: an 8000-step run peaked at 398 B/disk against
+// 347 with the threshold fixed (docs/performance.md, "A study of 10^6
+// disks"). Called first in main.
+inline constexpr int kMmapThreshold = 1 << 20;
+void fix_mmap_threshold();
 
 // The whole content of a file ("" if it cannot be read).
 std::string read_file(const std::filesystem::path& path);

@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "commands.hpp"
+#include "common.hpp"
 #include "grains/core/error.hpp"
 #include "io/output.hpp"
 
@@ -15,6 +16,7 @@ constexpr const char* kNoPictures =
 }  // namespace
 
 int main(int argc, char** argv) {
+  grains::app::fix_mmap_threshold();
   CLI::App app{"grains: discrete element simulation of dense granular materials"};
   app.set_version_flag("--version", std::string("grains ") + GRAINS_VERSION);
   app.require_subcommand(1);
