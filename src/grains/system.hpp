@@ -249,9 +249,9 @@ class System {
   template <LeverArm Lever>
   void close_domain(std::size_t d, bool wall_candidates);
   void build_domains();
-  void derive_pair_data();
+  void derive_pair_data();  // pair records, domains and block arrays from the pair list
   void set_pair_records();  // pair_rec_ from the list and the masses
-  void set_mass_properties();  // damping, domains and block arrays from the pair list
+  void set_mass_properties();  // inverse masses and inertias, and the largest radius
   struct Kinetic {  // partial sums of m u_a u_b of a block of grains
     double xx = 0.0, yy = 0.0, xy = 0.0, probe = 0.0;
   };
