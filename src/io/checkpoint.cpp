@@ -9,6 +9,7 @@
 
 #include <fmt/format.h>
 
+#include <optional>
 #include <span>
 #include <stdexcept>
 #include <string_view>
@@ -283,24 +284,32 @@ void get(const Entry& e, const ArraysFile& f, C& c, const std::filesystem::path&
       e.ref);
 }
 
+// An engine array read from the file on its own (ArraysReader: one dataset
+// at a time beside the engine, not the whole file).
+template <class T>
+std::vector<T> take_array(const ArraysReader& r, const std::string& name, const std::filesystem::path& path) {
+  std::optional<ArrayValue> v = r.read(name);
+  std::vector<T>* a = v ? std::get_if<std::vector<T>>(&*v) : nullptr;
+  if (!a) bad(path, fmt::format("entry '{}' is missing or of the wrong type", name));
+  return std::move(*a);
+}
+
 template <class T, class A>
-void read_array(const ArraysFile& f, const std::string& name, std::vector<T, A>& out,
+void read_array(const ArraysReader& r, const std::string& name, std::vector<T, A>& out,
                 const std::filesystem::path& path) {
-  const std::vector<T>* v = find_array<T>(f, name.c_str());
-  if (!v) bad(path, fmt::format("entry '{}' is missing or of the wrong type", name));
-  out.assign(v->begin(), v->end());
+  const std::vector<T> v = take_array<T>(r, name, path);
+  out.assign(v.begin(), v.end());
 }
 // Into a quantity of the hot records (sized from the radii): a longer or
 // shorter entry is left to the size check, which names it.
 template <class H, double GrainHot::*M>
-void read_array(const ArraysFile& f, const std::string& name, HotField<H, M>& out,
+void read_array(const ArraysReader& r, const std::string& name, HotField<H, M>& out,
                 const std::filesystem::path& path) {
-  const std::vector<double>* v = find_array<double>(f, name.c_str());
-  if (!v) bad(path, fmt::format("entry '{}' is missing or of the wrong type", name));
-  if (v->size() != out.size()) {
-    bad(path, fmt::format("entry '{}' has {} values for {} grains", name, v->size(), out.size()));
+  const std::vector<double> v = take_array<double>(r, name, path);
+  if (v.size() != out.size()) {
+    bad(path, fmt::format("entry '{}' has {} values for {} grains", name, v.size(), out.size()));
   }
-  std::copy(v->begin(), v->end(), out.begin());
+  std::copy(v.begin(), v.end(), out.begin());
 }
 
 }  // namespace
@@ -356,7 +365,12 @@ void write_checkpoint(const std::filesystem::path& path, const Checkpoint& c, co
 }
 
 Checkpoint read_checkpoint(const std::filesystem::path& path) {
-  const ArraysFile f = read_arrays_h5(path);
+  // The engine's arrays are read one at a time, each copied where it goes
+  // and dropped (a resume of 10^6 disks held the whole file, 205 B/disk,
+  // beside the engine); the scalars and the run's short arrays first.
+  const ArraysReader r(path);
+  ArraysFile f;
+  f.attributes = r.attributes();
   const std::string* format = find_attribute<std::string>(f, "engine_format");
   if (!format || *format != kCheckpointFormat) {
     throw IoError(fmt::format("{}: not a grains checkpoint", path.string()));
@@ -366,17 +380,18 @@ Checkpoint read_checkpoint(const std::filesystem::path& path) {
   if (*version > kCheckpointVersion) {
     throw IoError(fmt::format("{}: checkpoint written by a newer grains", path.string()));
   }
+  for (const Entry& e : checkpoint_fields()) {
+    if (auto v = r.read(e.name)) f.arrays.emplace(e.name, std::move(*v));
+  }
   Checkpoint c;
   for (const Entry& e : checkpoint_fields()) get(e, f, c, path);
   c.rectangle_run = !f.attributes.count("engine_cell_shear_control") && !f.arrays.count("engine_cell_shear_control");
   Grains& g = c.engine.grains;
   // The hot records (sx ... radius) take as many grains as there are radii.
-  const std::vector<double>* radius = find_array<double>(f, "engine_radius");
-  if (!radius) bad(path, "entry 'engine_radius' is missing or of the wrong type");
-  const std::size_t n = radius->size();
-  g.hot.resize(n);
+  g.hot.resize(take_array<double>(r, "engine_radius", path).size());
+  const std::size_t n = g.size();
   g.for_each_array([&](const GrainArrayInfo& info, auto& v) {
-    if (info.role == GrainArrayRole::state) read_array(f, std::string("engine_") + info.name, v, path);
+    if (info.role == GrainArrayRole::state) read_array(r, std::string("engine_") + info.name, v, path);
   });
   g.for_each_array([&](const GrainArrayInfo& info, const auto& v) {
     if (info.role == GrainArrayRole::state && v.size() != n) {
@@ -384,7 +399,7 @@ Checkpoint read_checkpoint(const std::filesystem::path& path) {
     }
   });
   PairList& pairs = c.engine.pairs;
-  pair_arrays(pairs, [&](const char* name, auto& v) { read_array(f, name, v, path); });
+  pair_arrays(pairs, [&](const char* name, auto& v) { read_array(r, name, v, path); });
   const std::size_t np = pairs.j.size();
   if (pairs.start.size() != n + 1 || pairs.i.size() != np || pairs.shift_x.size() != np ||
       pairs.shift_y.size() != np || pairs.ft.size() != np || pairs.sliding.size() != np ||

@@ -659,19 +659,26 @@ auto guard_memory(const fs::path& path, Read&& read) {
 }
 }  // namespace
 
-static ArraysFile read_arrays_unguarded(const fs::path& path) {
-  const Context ctx(path);
-  Hid file = open_for_reading(ctx, path);
-  const hid_t f = file.get();
-  ArraysFile out;
-  const std::vector<std::string> names = root_attribute_names(ctx, f);
-  for (const std::string& name : names) {
-    if (auto v = read_attribute(ctx, f, name)) out.attributes.emplace(name, std::move(*v));
+struct ArraysReader::Impl {
+  fs::path path;  // (the Context keeps a reference)
+  Context ctx{path};
+  Hid file;
+  Attributes attributes;
+  std::vector<std::string> names;  // the datasets, in name order
+
+  explicit Impl(const fs::path& p) : path(p) {
+    file = open_for_reading(ctx, path);
+    const hid_t f = file.get();
+    for (const std::string& name : root_attribute_names(ctx, f)) {
+      if (auto v = read_attribute(ctx, f, name)) attributes.emplace(name, std::move(*v));
+    }
+    ctx.check(H5Literate(f, H5_INDEX_NAME, H5_ITER_INC, nullptr, collect_link, &names),
+              "cannot list the datasets");
+    std::sort(names.begin(), names.end());
   }
-  std::vector<std::string> links;
-  ctx.check(H5Literate(f, H5_INDEX_NAME, H5_ITER_INC, nullptr, collect_link, &links),
-            "cannot list the datasets");
-  for (const std::string& name : links) {
+
+  ArrayValue read(const std::string& name) const {
+    const hid_t f = file.get();
     const std::string what = fmt::format("cannot read dataset '{}'", name);
     Hid dset = ctx.own(H5Dopen2(f, name.c_str(), H5P_DEFAULT), H5Dclose, what);
     Hid type = ctx.own(H5Dget_type(dset.get()), H5Tclose, what);
@@ -680,25 +687,37 @@ static ArraysFile read_arrays_unguarded(const fs::path& path) {
     const bool is_signed = cls == H5T_INTEGER && H5Tget_sign(type.get()) == H5T_SGN_2;
     const std::vector<std::optional<hsize_t>> any{std::nullopt};
     const char* n = name.c_str();
-    if (cls == H5T_FLOAT) {
-      out.arrays.emplace(name, read_dataset<double>(ctx, f, n, H5T_NATIVE_DOUBLE, any));
-    } else if (cls == H5T_INTEGER && size == 4 && !is_signed) {
-      out.arrays.emplace(name, read_dataset<std::uint32_t>(ctx, f, n, H5T_NATIVE_UINT32, any));
-    } else if (cls == H5T_INTEGER && size == 8 && is_signed) {
-      out.arrays.emplace(name, read_dataset<std::int64_t>(ctx, f, n, H5T_NATIVE_INT64, any));
-    } else if (cls == H5T_INTEGER && size == 1 && is_signed) {
-      out.arrays.emplace(name, read_dataset<std::int8_t>(ctx, f, n, H5T_NATIVE_INT8, any));
-    } else if (cls == H5T_INTEGER && size == 1) {
-      out.arrays.emplace(name, read_dataset<std::uint8_t>(ctx, f, n, H5T_NATIVE_UINT8, any));
-    } else {
-      ctx.fail(fmt::format("dataset '{}' has a type this reader does not know", name));
-    }
+    if (cls == H5T_FLOAT) return read_dataset<double>(ctx, f, n, H5T_NATIVE_DOUBLE, any);
+    if (cls == H5T_INTEGER && size == 4 && !is_signed)
+      return read_dataset<std::uint32_t>(ctx, f, n, H5T_NATIVE_UINT32, any);
+    if (cls == H5T_INTEGER && size == 8 && is_signed)
+      return read_dataset<std::int64_t>(ctx, f, n, H5T_NATIVE_INT64, any);
+    if (cls == H5T_INTEGER && size == 1 && is_signed)
+      return read_dataset<std::int8_t>(ctx, f, n, H5T_NATIVE_INT8, any);
+    if (cls == H5T_INTEGER && size == 1) return read_dataset<std::uint8_t>(ctx, f, n, H5T_NATIVE_UINT8, any);
+    ctx.fail(fmt::format("dataset '{}' has a type this reader does not know", name));
   }
-  return out;
+};
+
+ArraysReader::ArraysReader(const fs::path& path)
+    : impl_(guard_memory(path, [&] { return std::make_unique<Impl>(path); })) {}
+ArraysReader::~ArraysReader() = default;
+const Attributes& ArraysReader::attributes() const { return impl_->attributes; }
+const std::vector<std::string>& ArraysReader::names() const { return impl_->names; }
+bool ArraysReader::contains(const std::string& name) const {
+  return std::binary_search(impl_->names.begin(), impl_->names.end(), name);
+}
+std::optional<ArrayValue> ArraysReader::read(const std::string& name) const {
+  if (!contains(name)) return std::nullopt;
+  return guard_memory(impl_->path, [&] { return impl_->read(name); });
 }
 
 ArraysFile read_arrays_h5(const fs::path& path) {
-  return guard_memory(path, [&] { return read_arrays_unguarded(path); });
+  const ArraysReader r(path);
+  ArraysFile out;
+  out.attributes = r.attributes();
+  for (const std::string& name : r.names()) out.arrays.emplace(name, *r.read(name));
+  return out;
 }
 
 namespace {

@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <variant>
@@ -96,6 +98,30 @@ void write_arrays_h5(const std::filesystem::path& path,
 // Throws IoError naming the path if it is missing, not HDF5, damaged, or holds
 // a dataset of another type.
 ArraysFile read_arrays_h5(const std::filesystem::path& path);
+
+// The same file read one dataset at a time: the attributes and the names when
+// opened, each dataset when asked for, so that a reader which puts each array
+// where it goes and drops it holds one dataset beside its own copy, not the
+// whole file (resuming a checkpoint of 10^6 disks: docs/performance.md, "A
+// study of 10^6 disks"). The file stays open while the reader lives. Errors
+// as read_arrays_h5's.
+class ArraysReader {
+ public:
+  explicit ArraysReader(const std::filesystem::path& path);
+  ~ArraysReader();
+  ArraysReader(const ArraysReader&) = delete;
+  ArraysReader& operator=(const ArraysReader&) = delete;
+  const Attributes& attributes() const;
+  const std::vector<std::string>& names() const;  // the datasets, sorted
+  bool contains(const std::string& name) const;
+  // The dataset's values in its type in the file; nullopt where there is none
+  // of that name.
+  std::optional<ArrayValue> read(const std::string& name) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // True if path exists and is an HDF5 file (H5Fis_hdf5); false otherwise.
 bool is_hdf5_file(const std::filesystem::path& path);

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -408,6 +409,52 @@ TEST_F(IoTest, Hdf5ReadsFixedLengthStringAttributes) {
 }
 
 // Text samples.
+
+// Checkpoints are read one dataset at a time (ArraysReader): the same values
+// as the whole-file reader, in every type, and nothing left open.
+TEST_F(IoTest, ArraysReaderReadsOneDatasetAtATime) {
+  const fs::path p = dir_ / "arrays.h5";
+  const Arrays written = {
+      {"b_real", std::vector<double>{1.0 / 3.0, -0.0, 4.9406564584124654e-324}},
+      {"a_index", std::vector<std::uint32_t>{7, 0, 4294967295u}},
+      {"e_count", std::vector<std::int64_t>{-5, 123456789012}},
+      {"c_flag", std::vector<std::int8_t>{-1, 1}},
+      {"d_byte", std::vector<std::uint8_t>{}},
+  };
+  write_arrays_h5(p, written, {{"format", std::string("test")}, {"n", std::int64_t{3}}});
+  const ssize_t open_before = open_hdf5_objects();
+  {
+    const ArraysReader r(p);
+    EXPECT_GT(open_hdf5_objects(), open_before);  // the file stays open while it lives
+    EXPECT_EQ(r.names(), (std::vector<std::string>{"a_index", "b_real", "c_flag", "d_byte", "e_count"}));
+    EXPECT_EQ(std::get<std::string>(r.attributes().at("format")), "test");
+    EXPECT_EQ(std::get<std::int64_t>(r.attributes().at("n")), 3);
+    EXPECT_TRUE(r.contains("c_flag"));
+    EXPECT_FALSE(r.contains("c_fla"));
+    EXPECT_FALSE(r.read("missing").has_value());
+    // In reverse order, each read on its own.
+    for (auto it = written.rbegin(); it != written.rend(); ++it) {
+      const std::optional<ArrayValue> v = r.read(it->first);
+      ASSERT_TRUE(v.has_value()) << it->first;
+      EXPECT_EQ(v->index(), it->second.index()) << it->first;
+      if (const auto* d = std::get_if<std::vector<double>>(&*v)) {
+        EXPECT_TRUE(same_bits(*d, std::get<std::vector<double>>(it->second)));
+      } else {
+        EXPECT_TRUE(*v == it->second) << it->first;
+      }
+    }
+  }
+  EXPECT_EQ(open_hdf5_objects(), open_before);
+  const ArraysFile whole = read_arrays_h5(p);
+  EXPECT_EQ(whole.arrays.size(), written.size());
+  EXPECT_TRUE(same_bits(std::get<std::vector<double>>(whole.arrays.at("b_real")),
+                        std::get<std::vector<double>>(written.at("b_real"))));
+  EXPECT_TRUE(whole.arrays.at("e_count") == written.at("e_count"));
+  const fs::path text = dir_ / "text.h5";
+  write_file(text, "10 10\n1 1 1\n");
+  EXPECT_TRUE(throws_io_error([&] { ArraysReader r(text); }, {text.string(), "not an HDF5 file"}));
+  EXPECT_EQ(open_hdf5_objects(), open_before);
+}
 
 TEST_F(IoTest, TextReadsBenchSample) {
   const SampleState s = read_text_sample(kBenchSample);
