@@ -6,11 +6,13 @@
 #endif
 #include <unistd.h>
 
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <iterator>
+#include <limits>
 
 #include <fmt/format.h>
 
@@ -78,6 +80,19 @@ void fix_mmap_threshold() {
 #ifdef __GLIBC__
   if (std::getenv("MALLOC_MMAP_THRESHOLD_") == nullptr) mallopt(M_MMAP_THRESHOLD, kMmapThreshold);
 #endif
+}
+
+std::string duration_text(double s) {
+  if (!std::isfinite(s) || s < 0) return "?";
+  if (s < 60) return fmt::format("{:.0f}s", s);
+  if (s < 3600) return fmt::format("{:.0f}m{:02.0f}s", std::floor(s / 60), std::fmod(s, 60));
+  return fmt::format("{:.0f}h{:02.0f}m", std::floor(s / 3600), std::fmod(s / 60, 60));
+}
+
+double remaining_seconds(double elapsed, double fraction0, double fraction) {
+  const double done = fraction - fraction0;
+  if (!(done > 0.0) || !(fraction < 1.0) || !(elapsed >= 0.0)) return std::numeric_limits<double>::quiet_NaN();
+  return elapsed * (1.0 - fraction) / done;
 }
 
 std::string read_file(const std::filesystem::path& path) {

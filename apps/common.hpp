@@ -97,6 +97,17 @@ void release_free_memory();
 inline constexpr int kMmapThreshold = 1 << 20;
 void fix_mmap_threshold();
 
+// A duration for a progress line: "42s", "3m07s", "2h31m"; "?" if not finite
+// or negative.
+std::string duration_text(double seconds);
+// The time left to a fraction of 1 at the pace since a reference: elapsed
+// seconds since the fraction was fraction0, now fraction. The reference is
+// where this session started (a resumed stage starts at its checkpoint's
+// fraction, not 0, so the stage's whole fraction over this session's time
+// would promise the rest far too soon). NaN where the pace cannot be told:
+// no progress since the reference (or a step back), or done.
+double remaining_seconds(double elapsed, double fraction0, double fraction);
+
 // The whole content of a file ("" if it cannot be read).
 std::string read_file(const std::filesystem::path& path);
 

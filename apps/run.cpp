@@ -67,13 +67,6 @@ snapshot_at = [0.01, 0.02]
   return io::parse_study(text, overrides, "default study");
 }
 
-std::string duration_text(double s) {
-  if (!std::isfinite(s) || s < 0) return "?";
-  if (s < 60) return fmt::format("{:.0f}s", s);
-  if (s < 3600) return fmt::format("{:.0f}m{:02.0f}s", std::floor(s / 60), std::fmod(s, 60));
-  return fmt::format("{:.0f}h{:02.0f}m", std::floor(s / 3600), std::fmod(s / 60, 60));
-}
-
 // The study sequencer: the preparation, then the stages in order, with
 // checkpoints (periodic, at stage boundaries, on a signal) and the end of the
 // run. The stages report to it (StageObserver); it hands their rows to the
@@ -187,6 +180,8 @@ class Runner final : public StageObserver {
   Clock::time_point last_checkpoint_ = Clock::now();
   std::uint64_t rate_steps0_ = 0;
   Clock::time_point rate_t0_ = Clock::now();
+  double eta_fraction0_ = kNaN;  // the stage's fraction at this session's first report
+  Clock::time_point eta_t0_ = Clock::now();
 };
 
 void Runner::progress(double fraction, const Measurements& m) {
@@ -204,7 +199,12 @@ void Runner::progress(double fraction, const Measurements& m) {
                        effective_friction(m), m.inertial);
   }
   if (kind == StageKind::creep || run_.progress.in_state) what += fmt::format("  fmax {:.1e}", m.fmax);
-  const double eta = fraction > 0.0 && fraction < 1.0 ? sec * (1.0 - fraction) / fraction : kNaN;
+  // The pace of this session: a resumed stage starts at its checkpoint's fraction.
+  if (!(eta_fraction0_ >= 0.0)) {
+    eta_fraction0_ = fraction;
+    eta_t0_ = Clock::now();
+  }
+  const double eta = remaining_seconds(seconds_since(eta_t0_), eta_fraction0_, fraction);
   log_.progress(fmt::format("stage {}/{} {:<7} {:5.1f}%  {}  {:.3g} p-steps/s  ETA {}", stage_number(),
                             study_.stages.size(), to_string(kind), 100.0 * fraction, what, rate,
                             kind == StageKind::creep ? "?" : duration_text(eta)),
@@ -369,6 +369,7 @@ int Runner::stages() {
     if (!run_.progress.started) say(fmt::format("stage {}: {}", stage_number(), to_string(spec.kind)));
     rate_steps0_ = sys_->steps();
     rate_t0_ = Clock::now();
+    eta_fraction0_ = kNaN;
     for (;;) {
       const StageStatus st = run_stage(*sys_, spec, name, run_.ref, run_.q_prev, run_.progress, *this);
       if (st == StageStatus::done) break;

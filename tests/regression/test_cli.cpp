@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "common.hpp"
 #include "common/test_helpers.hpp"
 #include "io/config.hpp"
 #include "io/hdf5_sample.hpp"
@@ -326,6 +327,23 @@ TEST_F(Cli, VersionAndHelp) {
   EXPECT_NE((r.out + r.err).find("grains "), std::string::npos);
   r = grains("");
   EXPECT_EQ(r.code, 2);  // a subcommand is required
+}
+
+// The progress line's ETA is the pace of this session: a stage resumed at
+// 56.9% that reached 73.8% after 540 s has 837 s to go, not the 192 s that
+// the stage's whole fraction over this session's time promised (the tenth
+// session's resume of the 10^6-disk study said "ETA 4m26s" with 14 minutes
+// left).
+TEST(ProgressLine, TheTimeLeftIsThePaceOfThisSession) {
+  EXPECT_NEAR(app::remaining_seconds(540.0, 0.569, 0.738), 540.0 * 0.262 / 0.169, 1e-9);
+  EXPECT_NEAR(app::remaining_seconds(100.0, 0.0, 0.25), 300.0, 1e-12);  // a fresh stage
+  EXPECT_TRUE(std::isnan(app::remaining_seconds(100.0, 0.5, 0.5)));    // no progress yet
+  EXPECT_TRUE(std::isnan(app::remaining_seconds(100.0, 0.5, 0.4)));    // a step back
+  EXPECT_TRUE(std::isnan(app::remaining_seconds(100.0, 0.2, 1.0)));    // done
+  EXPECT_EQ(app::duration_text(app::remaining_seconds(540.0, 0.569, 0.738)), "13m57s");
+  EXPECT_EQ(app::duration_text(42.4), "42s");
+  EXPECT_EQ(app::duration_text(9060.0), "2h31m");
+  EXPECT_EQ(app::duration_text(std::nan("")), "?");
 }
 
 }  // namespace
