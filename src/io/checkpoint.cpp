@@ -387,9 +387,12 @@ Checkpoint read_checkpoint(const std::filesystem::path& path) {
   for (const Entry& e : checkpoint_fields()) get(e, f, c, path);
   c.rectangle_run = !f.attributes.count("engine_cell_shear_control") && !f.arrays.count("engine_cell_shear_control");
   Grains& g = c.engine.grains;
-  // The hot records (sx ... radius) take as many grains as there are radii.
-  g.hot.resize(take_array<double>(r, "engine_radius", path).size());
-  const std::size_t n = g.size();
+  // The hot records (sx ... radius) take as many grains as there are radii
+  // (the radii's type is checked where they are read, below).
+  const std::optional<std::size_t> n_radius = r.length("engine_radius");
+  if (!n_radius) bad(path, "entry 'engine_radius' is missing or of the wrong type");
+  const std::size_t n = *n_radius;
+  g.hot.resize(n);
   g.for_each_array([&](const GrainArrayInfo& info, auto& v) {
     if (info.role == GrainArrayRole::state) read_array(r, std::string("engine_") + info.name, v, path);
   });

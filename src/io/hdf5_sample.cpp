@@ -677,6 +677,15 @@ struct ArraysReader::Impl {
     std::sort(names.begin(), names.end());
   }
 
+  std::size_t length(const std::string& name) const {
+    const std::string what = fmt::format("cannot read dataset '{}'", name);
+    Hid dset = ctx.own(H5Dopen2(file.get(), name.c_str(), H5P_DEFAULT), H5Dclose, what);
+    Hid space = ctx.own(H5Dget_space(dset.get()), H5Sclose, what);
+    const hssize_t points = H5Sget_simple_extent_npoints(space.get());
+    if (points < 0) ctx.fail_hdf5(what);
+    return static_cast<std::size_t>(points);
+  }
+
   ArrayValue read(const std::string& name) const {
     const hid_t f = file.get();
     const std::string what = fmt::format("cannot read dataset '{}'", name);
@@ -706,6 +715,10 @@ const Attributes& ArraysReader::attributes() const { return impl_->attributes; }
 const std::vector<std::string>& ArraysReader::names() const { return impl_->names; }
 bool ArraysReader::contains(const std::string& name) const {
   return std::binary_search(impl_->names.begin(), impl_->names.end(), name);
+}
+std::optional<std::size_t> ArraysReader::length(const std::string& name) const {
+  if (!contains(name)) return std::nullopt;
+  return impl_->length(name);
 }
 std::optional<ArrayValue> ArraysReader::read(const std::string& name) const {
   if (!contains(name)) return std::nullopt;

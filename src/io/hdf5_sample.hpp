@@ -114,6 +114,9 @@ class ArraysReader {
   const Attributes& attributes() const;
   const std::vector<std::string>& names() const;  // the datasets, sorted
   bool contains(const std::string& name) const;
+  // The number of values of the dataset, none read; nullopt where there is
+  // none of that name.
+  std::optional<std::size_t> length(const std::string& name) const;
   // The dataset's values in its type in the file; nullopt where there is none
   // of that name.
   std::optional<ArrayValue> read(const std::string& name) const;

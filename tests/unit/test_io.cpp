@@ -432,6 +432,9 @@ TEST_F(IoTest, ArraysReaderReadsOneDatasetAtATime) {
     EXPECT_TRUE(r.contains("c_flag"));
     EXPECT_FALSE(r.contains("c_fla"));
     EXPECT_FALSE(r.read("missing").has_value());
+    EXPECT_EQ(r.length("b_real"), std::optional<std::size_t>(3));
+    EXPECT_EQ(r.length("d_byte"), std::optional<std::size_t>(0));
+    EXPECT_FALSE(r.length("missing").has_value());
     // In reverse order, each read on its own.
     for (auto it = written.rbegin(); it != written.rend(); ++it) {
       const std::optional<ArrayValue> v = r.read(it->first);
